@@ -1,0 +1,228 @@
+"""Controllers: one small interface, the paper's PD + FFC + computed-torque law, and NOTC.
+
+A controller is called once per control period with the measured joint state and returns the
+motor voltages [V], held constant (zero-order hold) until the next call. It reports named
+signals (per joint arrays, SI) in ``self.signals`` for the result log.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .actuators import MotorBank
+from .errors import ConfigError, check_vector
+from .nn import TwoLayerPerceptron
+from .trajectories import Reference
+
+
+class Controller(ABC):
+    """Interface of every controller.
+
+    Attributes:
+        nv: number of joints.
+        signal_names: names of the per-joint signals in ``signals`` (each shape (nv,)).
+        scalar_signal_names: names of scalar signals in ``signals`` (each shape (1,)).
+        compensation_signals: voltages [V] that compensate the load torque (summed, times the
+            true K_m/R, they give the compensating motor torque of the paper's Figs. 7-8).
+    """
+
+    nv: int
+    signal_names: tuple[str, ...] = ()
+    scalar_signal_names: tuple[str, ...] = ()
+    compensation_signals: tuple[str, ...] = ()
+
+    def __init__(self) -> None:
+        self.signals: dict[str, np.ndarray] = {}
+
+    def _init_signals(self) -> None:
+        self.signals = {name: np.zeros(self.nv) for name in self.signal_names}
+        self.signals.update({name: np.zeros(1) for name in self.scalar_signal_names})
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Return to the initial internal state (integrators, network weights)."""
+
+    @abstractmethod
+    def step(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Motor voltages [V] for measured q [rad], v [rad/s] (joint side) at time t [s]."""
+
+    def describe(self) -> dict:
+        """JSON-friendly description of the controller and its parameters."""
+        return {"type": type(self).__name__}
+
+
+class IndependentJointCT(Controller):
+    """The paper's per-joint PD + feedforward + computed-torque disturbance rejection law.
+
+    V = V_pd + V_ffc + V_ct (DESIGN.md s.2), all from the controller's (estimated) model:
+        V_pd  = Kp e_m + Kd e_m',  e_m = n q_d - n q       (motor side, rad)
+        V_ffc = (R^ (J^ th'' + B^ th') + L^ (J^ th''' + B^ th'')) / K_m^ + K_b^ th',  th = n q_d
+        V_ct  = (R^ / K_m^) (1/n) tau_ct,  tau_ct = D^(q_d) q_d'' + H^(q_d, q_d')   (RNEA)
+
+    Args:
+        model_hat: the controller's Pinocchio model (its armature is ignored; rotor inertia is in
+            the feedforward).
+        motors_hat: the controller's motor estimates.
+        kp: PD proportional gains per joint [V/rad], on motor position.
+        kd: PD derivative gains per joint [V s/rad], on motor speed.
+        reference: desired joint motion.
+        inductance_feedforward: include the L^ terms (False for the reduced motor model).
+        computed_torque: include V_ct (False gives PD + FFC only).
+    """
+
+    signal_names = ("v_pd", "v_ffc", "v_ct", "em", "dem")
+    compensation_signals = ("v_ct",)
+
+    def __init__(
+        self,
+        model_hat: pin.Model,
+        motors_hat: MotorBank,
+        kp: Sequence[float],
+        kd: Sequence[float],
+        reference: Reference,
+        inductance_feedforward: bool = True,
+        computed_torque: bool = True,
+    ) -> None:
+        super().__init__()
+        motors_hat.check_size(model_hat.nv, "controller model")
+        if model_hat.nq != model_hat.nv:
+            raise ConfigError("IndependentJointCT needs nq == nv (revolute/prismatic joints)")
+        if reference.nq != model_hat.nq:
+            raise ConfigError(
+                f"reference has {reference.nq} joints, the controller model has {model_hat.nq}"
+            )
+        self.nv = model_hat.nv
+        self.model = pin.Model(model_hat)
+        self.model.armature = np.zeros(self.nv)
+        self.data = self.model.createData()
+        self.motors = motors_hat
+        self.kp = np.array(check_vector("kp [V/rad]", kp, self.nv))
+        self.kd = np.array(check_vector("kd [V s/rad]", kd, self.nv))
+        if np.any(self.kp < 0) or np.any(self.kd < 0):
+            raise ConfigError(f"kp and kd must be >= 0, got kp={kp!r}, kd={kd!r}")
+        self.reference = reference
+        self.inductance_feedforward = bool(inductance_feedforward)
+        self.computed_torque = bool(computed_torque)
+        m = motors_hat
+        self._n = np.array(m.n)
+        self._ct_gain = m.R / m.K_m / m.n  # volts per joint-side N m
+        self._ff1 = m.R * m.B_m / m.K_m + m.K_b  # on th'
+        self._ff2 = m.R * m.J_m / m.K_m  # on th''
+        if self.inductance_feedforward:
+            self._ff2 = self._ff2 + m.L * m.B_m / m.K_m
+            self._ff3 = m.L * m.J_m / m.K_m  # on th'''
+        else:
+            self._ff3 = np.zeros(self.nv)
+        self._init_signals()
+
+    def reset(self) -> None:
+        for arr in self.signals.values():
+            arr[:] = 0.0
+
+    def step(self, t, q, v):
+        qd, vd, ad, jd = self.reference.sample(t)
+        s = self.signals
+        n = self._n
+        s["em"][:] = n * (qd - q)
+        s["dem"][:] = n * (vd - v)
+        s["v_pd"][:] = self.kp * s["em"] + self.kd * s["dem"]
+        s["v_ffc"][:] = n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
+        if self.computed_torque:
+            s["v_ct"][:] = self._ct_gain * pin.rnea(self.model, self.data, qd, vd, ad)
+        return s["v_pd"] + s["v_ffc"] + s["v_ct"]
+
+    def describe(self) -> dict:
+        return {
+            "type": type(self).__name__,
+            "kp_V_per_rad": self.kp.tolist(),
+            "kd_Vs_per_rad": self.kd.tolist(),
+            "inductance_feedforward": self.inductance_feedforward,
+            "computed_torque": self.computed_torque,
+            "motors_hat": [vars(m) for m in self.motors.motors],
+        }
+
+
+class NOTC(Controller):
+    """Neural Online Torque Compensator wrapped around a base controller (paper section II).
+
+    V = V_base + V_nn, V_nn = network(input) [V] added at the PD summing node. After each forward
+    pass the network is trained once by eqs. (1)-(4) with the base controller's ``teaching``
+    signal (the PD output, feedback-error learning).
+
+    Args:
+        base: the controller being compensated.
+        network: the perceptron; n_in must match the input, n_out the joints.
+        teaching: name of the base signal used as error e(k) [V].
+        inputs: "q" (measured joint angles, the paper) or "q,v" (angles and velocities).
+    """
+
+    scalar_signal_names = ("nn_weight_norm",)
+
+    def __init__(
+        self,
+        base: Controller,
+        network: TwoLayerPerceptron,
+        teaching: str = "v_pd",
+        inputs: str = "q",
+    ) -> None:
+        super().__init__()
+        self.base = base
+        self.nv = base.nv
+        if teaching not in base.signal_names:
+            raise ConfigError(
+                f"NOTC teaching signal '{teaching}' is not a signal of {type(base).__name__} "
+                f"(has {list(base.signal_names)})"
+            )
+        if inputs not in ("q", "q,v"):
+            raise ConfigError(f"NOTC inputs must be 'q' or 'q,v', got {inputs!r}")
+        n_in = self.nv * (1 if inputs == "q" else 2)
+        if network.sizes[0] != n_in or network.sizes[2] != self.nv:
+            raise ConfigError(
+                f"NOTC network sizes {network.sizes} do not fit: need {n_in} inputs "
+                f"(inputs={inputs!r}) and {self.nv} outputs"
+            )
+        self.network = network
+        self.teaching = teaching
+        self.inputs = inputs
+        self.signal_names = (*base.signal_names, "v_nn")
+        self.compensation_signals = (*base.compensation_signals, "v_nn")
+        self._x = np.zeros(n_in)
+        self._init_signals()
+        self.signals.update(base.signals)  # share the base's arrays: no copy per step
+
+    def reset(self) -> None:
+        self.base.reset()
+        self.network.reset()
+        self.signals["v_nn"][:] = 0.0
+        self.signals["nn_weight_norm"][0] = self.network.weight_norm()
+
+    def step(self, t, q, v):
+        v_base = self.base.step(t, q, v)
+        if self.inputs == "q":
+            x = q
+        else:
+            self._x[: self.nv] = q
+            self._x[self.nv :] = v
+            x = self._x
+        y = self.network.forward(x)
+        self.signals["v_nn"][:] = y
+        self.network.train(self.base.signals[self.teaching])
+        self.signals["nn_weight_norm"][0] = self.network.weight_norm()
+        return v_base + self.signals["v_nn"]
+
+    def describe(self) -> dict:
+        net = self.network
+        return {
+            "type": type(self).__name__,
+            "base": self.base.describe(),
+            "teaching": self.teaching,
+            "inputs": self.inputs,
+            "sizes": list(net.sizes),
+            "learning_rate": net.learning_rate,
+            "seed": net.seed,
+            "init_range": net.init_range,
+        }

@@ -1,0 +1,112 @@
+"""Two-layer perceptron trained online by steepest-descent back-propagation (paper eqs. 1-4).
+
+Layer 1: a1 = logsig(W1 x + b1) (log-sigmoid); layer 2: y = W2 a1 + b2 (linear).
+Given the error e(k) (the teaching signal; the paper uses the PD outputs, volts), the
+sensitivities and updates are
+    S2 = -2 F2'(n2) e = -2 e                            (3), linear output: F2' = I
+    S1 = F1'(n1) W2^T S2,  F1' = diag(a1 (1 - a1))       (4)
+    W^m <- W^m - alpha S^m (a^{m-1})^T                   (1)
+    b^m <- b^m - alpha S^m                               (2)
+which is gradient descent on |t - y|^2 with t = y + e (Hagan, Demuth & Beale).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import ConfigError, check_positive, check_vector
+
+
+class TwoLayerPerceptron:
+    """Log-sigmoid hidden layer, linear output layer, any sizes.
+
+    Args:
+        n_in, n_hidden, n_out: layer sizes.
+        learning_rate: alpha of eqs. (1)-(2) [-] (> 0).
+        seed: seed of the generator drawing the initial W1, b1 (uniform in +-init_range);
+            W2 and b2 start at zero, so the initial output is zero.
+        init_range: half-width of the initial uniform draw of W1, b1.
+        input_offset, input_scale: the network sees (x - input_offset) * input_scale.
+    """
+
+    def __init__(
+        self,
+        n_in: int,
+        n_hidden: int,
+        n_out: int,
+        learning_rate: float,
+        seed: int = 0,
+        init_range: float = 0.5,
+        input_offset: Sequence[float] | None = None,
+        input_scale: Sequence[float] | None = None,
+    ) -> None:
+        for name, val in (("n_in", n_in), ("n_hidden", n_hidden), ("n_out", n_out)):
+            if not isinstance(val, int | np.integer) or val < 1:
+                raise ConfigError(f"TwoLayerPerceptron.{name} must be an integer >= 1, got {val!r}")
+        self.sizes = (int(n_in), int(n_hidden), int(n_out))
+        self.learning_rate = check_positive("TwoLayerPerceptron.learning_rate", learning_rate)
+        self.init_range = check_positive("TwoLayerPerceptron.init_range", init_range)
+        if not isinstance(seed, int | np.integer):
+            raise ConfigError(f"TwoLayerPerceptron.seed must be an integer, got {seed!r}")
+        self.seed = int(seed)
+        off = np.zeros(n_in) if input_offset is None else input_offset
+        scl = np.ones(n_in) if input_scale is None else input_scale
+        self.input_offset = np.array(check_vector("input_offset", off, n_in))
+        self.input_scale = np.array(check_vector("input_scale", scl, n_in))
+        self.reset()
+
+    def reset(self) -> None:
+        """Redraw the initial weights from the seed; clear the cached activations."""
+        n_in, n_h, n_out = self.sizes
+        rng = np.random.default_rng(self.seed)
+        r = self.init_range
+        self.W1 = rng.uniform(-r, r, size=(n_h, n_in))
+        self.b1 = rng.uniform(-r, r, size=n_h)
+        self.W2 = np.zeros((n_out, n_h))
+        self.b2 = np.zeros(n_out)
+        self._x = np.zeros(n_in)
+        self._a1 = np.zeros(n_h)
+        self._y = np.zeros(n_out)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Network output y for input x; caches the activations for :meth:`train`."""
+        np.subtract(x, self.input_offset, out=self._x)
+        self._x *= self.input_scale
+        n1 = self.W1 @ self._x + self.b1
+        self._a1 = 1.0 / (1.0 + np.exp(-n1))
+        self._y = self.W2 @ self._a1 + self.b2
+        return self._y
+
+    def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass."""
+        S2 = -2.0 * np.asarray(e, dtype=float)
+        S1 = self._a1 * (1.0 - self._a1) * (self.W2.T @ S2)
+        return S1, S2
+
+    def gradients(self, e: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(dW1, db1, dW2, db2): gradient of |t - y|^2, t = y + e, at the last forward pass."""
+        S1, S2 = self.sensitivities(e)
+        return np.outer(S1, self._x), S1, np.outer(S2, self._a1), S2
+
+    def train(self, e: np.ndarray) -> None:
+        """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`."""
+        dW1, db1, dW2, db2 = self.gradients(e)
+        a = self.learning_rate
+        self.W1 -= a * dW1
+        self.b1 -= a * db1
+        self.W2 -= a * dW2
+        self.b2 -= a * db2
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of all weights and biases [-]."""
+        return float(
+            np.sqrt(
+                np.sum(self.W1**2) + np.sum(self.b1**2) + np.sum(self.W2**2) + np.sum(self.b2**2)
+            )
+        )
+
+    def parameters(self) -> np.ndarray:
+        """All weights and biases as one flat vector (W1, b1, W2, b2)."""
+        return np.concatenate([self.W1.ravel(), self.b1, self.W2.ravel(), self.b2])

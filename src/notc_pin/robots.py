@@ -1,0 +1,327 @@
+"""Robot models: load a URDF into Pinocchio, and build a *true* model by perturbing a nominal one.
+
+The controller's model is the URDF as written (what the designer believes); the true model is a
+copy changed by a :class:`Perturbation` (per-link mass, length, COM and inertia changes). Both are
+plain ``pinocchio.Model`` objects; model and data are kept apart as in Pinocchio.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ConfigError, RobotModelError, check_positive, check_vector
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+PAPER_URDF = REPO_ROOT / "urdf" / "planar_2dof.urdf"
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A robot as loaded: Pinocchio model, optional visual geometry, and what the URDF says of gears.
+
+    Attributes:
+        name: robot name from the URDF.
+        model: Pinocchio kinematic/dynamic model (joint side, SI).
+        visual_model: Pinocchio visual geometry, or None if it could not be built.
+        urdf_path: the file it was loaded from.
+        package_dirs: folders searched for ``package://`` meshes.
+        gear_ratios: per joint (order of ``model.names[1:]``), the transmission's mechanical
+            reduction theta_motor / q [-], or None where the URDF has no transmission.
+        end_effector_frame: name of the frame treated as the end effector (last frame by default).
+    """
+
+    name: str
+    model: pin.Model
+    visual_model: pin.GeometryModel | None
+    urdf_path: Path | None
+    package_dirs: tuple[str, ...] = ()
+    gear_ratios: tuple[float | None, ...] = ()
+    end_effector_frame: str = ""
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self.model.names[1:])
+
+
+def _frame_parent_joint(frame: pin.Frame) -> int:
+    return frame.parentJoint if hasattr(frame, "parentJoint") else frame.parent
+
+
+def _validate_urdf_xml(path: Path) -> ET.Element:
+    """Parse the XML and check masses are numbers >= 0; errors name the link."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RobotModelError(f"URDF {path} is not well-formed XML: {exc}") from None
+    if root.tag != "robot":
+        raise RobotModelError(f"URDF {path}: root element must be <robot>, got <{root.tag}>")
+    for link in root.findall("link"):
+        name = link.get("name", "?")
+        mass = link.find("inertial/mass")
+        if mass is None:
+            continue
+        raw = mass.get("value")
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise RobotModelError(
+                f"URDF {path}: link '{name}' has a non-numeric mass value={raw!r}; "
+                "a mass in kg > 0 is required"
+            ) from None
+        if not math.isfinite(value) or value < 0:
+            raise RobotModelError(
+                f"URDF {path}: link '{name}' has mass {raw!r} kg; a finite mass > 0 is required"
+            )
+        inertia = link.find("inertial/inertia")
+        if inertia is not None:
+            for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                raw_i = inertia.get(key, "0")
+                try:
+                    if not math.isfinite(float(raw_i)):
+                        raise ValueError
+                except ValueError:
+                    raise RobotModelError(
+                        f"URDF {path}: link '{name}' has a non-numeric inertia {key}={raw_i!r}"
+                    ) from None
+    return root
+
+
+def _transmission_reductions(root: ET.Element) -> dict[str, float]:
+    """Joint name -> mechanical reduction, from the URDF's <transmission> elements."""
+    out: dict[str, float] = {}
+    for tr in root.findall("transmission"):
+        joints = tr.findall("joint")
+        reds = tr.findall("actuator/mechanicalReduction")
+        if len(joints) != 1 or len(reds) != 1:
+            continue
+        raw = (reds[0].text or "").strip()
+        jname = joints[0].get("name", "?")
+        try:
+            n = float(raw)
+        except ValueError:
+            raise RobotModelError(
+                f"transmission '{tr.get('name')}' of joint '{jname}': mechanicalReduction "
+                f"{raw!r} is not a number"
+            ) from None
+        out[jname] = check_positive(f"transmission of joint '{jname}' mechanicalReduction", n)
+    return out
+
+
+def validate_model(model: pin.Model, source: str = "model") -> None:
+    """Check a serial, fixed-base arm with positive masses and consistent inertias."""
+    if model.njoints < 2:
+        raise RobotModelError(f"{source} has no moving joint")
+    for j in range(1, model.njoints):
+        jname = model.names[j]
+        shortname = model.joints[j].shortname()
+        if "FreeFlyer" in shortname or "Planar" in shortname:
+            raise RobotModelError(
+                f"{source}: joint '{jname}' is a floating base ({shortname}); "
+                "only fixed-base arms are supported"
+            )
+        inertia = model.inertias[j]
+        link = _child_link_name(model, j)
+        if not inertia.mass > 0:
+            raise RobotModelError(
+                f"{source}: link '{link}' (moved by joint '{jname}') has mass {inertia.mass} kg; "
+                "every moving link needs an <inertial> with mass > 0"
+            )
+        check_inertia(f"{source}: link '{link}'", inertia)
+
+
+def check_inertia(name: str, inertia: pin.Inertia) -> None:
+    """Raise ConfigError unless mass > 0 and the rotational inertia is physically consistent.
+
+    Consistency: the 3x3 inertia about the COM is symmetric positive definite and satisfies the
+    triangle inequalities, equivalent to a positive definite pseudo-inertia matrix.
+    """
+    m = float(inertia.mass)
+    I = np.asarray(inertia.inertia)
+    if not (math.isfinite(m) and m > 0):
+        raise ConfigError(f"{name}: mass must be > 0 kg, got {m}")
+    if not np.all(np.isfinite(I)):
+        raise ConfigError(f"{name}: inertia must be finite, got {I.tolist()}")
+    ev = np.linalg.eigvalsh(0.5 * (I + I.T))
+    tol = 1e-12 * max(1.0, float(np.max(np.abs(ev))))
+    if ev[0] <= 0 or ev[0] + ev[1] < ev[2] - tol:
+        raise ConfigError(
+            f"{name}: rotational inertia about the COM is not physically consistent "
+            f"(principal moments {ev.tolist()} kg m^2 must be > 0 and satisfy the triangle "
+            "inequality)"
+        )
+
+
+def _child_link_name(model: pin.Model, j: int) -> str:
+    for f in model.frames:
+        if f.type == pin.FrameType.BODY and _frame_parent_joint(f) == j:
+            return f.name
+    return model.names[j]
+
+
+def load_urdf(
+    path: str | Path, package_dirs: Sequence[str | Path] = (), with_visuals: bool = True
+) -> RobotModel:
+    """Load a fixed-base URDF into Pinocchio (gravity -z, 9.81 m/s^2) and validate it.
+
+    Raises:
+        RobotModelError: file missing, malformed XML, floating base, zero/negative/non-numeric
+            mass, inconsistent inertia; the message names the file and the link or joint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise RobotModelError(f"URDF file not found: {path}")
+    root = _validate_urdf_xml(path)
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # Pinocchio raises one generic ValueError/RuntimeError
+        raise RobotModelError(f"URDF {path} failed to load in Pinocchio: {exc}") from None
+    validate_model(model, f"URDF {path}")
+    dirs = tuple(str(d) for d in package_dirs)
+    visual = None
+    if with_visuals:
+        try:
+            visual = pin.buildGeomFromUrdf(
+                model, str(path), pin.GeometryType.VISUAL, package_dirs=list(dirs)
+            )
+        except Exception:  # meshes unavailable: dynamics still work, the viewer will say so
+            visual = None
+    reductions = _transmission_reductions(root)
+    gears = tuple(reductions.get(n) for n in model.names[1:])
+    ee = model.frames[len(model.frames) - 1].name
+    return RobotModel(
+        name=model.name or path.stem,
+        model=model,
+        visual_model=visual,
+        urdf_path=path,
+        package_dirs=dirs,
+        gear_ratios=gears,
+        end_effector_frame=ee,
+    )
+
+
+def paper_arm(with_visuals: bool = True) -> RobotModel:
+    """The paper's planar 2-link arm as the controller believes it (Table I inaccurate values)."""
+    return load_urdf(PAPER_URDF, with_visuals=with_visuals)
+
+
+@dataclass(frozen=True)
+class LinkPerturbation:
+    """How one link of the true robot differs from the nominal model.
+
+    Attributes:
+        mass_scale: true mass / nominal mass [-] (> 0).
+        length_scale: scale [-] (> 0) of the link's geometry: placements of the joints and frames
+            it carries, its COM position, and (with the mass) its inertia, as for a body scaled
+            uniformly at its new mass: I_true = mass_scale * length_scale^2 * I_nominal.
+        com_offset: added to the (scaled) COM position [m], in the link's joint frame.
+        inertia_scale: extra factor on the rotational inertia about the COM [-] (> 0).
+    """
+
+    mass_scale: float = 1.0
+    length_scale: float = 1.0
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "length_scale", "inertia_scale"):
+            object.__setattr__(
+                self, name, check_positive(f"LinkPerturbation.{name}", getattr(self, name))
+            )
+        object.__setattr__(
+            self, "com_offset", check_vector("LinkPerturbation.com_offset", self.com_offset, 3)
+        )
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """Per-link changes that turn the nominal (controller) model into the true model.
+
+    Attributes:
+        links: link name -> LinkPerturbation, stored as a sorted tuple of pairs.
+    """
+
+    links: tuple[tuple[str, LinkPerturbation], ...] = field(default_factory=tuple)
+
+    def __init__(self, links: Mapping[str, LinkPerturbation] | Sequence = ()) -> None:
+        items = dict(links).items() if isinstance(links, Mapping) else dict(links).items()
+        for name, lp in items:
+            if not isinstance(lp, LinkPerturbation):
+                raise ConfigError(
+                    f"Perturbation link '{name}' must be a LinkPerturbation, got {type(lp).__name__}"
+                )
+        object.__setattr__(self, "links", tuple(sorted(items)))
+
+    def as_dict(self) -> dict[str, LinkPerturbation]:
+        return dict(self.links)
+
+
+def _link_joint(model: pin.Model, link: str) -> int:
+    """Index of the joint that moves ``link`` as its body; errors name the link."""
+    if not model.existFrame(link):
+        known = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        raise ConfigError(f"perturbation names link '{link}', which is not in the model {known}")
+    frame = model.frames[model.getFrameId(link)]
+    j = _frame_parent_joint(frame)
+    if frame.type != pin.FrameType.BODY or j == 0:
+        raise ConfigError(f"perturbation link '{link}' is not a link moved by a joint")
+    if not frame.placement.isIdentity():
+        raise ConfigError(
+            f"perturbation link '{link}' is fixed to another link (merged into joint "
+            f"'{model.names[j]}'); perturb the moving link '{_child_link_name(model, j)}' instead"
+        )
+    return j
+
+
+def apply_perturbation(model: pin.Model, perturbation: Perturbation) -> pin.Model:
+    """A perturbed copy of ``model``: the true robot (DESIGN.md section 1, 'accurate' values)."""
+    true = pin.Model(model)
+    for link, lp in perturbation.links:
+        j = _link_joint(true, link)
+        s = lp.length_scale
+        inertia = true.inertias[j]
+        mass = inertia.mass * lp.mass_scale
+        com = np.asarray(inertia.lever) * s + np.asarray(lp.com_offset)
+        rot = np.asarray(inertia.inertia) * (lp.mass_scale * s * s * lp.inertia_scale)
+        true.inertias[j] = pin.Inertia(mass, com, rot)
+        check_inertia(f"perturbed link '{link}'", true.inertias[j])
+        if s != 1.0:
+            for jj in range(1, true.njoints):
+                if true.parents[jj] == j:
+                    M = true.jointPlacements[jj]
+                    true.jointPlacements[jj] = pin.SE3(M.rotation, M.translation * s)
+            for f in true.frames:
+                if _frame_parent_joint(f) == j and not f.placement.isIdentity():
+                    f.placement = pin.SE3(f.placement.rotation, f.placement.translation * s)
+    # frames are copies when read from the list: write them back through the vector
+    for fid, f in enumerate(true.frames):
+        true.frames[fid] = f
+    return true
+
+
+# Table I link values (inaccurate = URDF, accurate = true plant).
+PAPER_LINKS_NOMINAL = {"link1": (0.25, 1.95), "link2": (0.15, 0.93)}  # (length m, mass kg)
+PAPER_LINKS_TRUE = {"link1": (0.35, 2.3), "link2": (0.30, 1.2)}
+
+
+def paper_perturbation() -> Perturbation:
+    """The structured uncertainty of the paper: inaccurate -> accurate arm (Table I)."""
+    links = {}
+    for name, (a_nom, m_nom) in PAPER_LINKS_NOMINAL.items():
+        a, m = PAPER_LINKS_TRUE[name]
+        links[name] = LinkPerturbation(mass_scale=m / m_nom, length_scale=a / a_nom)
+    return Perturbation(links)
