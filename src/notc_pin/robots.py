@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -268,6 +268,29 @@ class Perturbation:
 
     def as_dict(self) -> dict[str, LinkPerturbation]:
         return dict(self.links)
+
+    def to_dict(self) -> dict[str, dict]:
+        """JSON/TOML-friendly form: link name -> field -> value."""
+        return {name: asdict(lp) | {"com_offset": list(lp.com_offset)} for name, lp in self.links}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Mapping]) -> Perturbation:
+        """Inverse of :meth:`to_dict`; unknown fields raise ConfigError naming them."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"perturbation must be a table of links, got {type(data).__name__}")
+        allowed = {f.name for f in fields(LinkPerturbation)}
+        links = {}
+        for name, spec in data.items():
+            if not isinstance(spec, Mapping):
+                raise ConfigError(f"perturbation of link '{name}' must be a table, got {spec!r}")
+            unknown = set(spec) - allowed
+            if unknown:
+                raise ConfigError(
+                    f"perturbation of link '{name}' has unknown fields {sorted(unknown)}; "
+                    f"allowed: {sorted(allowed)}"
+                )
+            links[name] = LinkPerturbation(**spec)
+        return cls(links)
 
 
 def _link_joint(model: pin.Model, link: str) -> int:
