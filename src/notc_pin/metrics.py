@@ -127,6 +127,7 @@ def standard_metrics(
         m[f"dist_motor_mean_{wname}_Nm"] = window_mean(r, "dist_motor", t0, t1).tolist()
         if "v_pd_ffc" in r:
             m[f"v_pd_ffc_mean_{wname}_V"] = window_mean(r, "v_pd_ffc", t0, t1).tolist()
+    m["em_maxabs_run_rad"] = np.abs(r["em"]).max(axis=0).tolist()
     m["rms_q_error_rad"] = rms_signal(r["q_des"] - r["q"]).tolist()
     m["max_q_error_rad"] = np.abs(r["q_des"] - r["q"]).max(axis=0).tolist()
     m["rms_em_rad"] = rms(r, "em").tolist()

@@ -179,7 +179,9 @@ def build(scenario: Scenario) -> Built:
     model_motors.check_size(nv)
     for name, gains in (("kp", scenario.kp), ("kd", scenario.kd)):
         if len(gains) != nv:
-            raise ConfigError(f"Scenario.{name} has {len(gains)} entries, the robot has {nv} joints")
+            raise ConfigError(
+                f"Scenario.{name} has {len(gains)} entries, the robot has {nv} joints"
+            )
     disturbance = NoTorque(nv) if scenario.disturbance is None else scenario.disturbance.build(nv)
     plant = Plant(true_model, true_motors, disturbance, electrical=scenario.electrical)
     reference = scenario.reference()
