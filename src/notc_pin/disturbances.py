@@ -46,3 +46,49 @@ class StepTorque(ExternalTorque):
 
     def __repr__(self) -> str:
         return f"StepTorque(time={self.time}, torque={self.value.tolist()})"
+
+
+class SineTorque(ExternalTorque):
+    """``amplitude`` [N m] * sin(2 pi ``frequency`` [Hz] (t - start) + ``phase`` [rad]) per joint,
+    zero before ``start`` [s]."""
+
+    def __init__(
+        self,
+        amplitude: Sequence[float],
+        frequency: float,
+        phase: float = 0.0,
+        start: float = 0.0,
+    ) -> None:
+        self.amplitude = np.array(check_vector("SineTorque.amplitude", amplitude))
+        self.frequency = check_finite("SineTorque.frequency (Hz)", frequency)
+        self.phase = check_finite("SineTorque.phase (rad)", phase)
+        self.start = check_finite("SineTorque.start (s)", start)
+        self._out = np.zeros_like(self.amplitude)
+        self._w = 2.0 * np.pi * self.frequency
+
+    def torque(self, t: float) -> np.ndarray:
+        if t < self.start:
+            self._out[:] = 0.0
+        else:
+            np.multiply(
+                self.amplitude, np.sin(self._w * (t - self.start) + self.phase), out=self._out
+            )
+        return self._out
+
+
+class SumTorque(ExternalTorque):
+    """The sum of several external torques."""
+
+    def __init__(self, parts: Sequence[ExternalTorque]) -> None:
+        self.parts = tuple(parts)
+        if not self.parts:
+            raise ValueError("SumTorque needs at least one part")
+        self._out = np.zeros_like(self.parts[0].torque(0.0), dtype=float)
+
+    def torque(self, t: float) -> np.ndarray:
+        if len(self.parts) == 1:
+            return self.parts[0].torque(t)
+        self._out[:] = 0.0
+        for p in self.parts:
+            self._out += p.torque(t)
+        return self._out

@@ -4,7 +4,7 @@ State ``x = (q, v, i)``: joint positions q [rad] (nq), joint velocities v [rad/s
 currents i [A] (nv; absent in the reduced model L -> 0, where i = (V - K_b n v) / R).
 
 Dynamics (joint side, DESIGN.md s.2), with A = diag(n^2 J_m) carried by ``model.armature``:
-    (M(q) + A) q'' + h(q, q') = n K_m i - n^2 B_m q' + tau_ext(t)      (solved by ABA)
+    (M(q) + A) q'' + h(q, q') = n K_m i - n^2 B_m q' + tau_ext(t) + tau_f(q')   (solved by ABA)
     L di/dt = V - R i - K_b n q'
 """
 
@@ -15,7 +15,32 @@ import pinocchio as pin
 
 from .actuators import MotorBank
 from .disturbances import ExternalTorque, NoTorque
-from .errors import ConfigError, check_positive
+from .errors import ConfigError, check_nonnegative, check_positive, check_vector
+
+
+class JointFriction:
+    """Unmodelled joint friction of the true arm (joint side):
+    tau_f = -viscous * v - coulomb * tanh(v / smoothing)  [N m].
+
+    Args:
+        viscous: per joint [N m s/rad] (>= 0).
+        coulomb: per joint [N m] (>= 0).
+        smoothing: velocity scale of the smooth sign [rad/s] (> 0).
+    """
+
+    def __init__(self, viscous, coulomb, smoothing: float = 0.01) -> None:
+        self.viscous = np.array(check_vector("JointFriction.viscous [N m s/rad]", viscous))
+        self.coulomb = np.array(check_vector("JointFriction.coulomb [N m]", coulomb))
+        if self.viscous.size != self.coulomb.size:
+            raise ConfigError("JointFriction.viscous and .coulomb must have the same size")
+        for name, arr in (("viscous", self.viscous), ("coulomb", self.coulomb)):
+            for k, x in enumerate(arr):
+                check_nonnegative(f"JointFriction.{name}[{k}]", x)
+        self.smoothing = check_positive("JointFriction.smoothing [rad/s]", smoothing)
+
+    def torque(self, v: np.ndarray) -> np.ndarray:
+        """Friction torque [N m] at joint velocity v [rad/s]."""
+        return -self.viscous * v - self.coulomb * np.tanh(v / self.smoothing)
 
 
 class Plant:
@@ -26,6 +51,9 @@ class Plant:
         motors: the true motors, one per joint.
         disturbance: external joint torque [N m]; none if omitted.
         electrical: integrate the current (full model) or use the reduced model L -> 0.
+        friction: unmodelled joint friction of the true arm, or None.
+        model_changes: (time [s], model) pairs: from each time on, the true arm is that model
+            (e.g. a payload attached mid-run); times must increase.
     """
 
     def __init__(
@@ -34,11 +62,26 @@ class Plant:
         motors: MotorBank,
         disturbance: ExternalTorque | None = None,
         electrical: bool = True,
+        friction: JointFriction | None = None,
+        model_changes: tuple[tuple[float, pin.Model], ...] = (),
     ) -> None:
         motors.check_size(model.nv, "true model")
-        self.model = pin.Model(model)
-        self.model.armature = np.array(motors.armature, dtype=float)
-        self.data = self.model.createData()
+        self.models = [self._with_armature(model, motors)]
+        self.change_times: list[float] = []
+        for t_change, m in model_changes:
+            if m.nv != model.nv or m.nq != model.nq:
+                raise ConfigError(f"model change at t={t_change} s has a different joint count")
+            if self.change_times and t_change <= self.change_times[-1]:
+                raise ConfigError("model change times must increase")
+            self.change_times.append(float(t_change))
+            self.models.append(self._with_armature(m, motors))
+        self.datas = [m.createData() for m in self.models]
+        self.model, self.data = self.models[0], self.datas[0]
+        if friction is not None and friction.viscous.size != model.nv:
+            raise ConfigError(
+                f"JointFriction has {friction.viscous.size} joints, the model has {model.nv}"
+            )
+        self.friction = friction
         self.motors = motors
         self.disturbance = disturbance if disturbance is not None else NoTorque(model.nv)
         self.electrical = bool(electrical)
@@ -50,6 +93,20 @@ class Plant:
         self._R = np.array(motors.R)
         self._L = np.array(motors.L)
         self._kbn = np.array(motors.K_b * motors.n)  # back-EMF per joint speed [V s / rad]
+
+    @staticmethod
+    def _with_armature(model: pin.Model, motors: MotorBank) -> pin.Model:
+        m = pin.Model(model)
+        m.armature = np.array(motors.armature, dtype=float)
+        return m
+
+    def model_at(self, t: float) -> tuple[pin.Model, pin.Data]:
+        """The true model (and its data) in force at time t [s]."""
+        k = 0
+        for tc in self.change_times:
+            if t >= tc - 1e-9:
+                k += 1
+        return self.models[k], self.datas[k]
 
     # --- state helpers -------------------------------------------------------------------
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -87,7 +144,10 @@ class Plant:
         """Joint accelerations q'' [rad/s^2] at state x under motor voltages [V] (ABA)."""
         q, v, _ = self.split(x)
         tau = self.motor_torque(x, voltage) + self.disturbance.torque(t)
-        return pin.aba(self.model, self.data, q, v, tau).copy()
+        if self.friction is not None:
+            tau += self.friction.torque(v)
+        model, data = self.model_at(t) if self.change_times else (self.model, self.data)
+        return pin.aba(model, data, q, v, tau).copy()
 
     def derivative(self, t: float, x: np.ndarray, voltage: np.ndarray) -> np.ndarray:
         """Time derivative of the state in tangent coordinates: (v, q'', di/dt)."""
@@ -117,10 +177,14 @@ class Plant:
 
     # --- signals -------------------------------------------------------------------------
     def load_torque(self, t: float, x: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
-        """Torque the gears transmit to the arm [N m, joint side]: M q'' + h - tau_ext."""
+        """Torque the gears transmit to the arm [N m, joint side]: M q'' + h - tau_ext - tau_f."""
         q, v, _ = self.split(x)
-        tau = pin.rnea(self.model, self.data, q, v, acceleration)
-        return tau - self.model.armature * acceleration - self.disturbance.torque(t)
+        model, data = self.model_at(t)
+        tau = pin.rnea(model, data, q, v, acceleration)
+        tau = tau - model.armature * acceleration - self.disturbance.torque(t)
+        if self.friction is not None:
+            tau -= self.friction.torque(v)
+        return tau
 
     def energy(self, x: np.ndarray) -> float:
         """Mechanical energy [J]: arm kinetic + potential + rotor kinetic (armature) energy."""

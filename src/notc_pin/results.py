@@ -24,7 +24,8 @@ FORMAT_VERSION = 1
 # Units of the logged signals (joint side unless "motor side").
 SIGNAL_UNITS = {
     "q_des": "rad, desired joint angle",
-    "q": "rad, measured joint angle",
+    "q": "rad, joint angle of the true arm",
+    "q_meas": "rad, joint angle as measured by the controller (with noise)",
     "dq_des": "rad/s, desired joint velocity",
     "dq": "rad/s, joint velocity",
     "thm_des": "rad, desired motor position (motor side, n q_des)",

@@ -348,3 +348,54 @@ def paper_perturbation() -> Perturbation:
         a, m = PAPER_LINKS_TRUE[name]
         links[name] = LinkPerturbation(mass_scale=m / m_nom, length_scale=a / a_nom)
     return Perturbation(links)
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload fixed to a frame of the robot (e.g. held by the end effector).
+
+    Attributes:
+        frame: name of the frame it is attached to (a link or an operational frame).
+        mass: [kg] (> 0).
+        com: centre of mass in that frame [m].
+        inertia: rotational inertia about its COM, in that frame [kg m^2] as (Ixx, Iyy, Izz)
+            or a 3x3 nested sequence; default a small sphere of radius 0.02 m.
+    """
+
+    frame: str
+    mass: float
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", check_positive("Payload.mass [kg]", self.mass))
+        object.__setattr__(self, "com", check_vector("Payload.com [m]", self.com, 3))
+        if len(self.inertia) == 0:
+            d = 0.4 * self.mass * 0.02**2
+            inertia = ((d, 0.0, 0.0), (0.0, d, 0.0), (0.0, 0.0, d))
+        elif len(self.inertia) == 3 and np.ndim(self.inertia) == 1:
+            inertia = tuple(
+                tuple(row) for row in np.diag(check_vector("Payload.inertia", self.inertia, 3))
+            )
+        else:
+            arr = np.asarray(check_vector("Payload.inertia", self.inertia, 9)).reshape(3, 3)
+            inertia = tuple(tuple(float(x) for x in row) for row in arr)
+        object.__setattr__(self, "inertia", inertia)
+        check_inertia("Payload", pin.Inertia(self.mass, np.zeros(3), np.array(self.inertia)))
+
+
+def attach_payload(model: pin.Model, payload: Payload) -> pin.Model:
+    """A copy of ``model`` with ``payload`` rigidly added to the body that carries its frame."""
+    if not model.existFrame(payload.frame):
+        raise ConfigError(
+            f"Payload.frame '{payload.frame}' is not a frame of the model "
+            f"(frames: {[f.name for f in model.frames][:30]})"
+        )
+    out = pin.Model(model)
+    frame = out.frames[out.getFrameId(payload.frame)]
+    j = _frame_parent_joint(frame)
+    if j == 0:
+        raise ConfigError(f"Payload.frame '{payload.frame}' is fixed to the world, not to a link")
+    local = pin.Inertia(payload.mass, np.array(payload.com), np.array(payload.inertia))
+    out.inertias[j] = out.inertias[j] + frame.placement.act(local)
+    return out

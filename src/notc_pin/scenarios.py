@@ -16,17 +16,19 @@ from .disturbances import ExternalTorque, NoTorque, StepTorque
 from .errors import ConfigError, check_finite, check_positive, check_vector
 from .metrics import Windows, standard_metrics
 from .nn import TwoLayerPerceptron
-from .plant import Plant
+from .plant import JointFriction, Plant
 from .results import Result
 from .robots import (
     PAPER_URDF,
+    Payload,
     Perturbation,
     RobotModel,
     apply_perturbation,
+    attach_payload,
     load_urdf,
     paper_perturbation,
 )
-from .simulation import SimulationSettings, simulate
+from .simulation import MeasurementNoise, SimulationSettings, simulate
 from .trajectories import Reference, paper_reference
 
 
@@ -78,6 +80,36 @@ class StepDisturbance:
         return StepTorque(self.time, self.torque)
 
 
+@dataclass(frozen=True)
+class FrictionSpec:
+    """Unmodelled joint friction of the true arm (see :class:`notc_pin.plant.JointFriction`).
+
+    Attributes:
+        viscous: per joint [N m s/rad]; coulomb: per joint [N m]; smoothing: [rad/s].
+    """
+
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...]
+    smoothing: float = 0.01
+
+    def build(self, nv: int) -> JointFriction:
+        f = JointFriction(self.viscous, self.coulomb, self.smoothing)
+        if f.viscous.size != nv:
+            raise ConfigError(f"FrictionSpec has {f.viscous.size} joints, the robot has {nv}")
+        return f
+
+
+@dataclass(frozen=True)
+class PayloadEvent:
+    """A payload that the true arm picks up at ``time`` [s] (0: carried from the start)."""
+
+    payload: Payload
+    time: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time", check_finite("PayloadEvent.time [s]", self.time))
+
+
 def _paper_motors(accurate: bool) -> tuple[DCMotor, ...]:
     return tuple(paper_motor(accurate, n) for n in PAPER_GEARS)
 
@@ -93,8 +125,13 @@ class Scenario:
         perturbation: nominal -> true robot (structured uncertainty of the arm).
         true_motors, model_motors: the plant's motors and the controller's estimates.
         kp [V/rad], kd [V s/rad]: PD gains per joint, on motor position.
-        notc: the compensator, or None for the base controller alone.
+        controller: name of the base controller in :data:`CONTROLLERS` ("ct": the paper's
+            PD + FFC + computed torque; "pd-ffc": without the computed-torque term).
+        notc: the compensator wrapped around the base controller, or None.
         disturbance: the external torque step (unstructured uncertainty), or None.
+        friction: unmodelled joint friction of the true arm, or None.
+        payload: a payload on the true arm (from a given time on), or None.
+        noise: measurement noise on the joint angles, or None.
         electrical: full motor model (L di/dt) in plant and feedforward, else the reduced L -> 0.
         duration, Ts, h [s]: run length, control period, integration step.
         windows: read-out windows of the metrics [s].
@@ -109,8 +146,12 @@ class Scenario:
     model_motors: tuple[DCMotor, ...] = field(default_factory=lambda: _paper_motors(False))
     kp: tuple[float, ...] = (7.45, 9.40)
     kd: tuple[float, ...] = (5.0, 0.20)
+    controller: str = "ct"
     notc: NOTCConfig | None = None
     disturbance: StepDisturbance | None = None
+    friction: FrictionSpec | None = None
+    payload: PayloadEvent | None = None
+    noise: MeasurementNoise | None = None
     electrical: bool = True
     duration: float = 10.0
     Ts: float = 1e-3
@@ -127,6 +168,11 @@ class Scenario:
             raise ConfigError(
                 f"Scenario has {len(self.true_motors)} true motors and "
                 f"{len(self.model_motors)} model motors; they must match"
+            )
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(
+                f"Scenario.controller {self.controller!r} is unknown; choose one of "
+                f"{sorted(CONTROLLERS)}"
             )
         self.settings()  # validates duration, Ts, h
         self.windows.check_inside(self.duration)
@@ -148,13 +194,57 @@ class Scenario:
             "model_motors": [asdict(m) for m in self.model_motors],
             "kp_V_per_rad": list(self.kp),
             "kd_Vs_per_rad": list(self.kd),
+            "controller": self.controller,
             "notc": None if self.notc is None else asdict(self.notc),
+            "friction": None if self.friction is None else asdict(self.friction),
+            "payload": None if self.payload is None else asdict(self.payload),
+            "noise": None if self.noise is None else asdict(self.noise),
             "disturbance": None
             if self.disturbance is None
             else {"time_s": self.disturbance.time, "torque_Nm": list(self.disturbance.torque)},
             "electrical_model": self.electrical,
             "windows_s": asdict(self.windows),
         }
+
+
+@dataclass(eq=False)
+class BuildContext:
+    """What a controller factory gets: the scenario and the controller-side objects."""
+
+    scenario: Scenario
+    robot: RobotModel
+    model_motors: MotorBank
+    reference: Reference
+
+
+ControllerFactory = Callable[[BuildContext], Controller]
+CONTROLLERS: dict[str, ControllerFactory] = {}
+
+
+def register_controller(name: str) -> Callable[[ControllerFactory], ControllerFactory]:
+    """Decorator: make a base-controller factory available as ``Scenario(controller=name)``."""
+
+    def deco(factory: ControllerFactory) -> ControllerFactory:
+        CONTROLLERS[name] = factory
+        return factory
+
+    return deco
+
+
+@register_controller("ct")
+def _ct(ctx: BuildContext) -> Controller:
+    sc = ctx.scenario
+    return IndependentJointCT(
+        ctx.robot.model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, True
+    )
+
+
+@register_controller("pd-ffc")
+def _pd_ffc(ctx: BuildContext) -> Controller:
+    sc = ctx.scenario
+    return IndependentJointCT(
+        ctx.robot.model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, False
+    )
 
 
 @dataclass(eq=False)
@@ -183,15 +273,25 @@ def build(scenario: Scenario) -> Built:
                 f"Scenario.{name} has {len(gains)} entries, the robot has {nv} joints"
             )
     disturbance = NoTorque(nv) if scenario.disturbance is None else scenario.disturbance.build(nv)
-    plant = Plant(true_model, true_motors, disturbance, electrical=scenario.electrical)
+    friction = None if scenario.friction is None else scenario.friction.build(nv)
+    changes = ()
+    if scenario.payload is not None:
+        loaded = attach_payload(true_model, scenario.payload.payload)
+        if scenario.payload.time <= 0.0:
+            true_model = loaded
+        else:
+            changes = ((scenario.payload.time, loaded),)
+    plant = Plant(
+        true_model,
+        true_motors,
+        disturbance,
+        electrical=scenario.electrical,
+        friction=friction,
+        model_changes=changes,
+    )
     reference = scenario.reference()
-    controller: Controller = IndependentJointCT(
-        robot.model,
-        model_motors,
-        scenario.kp,
-        scenario.kd,
-        reference,
-        inductance_feedforward=scenario.electrical,
+    controller = CONTROLLERS[scenario.controller](
+        BuildContext(scenario, robot, model_motors, reference)
     )
     if scenario.notc is not None:
         cfg = scenario.notc
@@ -213,6 +313,7 @@ def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> 
         b.settings,
         config={"scenario": scenario.describe()},
         progress=progress,
+        noise=scenario.noise,
     )
     step = scenario.disturbance
     result.metrics = standard_metrics(

@@ -51,6 +51,27 @@ class SimulationSettings:
         return round(self.duration / self.Ts)
 
 
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Gaussian noise on the joint angles the controller measures.
+
+    Attributes:
+        q_std: standard deviation per joint [rad] (scalar: same for all joints).
+        seed: seed of the noise generator.
+    """
+
+    q_std: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.q_std < 0 or not math.isfinite(self.q_std):
+            raise ConfigError(
+                f"MeasurementNoise.q_std must be a finite number >= 0 rad, got {self.q_std!r}"
+            )
+        if not isinstance(self.seed, int):
+            raise ConfigError(f"MeasurementNoise.seed must be an integer, got {self.seed!r}")
+
+
 def simulate(
     plant: Plant,
     controller: Controller,
@@ -59,6 +80,7 @@ def simulate(
     q0: np.ndarray | None = None,
     config: dict | None = None,
     progress: Callable[[float], None] | None = None,
+    noise: MeasurementNoise | None = None,
 ) -> Result:
     """Run the closed loop and log every control instant.
 
@@ -68,6 +90,7 @@ def simulate(
 
     Args:
         progress: called with the fraction of the run done, about 100 times per run.
+        noise: noise on the measured joint angles (the log keeps the true ``q``, and ``q_meas``).
     """
     nv = plant.nv
     if controller.nv != nv:
@@ -96,12 +119,22 @@ def simulate(
     }
     ctrl_log = {name: np.zeros((N + 1, nv)) for name in controller.signal_names}
     scal_log = {name: np.zeros(N + 1) for name in controller.scalar_signal_names}
+    if noise is not None and noise.q_std > 0:
+        rng = np.random.default_rng(noise.seed)
+        q_noise = rng.normal(0.0, noise.q_std, size=(N + 1, plant.nq))
+        log["q_meas"] = np.zeros((N + 1, nv))
+    else:
+        q_noise = None
     status, message, last = "ok", "", N
     every = max(1, N // 100)
     for k in range(N + 1):
         t = k * Ts
         q, v, _ = plant.split(x)
-        V = controller.step(t, q.copy(), v.copy())
+        if q_noise is None:
+            V = controller.step(t, q.copy(), v.copy())
+        else:
+            log["q_meas"][k] = q + q_noise[k]
+            V = controller.step(t, log["q_meas"][k].copy(), v.copy())
         acc = plant.acceleration(t, x, V)
         log["q"][k] = q
         log["dq"][k] = v
@@ -144,6 +177,9 @@ def simulate(
         "settings": {"duration_s": settings.duration, "Ts_s": Ts, "h_s": h},
         "controller": controller.describe(),
         "electrical_model": plant.electrical,
+        "measurement_noise": None
+        if noise is None
+        else {"q_std_rad": noise.q_std, "seed": noise.seed},
     }
     run_config.update(config or {})
     return Result(
