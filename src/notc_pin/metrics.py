@@ -51,14 +51,24 @@ class Windows:
                 )
 
 
+DERIVED = {"v_pd_ffc": ("v_pd", "v_ffc")}  # signal -> the logged signals it is the sum of
+
+
+def series(result: Result, signal: str) -> np.ndarray:
+    """A logged signal, or a derived one of :data:`DERIVED` (e.g. v_pd_ffc = v_pd + v_ffc [V])."""
+    if signal in DERIVED and signal not in result:
+        return sum(result[s] for s in DERIVED[signal])
+    return result[signal]
+
+
 def window_mean(result: Result, signal: str, t0: float, t1: float) -> np.ndarray:
     """Mean of ``signal`` over [t0, t1) [s], per joint."""
-    return result[signal][result.window(t0, t1)].mean(axis=0)
+    return series(result, signal)[result.window(t0, t1)].mean(axis=0)
 
 
 def window_max_abs(result: Result, signal: str, t0: float, t1: float) -> np.ndarray:
     """Largest |signal| over [t0, t1) [s], per joint."""
-    return np.abs(result[signal][result.window(t0, t1)]).max(axis=0)
+    return np.abs(series(result, signal)[result.window(t0, t1)]).max(axis=0)
 
 
 def rms(result: Result, signal: str, t0: float | None = None, t1: float | None = None):
@@ -117,15 +127,13 @@ def standard_metrics(
     m: dict = {"status": result.status}
     t_end = float(result.time[-1])
     r = result
-    if "v_pd" in r and "v_ffc" in r and "v_pd_ffc" not in r:
-        r.signals["v_pd_ffc"] = r["v_pd"] + r["v_ffc"]
     for wname, (t0, t1) in windows.items():
         if t1 > t_end + 1e-6 + (r.time[1] - r.time[0]):
             continue  # a diverged run ends early
         m[f"em_mean_{wname}_rad"] = window_mean(r, "em", t0, t1).tolist()
         m[f"em_maxabs_{wname}_rad"] = window_max_abs(r, "em", t0, t1).tolist()
         m[f"dist_motor_mean_{wname}_Nm"] = window_mean(r, "dist_motor", t0, t1).tolist()
-        if "v_pd_ffc" in r:
+        if "v_pd" in r and "v_ffc" in r:
             m[f"v_pd_ffc_mean_{wname}_V"] = window_mean(r, "v_pd_ffc", t0, t1).tolist()
     m["em_maxabs_run_rad"] = np.abs(r["em"]).max(axis=0).tolist()
     m["rms_q_error_rad"] = rms_signal(r["q_des"] - r["q"]).tolist()
