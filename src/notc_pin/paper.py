@@ -52,7 +52,7 @@ class PaperNumber:
         metric: key in the run's metrics (a per-joint list).
         paper: the paper's (shoulder, elbow) values.
         target: a faithful reconstruction's (shoulder, elbow) values, checked within 10 %, or None.
-        limit: for NOTC claims, an upper bound on |ours| instead of a target, or None.
+        limit: for NOTC claims, an upper bound on abs(ours) instead of a target, or None.
     """
 
     quantity: str
@@ -103,28 +103,28 @@ PAPER_NUMBERS: tuple[PaperNumber, ...] = (
         (5.35, 1.07),
     ),
     PaperNumber(
-        "NOTC: max |e_m| in dwell before 5 s [rad] (Fig. 6)",
+        "NOTC: max abs(e_m) in dwell before 5 s [rad] (Fig. 6)",
         "notc-disturbed",
         "em_maxabs_dwell_before_rad",
         (0.006, 0.006),
         limit=0.006,
     ),
     PaperNumber(
-        "NOTC: max |e_m| in ramp [rad] (Fig. 6)",
+        "NOTC: max abs(e_m) in ramp [rad] (Fig. 6)",
         "notc-disturbed",
         "em_maxabs_ramp_rad",
         (0.006, 0.006),
         limit=0.006,
     ),
     PaperNumber(
-        "NOTC: max |e_m| in dwell after 5 s [rad] (Fig. 6)",
+        "NOTC: max abs(e_m) in dwell after 5 s [rad] (Fig. 6)",
         "notc-disturbed",
         "em_maxabs_dwell_after_rad",
         (0.006, 0.006),
         limit=0.006,
     ),
     PaperNumber(
-        "NOTC: max |e_m| over the whole run, transients included [rad] (Fig. 6)",
+        "NOTC: max abs(e_m) over the whole run, transients included [rad] (Fig. 6)",
         "notc-disturbed",
         "em_maxabs_run_rad",
         (0.006, 0.006),
@@ -194,7 +194,7 @@ def report_markdown(results: dict[str, Result], seconds: dict[str, float] | None
         "# NOTC reproduction report",
         "",
         "Shoulder / elbow values. `target` is a faithful reconstruction's value (checked within "
-        "10 %); for the NOTC claims, `target` is an upper bound on |ours|.",
+        "10 %); for the NOTC claims, `target` is an upper bound on abs(ours).",
         "",
         "| quantity | paper | target | ours | check |",
         "|---|---|---|---|---|",
