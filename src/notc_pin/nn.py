@@ -74,7 +74,7 @@ class TwoLayerPerceptron:
         """Network output y for input x; caches the activations for :meth:`train`."""
         np.subtract(x, self.input_offset, out=self._x)
         self._x *= self.input_scale
-        n1 = self.W1 @ self._x + self.b1
+        n1 = np.clip(self.W1 @ self._x + self.b1, -500.0, 500.0)  # logsig is 0 or 1 beyond
         self._a1 = 1.0 / (1.0 + np.exp(-n1))
         self._y = self.W2 @ self._a1 + self.b2
         return self._y

@@ -168,11 +168,16 @@ class Plant:
         return out
 
     def rk4_step(self, t: float, x: np.ndarray, voltage: np.ndarray, h: float) -> np.ndarray:
-        """One classical RK4 step of length h [s] with the voltage held constant."""
+        """One classical RK4 step of length h [s] from time t [s].
+
+        The voltage and the time-dependent inputs (external torque, model changes) are held at
+        their values at t over the sub-step (zero-order hold at h), so a step at t_s acts from the
+        sub-step that starts at t_s, never inside the one that ends there.
+        """
         k1 = self.derivative(t, x, voltage)
-        k2 = self.derivative(t + 0.5 * h, self._advance(x, k1, 0.5 * h), voltage)
-        k3 = self.derivative(t + 0.5 * h, self._advance(x, k2, 0.5 * h), voltage)
-        k4 = self.derivative(t + h, self._advance(x, k3, h), voltage)
+        k2 = self.derivative(t, self._advance(x, k1, 0.5 * h), voltage)
+        k3 = self.derivative(t, self._advance(x, k2, 0.5 * h), voltage)
+        k4 = self.derivative(t, self._advance(x, k3, h), voltage)
         return self._advance(x, (k1 + 2.0 * (k2 + k3) + k4) / 6.0, h)
 
     # --- signals -------------------------------------------------------------------------

@@ -141,7 +141,10 @@ def validate_model(model: pin.Model, source: str = "model") -> None:
                 f"{source}: link '{link}' (moved by joint '{jname}') has mass {inertia.mass} kg; "
                 "every moving link needs an <inertial> with mass > 0"
             )
-        check_inertia(f"{source}: link '{link}'", inertia)
+        try:
+            check_inertia(f"{source}: link '{link}'", inertia)
+        except ConfigError as exc:
+            raise RobotModelError(str(exc)) from None
 
 
 def check_inertia(name: str, inertia: pin.Inertia) -> None:

@@ -174,6 +174,12 @@ class Scenario:
                 f"Scenario.controller {self.controller!r} is unknown; choose one of "
                 f"{sorted(CONTROLLERS)}"
             )
+        for gname in ("kp", "kd"):
+            if len(getattr(self, gname)) != len(self.true_motors):
+                raise ConfigError(
+                    f"Scenario.{gname} has {len(getattr(self, gname))} entries, but there are "
+                    f"{len(self.true_motors)} motors (one per joint)"
+                )
         self.settings()  # validates duration, Ts, h
         self.windows.check_inside(self.duration)
 

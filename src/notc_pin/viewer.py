@@ -399,9 +399,12 @@ def _scale_matrix(scale) -> np.ndarray:
 
 
 def _camera(vis, points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """Aim meshcat's default camera at the swept points [m] (world z up).
+    """Frame the swept points [m] (world z up) with meshcat's default camera.
 
-    Returns the view's center [m], the radius [m] it frames and the unit vector toward the camera.
+    meshcat's orbit controls look at the scene origin, so the robot's content (under
+    ``/meshcat/notc_pin``), meshcat's axes and floor grid are shifted by -center; the camera is
+    placed at ``view * distance`` from the origin. Returns the center [m] (world coordinates),
+    the radius [m] framed and the unit vector from the center toward the camera.
     """
     lo, hi = points.min(axis=0), points.max(axis=0)
     center = 0.5 * (lo + hi)
@@ -416,19 +419,21 @@ def _camera(vis, points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     else:
         view = np.array([0.8, -1.2, 0.7])
     view = view / np.linalg.norm(view)
-    dist = 1.25 * radius / math.tan(math.radians(CAMERA_FOV_DEG) / 2)
-    rig = np.eye(4)
-    rig[:3, 3] = center
-    vis["/Cameras/default"].set_transform(rig)
+    dist = 1.2 * radius / math.tan(math.radians(CAMERA_FOV_DEG) / 2)
+    shift = np.eye(4)
+    shift[:3, 3] = -center
+    vis["notc_pin"].set_transform(shift)
+    vis["/Axes"].set_transform(shift)
+    grid = np.eye(4)
+    grid[2, 3] = float(lo[2] - center[2]) - 0.02  # the floor grid under the robot, not through it
+    vis["/Grid"].set_transform(grid)
     # the camera sits in a frame rotated to three.js's y-up: local (x, y, z) = world (x, -z, y)
     offset = view * dist
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
     )
-    # put meshcat's floor grid under the robot instead of through it
-    grid = np.eye(4)
-    grid[:3, 3] = [center[0], center[1], float(lo[2]) - 0.02]
-    vis["/Grid"].set_transform(grid)
+    vis["/Background"].set_property("top_color", [0.98, 0.98, 0.98])
+    vis["/Background"].set_property("bottom_color", [0.82, 0.84, 0.86])
     return center, radius, view
 
 
@@ -505,8 +510,8 @@ def _time_readout(vis, anim, key_times: np.ndarray, sim_times: np.ndarray, place
             pose[:3, 2] = np.cross(right, up)
             pose[:3, 3] = center
             node = vis[f"{READOUT_ROOT}/{slot}/{text}"]
-            material = mg.MeshBasicMaterial(
-                map=mg.ImageTexture(image=mg.PngImage(data)), transparent=True
+            material = mg.MeshBasicMaterial(  # front faces only: no mirrored back face
+                map=mg.ImageTexture(image=mg.PngImage(data)), transparent=True, side=0
             )
             node.set_object(mg.Box([w, height, 1e-4]), material)
             node.set_transform(pose)
