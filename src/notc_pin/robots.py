@@ -407,20 +407,21 @@ def attach_payload(model: pin.Model, payload: Payload) -> pin.Model:
 def link_axis(model: pin.Model, joint: int) -> np.ndarray | None:
     """Unit vector along the link moved by ``joint``, in that joint's frame, or None.
 
-    The link is taken to point from its joint's origin to the farthest point it carries: a child
-    joint's origin or a frame fixed to it (a tool, a sub-link). None when it carries none at a
-    distance (> 1e-9 m), e.g. a last link without a tool frame.
+    The link points from its joint's origin to its farthest child joint; a link without child
+    joints (the last one) points to the farthest frame fixed to it (a tool, a sub-link). None
+    when there is no such point at a distance (> 1e-9 m).
     """
     points = [
         np.asarray(model.jointPlacements[jj].translation)
         for jj in range(1, model.njoints)
         if model.parents[jj] == joint
     ]
-    points += [
-        np.asarray(f.placement.translation)
-        for f in model.frames
-        if _frame_parent_joint(f) == joint and f.type != pin.FrameType.JOINT
-    ]
+    if not points:
+        points = [
+            np.asarray(f.placement.translation)
+            for f in model.frames
+            if _frame_parent_joint(f) == joint and f.type != pin.FrameType.JOINT
+        ]
     if not points:
         return None
     far = max(points, key=lambda p: float(np.linalg.norm(p)))

@@ -29,6 +29,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time as _time
 import warnings
 from dataclasses import dataclass
@@ -66,14 +67,28 @@ __all__ = [
     "DEFAULT_FPS",
     "Frames",
     "ViewerRobot",
+    "build_scene",
+    "end_effector_path",
     "export_html",
     "frames",
-    "html_scene",
+    "geometry_transforms",
+    "html_commands",
+    "playback_html",
     "serve",
     "shutdown",
     "view_command",
     "viewer_robot",
 ]
+
+
+def _meshcat():
+    """Import meshcat (its server module warns about a pyzmq deprecation on import: hidden)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+    return meshcat
 
 
 # --------------------------------------------------------------------------------------------
@@ -87,18 +102,23 @@ class ViewerRobot:
         name: robot name.
         model: true kinematics (the nominal model with the run's perturbation applied).
         visual_model: true visual geometry (placements and extents follow the true links).
+        ghost_model: the moving part of ``visual_model`` for the translucent desired arm. Meshes
+            are drawn from the triangles Pinocchio loaded (one colour, compact binary, any
+            format), not from their files; their ``meshScale`` is the stretch left to apply on
+            top of the URDF scale already in those triangles.
         end_effector_frame: frame whose origin is drawn as the end-effector path.
     """
 
     name: str
     model: pin.Model
     visual_model: pin.GeometryModel
+    ghost_model: pin.GeometryModel
     end_effector_frame: str
 
 
 def _package_dirs(urdf: Path) -> list[str]:
     """Folders searched for ``package://`` meshes: the URDF's ancestors and ROS_PACKAGE_PATH."""
-    dirs = [str(p) for p in list(urdf.resolve().parents)[:4]]
+    dirs = [str(p) for p in urdf.resolve().parents]
     dirs += [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     return dirs
 
@@ -176,7 +196,34 @@ def viewer_robot(
     model = apply_perturbation(robot.model, perturbation)
     visual = perturb_visual_model(robot.visual_model, robot.model, perturbation)
     ee = robot.end_effector_frame or model.frames[len(model.frames) - 1].name
-    return ViewerRobot(robot.name, model, visual, ee)
+    return ViewerRobot(robot.name, model, visual, _ghost_model(visual, robot.visual_model), ee)
+
+
+def _ghost_model(visual: pin.GeometryModel, nominal: pin.GeometryModel) -> pin.GeometryModel:
+    """Moving geometries of ``visual``, meshes switched to the triangles Pinocchio loaded.
+
+    A mesh file keeps its own materials (a .dae may have several), which a translucent colour
+    cannot override; the loaded triangles take the ghost's material. Coal already applied the
+    URDF's mesh scale to them, so only the stretch true / nominal remains as ``meshScale``.
+    """
+    try:
+        import coal
+
+        bvh_types = (coal.BVHModelBase,)
+    except ImportError:  # Pinocchio without Coal: keep the files
+        bvh_types = ()
+    scale0 = {g.name: np.asarray(g.meshScale, dtype=float) for g in nominal.geometryObjects}
+    ghost = pin.GeometryModel()
+    for g in visual.geometryObjects:
+        if g.parentJoint == 0:
+            continue
+        c = g.copy()
+        if bvh_types and isinstance(c.geometry, bvh_types):
+            c.meshPath = ""
+            base = scale0.get(c.name, np.ones(3))
+            c.meshScale = np.asarray(c.meshScale, dtype=float) / np.where(base == 0, 1.0, base)
+        ghost.addGeometryObject(c)
+    return ghost
 
 
 @dataclass(frozen=True)
@@ -285,7 +332,10 @@ class _SceneRecorder:
     """Stands in for meshcat's ViewerWindow: keeps the scene the way meshcat's server does.
 
     meshcat's ``static_html()`` asks a running server for its scene; this records the same
-    msgpack commands locally and writes the same page, so exporting needs no server or port.
+    msgpack commands locally and writes the same kind of page (meshcat's viewer script inlined),
+    so exporting needs no server or port. Unlike meshcat's page, which starts one asynchronous
+    ``fetch`` per command, the commands are applied in order (a node's object before its
+    properties, the animation last).
     """
 
     def __init__(self) -> None:
@@ -336,14 +386,7 @@ class _SceneRecorder:
                 blobs.append(node.transform)
         if self.animation is not None:
             blobs.append(self.animation)  # last: every animated node exists by then
-        commands = "".join(
-            'fetch("data:application/octet-binary;base64,{}")\n'
-            "    .then(res => res.arrayBuffer())\n"
-            "    .then(buffer => viewer.handle_command_bytearray(new Uint8Array(buffer)));\n".format(
-                base64.b64encode(b).decode("ascii")
-            )
-            for b in blobs
-        )
+        commands = ",\n".join('"' + base64.b64encode(b).decode("ascii") + '"' for b in blobs)
         import meshcat
 
         js_path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
@@ -364,7 +407,17 @@ _HTML_TEMPLATE = """<!DOCTYPE html>
 </script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+(function () {{
+  // meshcat commands (msgpack, base64), applied in order: a node's object before its properties
+  var commands = [
 {commands}
+  ];
+  for (var k = 0; k < commands.length; k++) {{
+    var s = atob(commands[k]), a = new Uint8Array(s.length);
+    for (var i = 0; i < s.length; i++) a[i] = s.charCodeAt(i);
+    viewer.handle_command_bytearray(a);
+  }}
+}})();
 </script>
 <style>
 body {{ margin: 0; }}
@@ -376,18 +429,77 @@ body {{ margin: 0; }}
 """
 
 
+def html_commands(text: str) -> list[dict]:
+    """The meshcat commands (decoded msgpack dicts, in order) of a page written by this module.
+
+    For tests and inspection: e.g. the ``set_animation`` command holds every key frame.
+    """
+    import umsgpack
+
+    m = re.search(r"var commands = \[(.*?)\];", text, flags=re.S)
+    if m is None:
+        raise ConfigError("not a notc-pin playback page: no meshcat command list found")
+    blobs = re.findall(r'"([A-Za-z0-9+/=]*)"', m.group(1))
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
 # --------------------------------------------------------------------------------------------
 # scene building (shared by the HTML file and the live server)
 # --------------------------------------------------------------------------------------------
-def _load_geometry(vis, robot: ViewerRobot, visual_model, root: str, color=None):
+def _load_geometry(vis, robot: ViewerRobot, visual_model, root: str) -> None:
+    """Load the visual geometry as pinocchio's MeshcatVisualizer does (URDF colours, meshes)."""
     from pinocchio.visualize import MeshcatVisualizer
 
     viz = MeshcatVisualizer(robot.model, None, visual_model)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "no get_image" and similar notes are not for the user
         viz.initViewer(viewer=vis)
-        viz.loadViewerModel(rootNodeName=root, visual_color=None if color is None else list(color))
-    return viz
+        viz.loadViewerModel(rootNodeName=root)
+
+
+def _load_ghost(vis, robot: ViewerRobot) -> None:
+    """Load ``robot.ghost_model`` in one translucent colour, drawn behind coincident surfaces.
+
+    The material's polygon offset pushes the ghost's depth slightly back: where the desired arm
+    coincides with the actual one the solid arm keeps its colours, and the ghost shows where
+    they differ.
+    """
+    import meshcat.geometry as mg
+    from pinocchio.visualize import MeshcatVisualizer
+    from pinocchio.visualize import meshcat_visualizer as mv
+
+    viz = MeshcatVisualizer(robot.model, None, robot.ghost_model)
+    r, g, b, alpha = GHOST_RGBA
+    for geom in robot.ghost_model.geometryObjects:
+        obj = None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                if getattr(mv, "WITH_COAL", False) and isinstance(geom.geometry, mv.coal.ShapeBase):
+                    obj = viz.loadPrimitive(geom)
+                elif getattr(mv, "WITH_COAL", False) and isinstance(
+                    geom.geometry, mv.coal.BVHModelBase
+                ):
+                    obj = mv.loadMesh(geom.geometry)
+                elif mv.hasMeshFileInfo(geom):
+                    obj = viz.loadMeshFromFile(geom)
+            except Exception:  # unsupported shapes are simply not drawn, as pinocchio does
+                obj = None
+        if obj is None or isinstance(obj, mv.DaeMeshGeometry):
+            continue  # a .dae file keeps its own materials: no ghost for it
+        node = vis[_node(GHOST_ROOT, geom.name)]
+        if isinstance(obj, mg.Object):
+            node.set_object(obj)
+            continue
+        material = mg.MeshLambertMaterial(
+            color=int(r * 255) * 65536 + int(g * 255) * 256 + int(b * 255),
+            transparent=True,
+            opacity=alpha,
+            polygonOffset=True,
+            polygonOffsetFactor=2.0,
+            polygonOffsetUnits=2.0,
+        )
+        node.set_object(obj, material)
 
 
 def _node(root: str, name: str) -> str:
@@ -458,19 +570,22 @@ def _glyph_png(text: str, height_px: int = 64) -> tuple[bytes, float]:
 
 
 def _readout_digits(t: float, slots: int) -> list[int]:
-    """Digits of t [s] shown with two decimals: ``slots`` integer digits then two decimals."""
-    cents = int(round(t * 100.0))
-    digits = []
-    for k in range(slots + 2):
-        digits.append((cents // 10 ** (slots + 1 - k)) % 10)
+    """Digits of t [s] with two decimals: ``slots`` integer digits (leading zeros -1: blank)."""
+    cents = int(round(max(t, 0.0) * 100.0))
+    digits = [(cents // 10 ** (slots + 1 - k)) % 10 for k in range(slots + 2)]
+    for k in range(slots - 1):  # blank the leading zeros, keep the units digit
+        if digits[k] != 0:
+            break
+        digits[k] = -1
     return digits
 
 
-def _time_readout(vis, anim, key_times: np.ndarray, sim_times: np.ndarray, place: np.ndarray):
-    """Text ``t = 12.34 s`` near the scene, its digits switched by the animation.
+def _time_readout(vis, anim, key_times: np.ndarray, sim_times: np.ndarray, place) -> None:
+    """Text ``t = 12.34 s`` (simulated time) above the robot, facing the initial camera.
 
     One textured plane per glyph; for each digit position ten planes, of which the animation
-    shows one (boolean ``visible`` tracks, keys only where the digit changes).
+    shows one (boolean ``visible`` tracks, keyed only where the digit changes), so the readout
+    is right at any playback speed. ``place`` is what :func:`_camera` returns.
     """
     import meshcat.geometry as mg
 
@@ -482,6 +597,7 @@ def _time_readout(vis, anim, key_times: np.ndarray, sim_times: np.ndarray, place
     up = np.cross(view, right)
     height = 0.1 * radius
     origin = center - right * radius + up * (radius + 0.6 * height)  # above the robot, left
+    normal = np.cross(right, up)
     t_max = float(np.max(sim_times))
     slots = max(1, len(str(int(t_max + 0.005))))
     layout: list[tuple[str, list[str]]] = [("prefix", ["t ="])]
@@ -504,11 +620,9 @@ def _time_readout(vis, anim, key_times: np.ndarray, sim_times: np.ndarray, place
             data, ratio = pngs[text]
             w = digit_width if slot.startswith("d") else ratio * height
             width = w if width is None else max(width, w)
-            center = origin + right * (x + w / 2)
             pose = np.eye(4)
-            pose[:3, 0], pose[:3, 1] = right, up
-            pose[:3, 2] = np.cross(right, up)
-            pose[:3, 3] = center
+            pose[:3, 0], pose[:3, 1], pose[:3, 2] = right, up, normal
+            pose[:3, 3] = origin + right * (x + w / 2)
             node = vis[f"{READOUT_ROOT}/{slot}/{text}"]
             material = mg.MeshBasicMaterial(  # front faces only: no mirrored back face
                 map=mg.ImageTexture(image=mg.PngImage(data)), transparent=True, side=0
@@ -555,18 +669,16 @@ def build_scene(
         )
     vm = robot.visual_model
     moving = [g for g in vm.geometryObjects if g.parentJoint != 0]
-    ghost_vm = pin.GeometryModel()
-    for g in moving:
-        ghost_vm.addGeometryObject(g.copy())
-
     _load_geometry(vis, robot, vm, ACTUAL_ROOT)
-    has_ghost = fr.q_des is not None and bool(moving)
+    has_ghost = fr.q_des is not None and robot.ghost_model.ngeoms > 0
     if has_ghost:
-        _load_geometry(vis, robot, ghost_vm, GHOST_ROOT, GHOST_RGBA)
-        for g in moving:  # also for meshes whose own material pinocchio keeps (e.g. .dae)
-            vis[_node(GHOST_ROOT, g.name)].set_property("color", list(GHOST_RGBA))
-
-    scales = {g.name: np.asarray(g.meshScale, dtype=float) for g in vm.geometryObjects}
+        _load_ghost(vis, robot)
+    scales = {
+        ACTUAL_ROOT: {g.name: np.asarray(g.meshScale, dtype=float) for g in vm.geometryObjects},
+        GHOST_ROOT: {
+            g.name: np.asarray(g.meshScale, dtype=float) for g in robot.ghost_model.geometryObjects
+        },
+    }
     anim = Animation(default_framerate=1.0)
     key_times = (fr.time - fr.time[0]) / speed
     pts = []
@@ -584,10 +696,8 @@ def build_scene(
     # static transforms: the fixed base, and every moving part's first pose with its meshScale
     # (the animation drives position and quaternion only; the scale stays as set here)
     for root, poses in poses0.items():
-        for g in vm.geometryObjects:
-            if root == GHOST_ROOT and g.parentJoint == 0:
-                continue
-            vis[_node(root, g.name)].set_transform(poses[g.name] @ _scale_matrix(scales[g.name]))
+        for name, scale in scales[root].items():
+            vis[_node(root, name)].set_transform(poses[name] @ _scale_matrix(scale))
     ee = end_effector_path(robot, fr.q)
     pts.extend(ee)
     paths = [("actual", ee, ACTUAL_PATH_COLOR)]
@@ -614,7 +724,7 @@ def _as_result(result: Result | str | os.PathLike) -> Result:
     return Result.load(result)
 
 
-def html_scene(
+def playback_html(
     result: Result | str | os.PathLike,
     robot: RobotModel | None = None,
     fps: float = DEFAULT_FPS,
@@ -625,7 +735,7 @@ def html_scene(
     speed = check_positive("speed [-]", speed)
     vr = viewer_robot(res, robot)
     fr = frames(res, fps)
-    import meshcat
+    meshcat = _meshcat()
 
     vis = meshcat.Visualizer(window=_SceneRecorder())
     anim = build_scene(vis, vr, fr, speed)
@@ -649,13 +759,14 @@ def export_html(
         robot: the nominal robot; rebuilt from the result's config when None.
         fps: animation frames per simulated second [1/s] (logged samples are picked, not
             interpolated; the browser interpolates between them). 25 keeps the 10 s paper run
-            near 1.3 MB, most of it meshcat's viewer script.
+            at 1.2 MB, 0.85 MB of it meshcat's viewer script; meshes add
+            about 1.3 x their file size (base64) plus their triangles for the ghost.
         speed: playback speed [-], 1 = real time, 0.5 = half speed.
 
     Returns:
         the path written.
     """
-    text = html_scene(result, robot, fps, speed)
+    text = playback_html(result, robot, fps, speed)
     out = Path(path)
     try:
         _atomic_write_text(out, text)
@@ -669,12 +780,17 @@ def export_html(
 # --------------------------------------------------------------------------------------------
 _LIVE: dict[str, object] = {}  # web URL -> meshcat.Visualizer started by serve()
 _DEFAULT_WEB_PORT = 7000  # where meshcat's server starts looking for a free port
+ZMQ_PROBE_TIMEOUT_S = 3.0  # [s] wait for a server given by zmq_url to answer
 
 
-def _probe_zmq(zmq_url: str, timeout_s: float = 3.0) -> None:
-    """Raise ConfigError unless a meshcat server answers at zmq_url within timeout_s [s]."""
+def _probe_zmq(zmq_url: str) -> None:
+    """Raise ConfigError unless a meshcat server answers at zmq_url within ZMQ_PROBE_TIMEOUT_S.
+
+    meshcat's own client would wait forever for a server that is not there.
+    """
     import zmq
 
+    timeout_s = ZMQ_PROBE_TIMEOUT_S
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
@@ -691,6 +807,12 @@ def _probe_zmq(zmq_url: str, timeout_s: float = 3.0) -> None:
         raise ConfigError(f"cannot reach a meshcat server at {zmq_url}: {exc}") from None
     finally:
         sock.close()
+
+
+def _drain(stream) -> None:
+    with contextlib.suppress(Exception):
+        for _ in iter(stream.readline, b""):
+            pass
 
 
 def _port_of(url: str) -> int | None:
@@ -723,7 +845,7 @@ def serve(
     speed = check_positive("speed [-]", speed)
     vr = viewer_robot(res, robot)
     fr = frames(res, fps)
-    import meshcat
+    meshcat = _meshcat()
 
     if zmq_url is not None:
         _probe_zmq(zmq_url)
@@ -736,6 +858,11 @@ def serve(
         raise ConfigError(
             f"the meshcat server could not start ({exc}); {details or 'no output'}"
         ) from None
+    proc = getattr(vis.window, "server_proc", None)
+    if proc is not None:  # meshcat never reads its server's pipes again: keep them from filling
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                threading.Thread(target=_drain, args=(stream,), daemon=True).start()
     url = vis.url()
     port = _port_of(url)
     if zmq_url is None and port is not None and port != _DEFAULT_WEB_PORT:
