@@ -25,6 +25,7 @@ class SimulationSettings:
         h: plant integration step [s]; Ts must be an integer multiple of h.
         max_current: a motor current beyond this [A] stops the run as diverged.
         max_speed: a joint speed beyond this [rad/s] stops the run as diverged.
+        max_voltage: a commanded motor voltage beyond this [V] stops the run as diverged.
     """
 
     duration: float = 10.0
@@ -32,11 +33,13 @@ class SimulationSettings:
     h: float = 2e-4
     max_current: float = 1e3
     max_speed: float = 1e3
+    max_voltage: float = 1e4
 
     def __post_init__(self) -> None:
         check_positive("duration (s)", self.duration)
         check_positive("max_current (A)", self.max_current)
         check_positive("max_speed (rad/s)", self.max_speed)
+        check_positive("max_voltage (V)", self.max_voltage)
         check_steps(self.Ts, self.h)
         k = round(self.duration / self.Ts)
         if abs(k * self.Ts - self.duration) > 1e-9 * self.duration:
@@ -203,6 +206,13 @@ def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: Simul
         raise SimulationDiverged(
             f"joint '{plant.model.names[j + 1]}' speed {v[j]:.3g} rad/s exceeds "
             f"max_speed={s.max_speed} rad/s at t={t:.4f} s"
+        )
+    big = np.flatnonzero(np.abs(V) > s.max_voltage)
+    if big.size:
+        j = int(big[0])
+        raise SimulationDiverged(
+            f"motor of joint '{plant.model.names[j + 1]}' voltage {V[j]:.3g} V exceeds "
+            f"max_voltage={s.max_voltage} V at t={t:.4f} s"
         )
     if i is not None:
         big = np.flatnonzero(np.abs(i) > s.max_current)
