@@ -357,3 +357,6 @@ def paper_scenario(name: str) -> Scenario:
         raise ConfigError(
             f"unknown scenario {name!r}; choose one of {sorted(PAPER_SCENARIOS)}"
         ) from None
+
+
+from . import baselines as _baselines  # noqa: E402, F401  (registers the baseline controllers)
