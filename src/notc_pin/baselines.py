@@ -463,7 +463,6 @@ class SlotineLi(Controller):
 # registration: Scenario(controller="pid" | "pid-noct" | "ctc" | "slotine-li" | ...)
 
 PAPER_ALPHA = 0.045  # NOTC learning rate of the paper at Ts = 1 ms (DESIGN.md s.1)
-SLOTINE_LI_GAMMA = 1.0  # default adaptation gain [1/(N m rad)] of the registered "slotine-li"
 
 
 def baseline_gains(ctx: BuildContext) -> dict:
@@ -530,9 +529,39 @@ def true_parameters(ctx: BuildContext) -> np.ndarray:
     return SlotineLiRegressor(true_model).parameters(true_model, MotorBank(sc.true_motors))
 
 
-def register_slotine_li(name: str, gamma: float, projection: bool = True) -> None:
-    """Register a Slotine-Li variant with adaptation gain ``gamma`` [1/(N m rad)] as ``name``."""
-    check_nonnegative("gamma", gamma)
+def slotine_li_gamma_rule(ctx: BuildContext) -> float:
+    """Adaptation gain [1/(N m rad)] that makes Slotine-Li integrate like the PID's integrator.
+
+    At rest, s = -Lambda e and the update theta^' = -Gamma Y^T s changes the torque at the rate
+    Y Gamma Y^T Lambda e: an integral gain [N m/(rad s)]. The PID's integral gain, joint side, is
+    omega_i n^2 K^ Kp / R^ = omega_i D^_jj omega_n^2. With Gamma = gamma diag(scale^2) and Y the
+    gravity regressor at q_d(0), gamma is the largest value for which no joint's adaptive
+    integral gain exceeds the PID's: gamma = min_j omega_i D^_jj omega_n_j / (Y Gamma_1 Y^T)_jj
+    (joints without gravity load are skipped).
+    """
+    g = baseline_gains(ctx)
+    reg = SlotineLiRegressor(ctx.robot.model)
+    theta0 = reg.parameters(ctx.robot.model, ctx.model_motors)
+    probe = SlotineLi(
+        ctx.robot.model, ctx.model_motors, g["sl_lambda"], g["sl_kd"], ctx.reference, gamma=0.0
+    )
+    q0 = ctx.reference.sample(0.0)[0]
+    z = np.zeros(reg.nv)
+    Y = reg(q0, z, z, z)
+    ygy = np.einsum("ip,p,ip->i", Y, probe._scales(theta0) ** 2, Y)
+    m = model_with_armature(ctx.robot.model, ctx.model_motors)
+    D = np.diag(pin.crba(m, m.createData(), q0))
+    loaded = ygy > 1e-9 * ygy.max()
+    if not np.any(loaded):
+        raise ConfigError("Slotine-Li gain rule: no joint carries gravity load at q_d(0)")
+    return float(np.min(g["omega_i"] * D[loaded] * g["omega_n"][loaded] / ygy[loaded]))
+
+
+def register_slotine_li(name: str, gamma: float | None = None, projection: bool = True) -> None:
+    """Register a Slotine-Li variant as ``name``: adaptation gain ``gamma`` [1/(N m rad)], or
+    None for :func:`slotine_li_gamma_rule`."""
+    if gamma is not None:
+        check_nonnegative("gamma", gamma)
 
     @register_controller(name)
     def _factory(ctx: BuildContext) -> Controller:
@@ -543,11 +572,11 @@ def register_slotine_li(name: str, gamma: float, projection: bool = True) -> Non
             g["sl_lambda"],
             g["sl_kd"],
             ctx.reference,
-            gamma=gamma,
+            gamma=slotine_li_gamma_rule(ctx) if gamma is None else gamma,
             projection=projection,
             theta_true=true_parameters(ctx),
         )
 
 
-register_slotine_li("slotine-li", SLOTINE_LI_GAMMA)
+register_slotine_li("slotine-li")
 register_slotine_li("slotine-li-fixed", 0.0)  # gamma = 0: passivity-based law, no adaptation

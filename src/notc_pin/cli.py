@@ -1,4 +1,4 @@
-"""Command line: ``notc-pin reproduce | run | view | scenarios``.
+"""Command line: ``notc-pin reproduce | run | view | compare | scenarios``.
 
 Errors in the input are printed on one line and exit with status 2; ``--debug`` shows the traceback.
 """
@@ -139,6 +139,25 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from .compare import compare
+
+    t0 = time.perf_counter()
+    rows = compare(
+        robot=args.robot,
+        scenarios=args.scenarios,
+        controllers=args.controllers,
+        out=args.out,
+        duration=args.duration,
+        jobs=args.jobs,
+        log=None if args.quiet else _log,
+        plots=not args.no_plots,
+    )
+    print((Path(args.out) / "compare.md").read_text())
+    _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
+    return 0 if all(r["status"] == "ok" for r in rows) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="notc-pin",
@@ -205,6 +224,27 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
     v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
     v.set_defaults(func=cmd_view)
+
+    c = sub.add_parser(
+        "compare",
+        help="run every controller on every scenario; write a metrics table and plots",
+        description="Run the baselines and NOTC variants on the comparison scenarios and write "
+        "OUT/compare.csv, OUT/compare.md and one overlay plot OUT/<scenario>.png per scenario. "
+        "Scenarios: paper (5 s step load), payload (attached at 5 s), friction (unmodelled), "
+        "fast (sum of sines), noise (on q). Controllers: ct, notc, notc-qv, notc-noct, pid, ctc, "
+        "slotine-li. Lists may be comma or space separated; 'all' selects every one.",
+    )
+    c.add_argument(
+        "--robot", default="paper", help="'paper' (default), 'ur5', or a fixed-base URDF path"
+    )
+    c.add_argument("--scenarios", nargs="+", help="scenario names (default: all)")
+    c.add_argument("--controllers", nargs="+", help="controller names (default: all)")
+    c.add_argument("--out", required=True, type=Path, help="output folder")
+    c.add_argument("--duration", type=float, help="simulated time per run [s] (default 10)")
+    c.add_argument("--jobs", type=int, default=1, help="parallel runs (processes, default 1)")
+    c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
+    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("scenarios", help="list the scenarios")
     s.set_defaults(func=cmd_scenarios)
