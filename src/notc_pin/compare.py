@@ -7,7 +7,7 @@ controller, per joint).
 Robots: ``paper`` (the 2-DOF arm of the paper, DESIGN.md s.1), ``ur5`` (example-robot-data's
 ``ur5_robot.urdf``, located through the installed distribution) or a path to a fixed-base URDF.
 For a URDF robot the set-up follows documented rules (:func:`urdf_setup`): Table I motors,
-gears from the effort limits, PD gains with the paper's shoulder loop dynamics, a 20 % heavier
+gears from the effort limits, PD gains with the paper's elbow loop dynamics, a 20 % heavier
 true robot.
 """
 
@@ -155,29 +155,32 @@ def ur5_urdf() -> Path:
     raise ConfigError("ur5_robot.urdf not found in the example-robot-data distribution")
 
 
-# The paper's shoulder loop, the template of the PD gain rule for URDF robots.
+# The paper's elbow loop, the template of the PD gain rule for URDF robots.
 _V_NOM = 24.0  # V, supply voltage of the gear rule
 
 
-def _paper_shoulder_loop() -> tuple[float, float]:
-    """(omega_n^2 [1/s^2], 2 zeta omega_n [1/s]) of the paper's shoulder PD loop, motor side, at
-    q = 0 with the controller's model: J theta'' + (B + K^2/R + K Kd/R) theta' + K Kp/R theta."""
+def _paper_elbow_loop() -> tuple[float, float]:
+    """(omega_n^2 [1/s^2], 2 zeta omega_n [1/s]) of the paper's elbow PD loop, motor side, at
+    q = 0 with the controller's model: J theta'' + (B + K^2/R + K Kd/R) theta' + K Kp/R theta
+    (omega_n = 169 rad/s, zeta = 2.9)."""
     robot = load_urdf(PAPER_URDF, with_visuals=False)
-    m = paper_motor(False, 88.0)
+    m = paper_motor(False, 210.0)
     M = pin.crba(robot.model, robot.model.createData(), np.zeros(2))
-    J = m.J_m + M[0, 0] / m.n**2
-    return m.K_m * 7.45 / (m.R * J), (m.B_m + m.K_m**2 / m.R + m.K_m * 5.0 / m.R) / J
+    J = m.J_m + M[1, 1] / m.n**2
+    return m.K_m * 9.40 / (m.R * J), (m.B_m + m.K_m**2 / m.R + m.K_m * 0.20 / m.R) / J
 
 
 def urdf_setup(path: str | Path, name: str | None = None) -> RobotSetup:
     """Set-up of any fixed-base URDF arm, by documented rules:
 
     * motors: Table I (accurate in the plant, inaccurate in the controller), one per joint;
-    * gears: the URDF's transmission reduction if given, else n_j = effort_limit_j / stall
+    * gears: the URDF's transmission reduction if given and > 1, else n_j = effort_limit_j / stall
       torque of the true motor at 24 V (K_m 24 / R), rounded, at least 1;
     * PD gains: per joint the motor-side loop, linearised at q0 = neutral with the controller's
-      model, has the natural frequency and damping of the paper's shoulder loop
-      (Kp = omega_n^2 R^ J / K^, Kd = (2 zeta omega_n J - B^ - K^^2/R^) R^/K^, >= 0);
+      model, has the natural frequency and damping of the paper's elbow loop
+      (Kp = omega_n^2 R^ J / K^, Kd = (2 zeta omega_n J - B^ - K^^2/R^) R^/K^, >= 0). Not the
+      shoulder's: its zeta = 26 needs a velocity gain K Kd / (R J) whose product with Ts exceeds
+      2 on the light UR5 joints, a velocity loop that the 1 ms sampling makes unstable;
     * true robot: every moving link 20 % heavier with 20 % more rotational inertia;
     * payload 1 kg on the last frame; step -2 N m per joint; friction as :func:`paper_setup`
       (Coulomb 2 %, viscous 1 % per rad/s of the effort limit).
@@ -193,15 +196,18 @@ def urdf_setup(path: str | Path, name: str | None = None) -> RobotSetup:
     gears = []
     for j in range(nv):
         g = robot.gear_ratios[j] if j < len(robot.gear_ratios) else None
-        gears.append(float(g) if g else float(max(1, round(effort[j] / stall))))
+        # a reduction of 1 in a URDF transmission is a placeholder (e.g. the UR description)
+        gears.append(float(g) if g and g > 1 else float(max(1, round(effort[j] / stall))))
     q0 = pin.neutral(model)
     M = pin.crba(model, model.createData(), q0)
-    w2, two_zw = _paper_shoulder_loop()
+    w2, two_zw = _paper_elbow_loop()
     kp, kd = [], []
     for j, n in enumerate(gears):
         J = hat0.J_m + M[j, j] / n**2
-        kp.append(w2 * hat0.R * J / hat0.K_m)
-        kd.append(max(0.0, (two_zw * J - hat0.B_m - hat0.K_m**2 / hat0.R) * hat0.R / hat0.K_m))
+        kp.append(float(w2 * hat0.R * J / hat0.K_m))
+        kd.append(
+            float(max(0.0, (two_zw * J - hat0.B_m - hat0.K_m**2 / hat0.R) * hat0.R / hat0.K_m))
+        )
     links = {
         _child_link_name(model, j): LinkPerturbation(mass_scale=1.2, inertia_scale=1.2)
         for j in range(1, model.njoints)
@@ -417,13 +423,15 @@ def run_one(sc: Scenario, spec: ControllerSpec, name: str) -> dict:
     res = simulate(b.plant, ctl, b.reference, b.settings, noise=sc.noise)
     wall = time.perf_counter() - wall0
     step = sc.disturbance
-    res.metrics = standard_metrics(
-        res,
-        sc.windows,
-        step_time=None if step is None else step.time,
-        step_torque=None if step is None else step.torque,
-        gear_ratios=[m.n for m in sc.true_motors],
-    )
+    res.metrics = {}
+    if res.time.size > 1:
+        res.metrics = standard_metrics(
+            res,
+            sc.windows,
+            step_time=None if step is None else step.time,
+            step_torque=None if step is None else step.torque,
+            gear_ratios=[m.n for m in sc.true_motors],
+        )
     err = res["q_des"] - res["q"]
     t = res.time
     T = float(t[-1])
