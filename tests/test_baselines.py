@@ -1,0 +1,183 @@
+"""Baselines (PID, classic computed torque, Slotine-Li) and the comparison harness."""
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from notc_pin.actuators import MotorBank
+from notc_pin.baselines import (
+    SlotineLiRegressor,
+    ctc_static_error,
+    dynamic_parameters,
+    model_with_armature,
+)
+from notc_pin.cli import main
+from notc_pin.compare import (
+    CONTROLLER_SPECS,
+    SumOfSines,
+    compare,
+    paper_setup,
+    scenario_set,
+    ur5_urdf,
+    urdf_setup,
+)
+from notc_pin.metrics import Windows
+from notc_pin.robots import apply_perturbation, load_urdf, paper_arm
+from notc_pin.scenarios import build, paper_scenario, run
+from notc_pin.simulation import simulate
+
+
+def _true_paper():
+    sc = paper_scenario("ct-disturbed")
+    nominal = paper_arm(with_visuals=False).model
+    return apply_perturbation(nominal, sc.perturbation), MotorBank(sc.true_motors)
+
+
+def _ur5():
+    setup = urdf_setup(ur5_urdf(), "ur5")
+    model = load_urdf(setup.urdf, with_visuals=False).model
+    return apply_perturbation(model, setup.perturbation), MotorBank(setup.true_motors)
+
+
+@pytest.mark.parametrize("robot", [_true_paper, _ur5])
+def test_regressor_times_true_parameters_is_rnea_of_true_model(robot):
+    model, motors = robot()
+    rng = np.random.default_rng(1)
+    reg = SlotineLiRegressor(model)
+    theta = reg.parameters(model, motors)
+    # Pinocchio's parameter order, checked against the inertia's own vector
+    j = 1
+    I = model.inertias[j]
+    assert theta[:10] == pytest.approx(I.toDynamicParameters())
+    assert theta[0] == pytest.approx(I.mass)
+    assert theta[1:4] == pytest.approx(I.mass * np.asarray(I.lever))
+    with_arm = model_with_armature(model, motors)
+    for _ in range(5):
+        q, v, a = (rng.uniform(-1.5, 1.5, model.nv) for _ in range(3))
+        Y = pin.computeJointTorqueRegressor(model, model.createData(), q, v, a)
+        assert Y @ dynamic_parameters(model) == pytest.approx(
+            pin.rnea(model, model.createData(), q, v, a), rel=1e-10, abs=1e-10
+        )
+        expected = pin.rnea(with_arm, with_arm.createData(), q, v, a) + motors.viscous * v
+        assert reg(q, v, v, a) @ theta == pytest.approx(expected, rel=1e-10, abs=1e-10)
+
+
+@pytest.mark.parametrize("robot", [_true_paper, _ur5])
+def test_polarised_regressor_is_christoffel_coriolis(robot):
+    """Y(q, v, v_r, a_r) theta = M a_r + C(q, v) v_r + g with Pinocchio's C (M' - 2C skew)."""
+    model, motors = robot()
+    data = model.createData()
+    reg = SlotineLiRegressor(model)
+    theta = reg.parameters(model, motors)
+    rng = np.random.default_rng(2)
+    q, v, vr, ar = (rng.uniform(-1.5, 1.5, model.nv) for _ in range(4))
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T + np.diag(motors.armature)
+    C = pin.computeCoriolisMatrix(model, data, q, v)
+    g = pin.computeGeneralizedGravity(model, data, q)
+    expected = M @ ar + C @ vr + g + motors.viscous * vr
+    assert reg(q, v, vr, ar) @ theta == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    # the bilinear Coriolis form is symmetric in (v, v_r) (viscous columns act on v_r only)
+    swapped = reg(q, vr, v, ar) @ theta - motors.viscous * v
+    assert swapped == pytest.approx(expected - motors.viscous * vr, rel=1e-9, abs=1e-9)
+
+
+def test_pid_dwell_errors_below_0p01_rad():
+    res = run(paper_scenario("ct-disturbed").with_(controller="pid", name="pid"))
+    assert res.status == "ok"
+    for w in ("dwell_before", "dwell_after"):
+        assert max(res.metrics[f"em_maxabs_{w}_rad"]) < 0.01
+
+
+def _five_seconds(sc):
+    return sc.with_(duration=5.0, windows=Windows((4.5, 5.0), (2.5, 2.95), (4.5, 5.0)))
+
+
+def test_adaptive_dwell_error_below_0p01_rad_before_the_step():
+    """Before 5 s the uncertainty is parametric (arm, armature, viscous, motor constants)."""
+    sc = _five_seconds(paper_scenario("ct-structured").with_(controller="slotine-li", name="sl"))
+    res = run(sc)
+    assert res.status == "ok"
+    assert max(res.metrics["em_maxabs_dwell_before_rad"]) < 0.01
+
+
+def test_ctc_shows_the_steady_state_error_of_missing_integral_action():
+    sc = _five_seconds(paper_scenario("ct-structured").with_(controller="ctc", name="ctc"))
+    res = run(sc)
+    b = build(sc)
+    w = res.window(4.5, 5.0)
+    measured = (res["q_des"] - res["q"])[w].mean(axis=0)
+    predicted = ctc_static_error(
+        b.robot.model,
+        MotorBank(sc.model_motors),
+        b.true_model,
+        MotorBank(sc.true_motors),
+        b.controller.kp,
+        res["q_des"][w][-1],
+    )
+    assert measured == pytest.approx(predicted, rel=0.02)
+    n = np.array([m.n for m in sc.true_motors])
+    assert np.max(np.abs(n * measured)) > 0.1  # far above the 0.01 rad of the integrating laws
+    assert np.all(np.abs(res["em"][w]).max(axis=0) > 0.01)
+
+
+def test_adaptive_estimate_moves_toward_true_parameters_on_exciting_trajectory():
+    """On a sum of sines, the estimate's error in the identifiable directions (torque prediction
+    error over the trajectory) falls; only the base parameters are identifiable."""
+    setup = paper_setup()
+    sc = replace(scenario_set(setup)["fast"], controller="slotine-li", name="sl-pe")
+    b = build(sc)
+    ctl = b.controller
+    theta_true = ctl.theta_true
+    theta0 = ctl.theta0.copy()
+    res = simulate(b.plant, ctl, b.reference, b.settings)
+    assert res.status == "ok"
+    t = np.linspace(0.0, 4.0, 200)
+    qd, vd, ad, _ = b.reference.sample_grid(t)
+    W = np.vstack([ctl.regressor(q, v, v, a).copy() for q, v, a in zip(qd, vd, ad, strict=True)])
+
+    def torque_error(theta):
+        return np.sqrt(np.mean((W @ (theta - theta_true)) ** 2))
+
+    before, after = torque_error(theta0), torque_error(ctl.theta_hat)
+    assert after < 0.5 * before
+    assert res["theta_error_norm"][-1] < res["theta_error_norm"][0]
+
+
+def test_sum_of_sines_derivatives_match_finite_differences():
+    ref = SumOfSines((0.1, -0.2), (0.2, 0.1), (0.5, 1.0))
+    t, h = 0.37, 1e-6
+    q0, v0, a0, j0 = ref.sample(t)
+    q1, v1, a1, _ = ref.sample(t + h)
+    assert (q1 - q0) / h == pytest.approx(v0, rel=1e-4)
+    assert (v1 - v0) / h == pytest.approx(a0, rel=1e-4)
+    assert (a1 - a0) / h == pytest.approx(j0, rel=1e-4)
+    assert ref.sample(0.0)[0] == pytest.approx([0.1, -0.2])
+    assert ref.sample(0.0)[1] == pytest.approx([0.0, 0.0])
+
+
+def test_compare_writes_table_and_plots(tmp_path):
+    rows = compare("paper", ["paper"], ["ct", "pid"], tmp_path, duration=1.0, plots=True, log=None)
+    assert [r["controller"] for r in rows] == ["ct", "pid"]
+    assert all(r["status"] == "ok" for r in rows)
+    md = (tmp_path / "compare.md").read_text()
+    assert "| paper | pid |" in md and "RMS err [rad]" in md
+    assert (tmp_path / "compare.csv").read_text().count("\n") == 3
+    assert (tmp_path / "paper.png").stat().st_size > 10_000
+    assert set(CONTROLLER_SPECS) >= {"notc", "notc-qv", "notc-noct", "pid", "ctc", "slotine-li"}
+
+
+@pytest.mark.parametrize(
+    "argv, culprit",
+    [
+        (["compare", "--out", "x", "--controllers", "nope"], "unknown controller"),
+        (["compare", "--out", "x", "--scenarios", "paper,bad"], "unknown scenario"),
+        (["compare", "--out", "x", "--robot", "nothing"], "--robot"),
+    ],
+)
+def test_compare_bad_input_one_line(argv, culprit, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and culprit in err[0]
