@@ -77,11 +77,11 @@ def test_polarised_regressor_is_christoffel_coriolis(robot):
     M = np.triu(M) + np.triu(M, 1).T + np.diag(motors.armature)
     C = pin.computeCoriolisMatrix(model, data, q, v)
     g = pin.computeGeneralizedGravity(model, data, q)
-    expected = M @ ar + C @ vr + g + motors.viscous * vr
+    expected = M @ ar + C @ vr + g + motors.viscous * v
     assert reg(q, v, vr, ar) @ theta == pytest.approx(expected, rel=1e-9, abs=1e-9)
-    # the bilinear Coriolis form is symmetric in (v, v_r) (viscous columns act on v_r only)
-    swapped = reg(q, vr, v, ar) @ theta - motors.viscous * v
-    assert swapped == pytest.approx(expected - motors.viscous * vr, rel=1e-9, abs=1e-9)
+    # the bilinear Coriolis form is symmetric in (v, v_r) (viscous columns act on v only)
+    swapped = reg(q, vr, v, ar) @ theta - motors.viscous * vr
+    assert swapped == pytest.approx(expected - motors.viscous * v, rel=1e-9, abs=1e-9)
 
 
 def test_pid_dwell_errors_below_0p01_rad():
@@ -181,3 +181,12 @@ def test_compare_bad_input_one_line(argv, culprit, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and culprit in err[0]
+
+
+def test_adaptive_stays_bounded_with_measurement_noise():
+    """Viscous columns on the measured v: no noise-squared drift of the estimate (DESIGN s.2)."""
+    sc = replace(scenario_set(paper_setup())["noise"], controller="slotine-li", name="sl-noise")
+    res = run(sc)
+    assert res.status == "ok"
+    assert max(res.metrics["em_maxabs_dwell_after_rad"]) < 0.05
+    assert max(res.metrics["peak_voltage_V"]) < 20.0

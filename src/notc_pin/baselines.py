@@ -284,7 +284,7 @@ def dynamic_parameters(model: pin.Model) -> np.ndarray:
 
 
 class SlotineLiRegressor:
-    """Y(q, v, v_r, a_r) with Y theta = M(q) a_r + C(q, v) v_r + g(q) + A a_r + B v_r.
+    """Y(q, v, v_r, a_r) with Y theta = M(q) a_r + C(q, v) v_r + g(q) + A a_r + B v.
 
     theta = (10 body parameters per joint, Pinocchio's order; armature A_j = n^2 J_m [kg m^2] per
     joint; viscous B_j = n^2 B_m [N m s/rad] per joint). C is the Christoffel-symbol Coriolis
@@ -292,6 +292,12 @@ class SlotineLiRegressor:
     velocity part of RNEA. Polarisation gives it exactly from Pinocchio's regressor Y(q, v, a):
         Y_C(q, v, v_r) = [Y(q, v + v_r, 0) - Y(q, v - v_r, 0)] / 4,
     and Y(q, 0, a_r) supplies M a_r + g. Three regressor calls per step, no hand-rolled dynamics.
+
+    The viscous columns use the measured speed v, not v_r: with the true theta, Y theta is still
+    the torque that gives M s' + (C + K_D) s = 0, and v carries no angle noise. With v_r (which
+    contains Lambda times the angle noise, as s does) the update theta^' = -Gamma Y^T s has a
+    bias +Gamma Lambda^2 sigma^2 that drives the viscous estimates up until the loop goes
+    unstable (seen with 1e-4 rad of noise on the paper arm).
     """
 
     def __init__(self, model: pin.Model) -> None:
@@ -315,7 +321,7 @@ class SlotineLiRegressor:
         body -= 0.25 * pin.computeJointTorqueRegressor(m, d, q, v - vr, z)
         nb, nv = self.n_body, self.nv
         Y[:, nb : nb + nv] = np.diag(ar)
-        Y[:, nb + nv :] = np.diag(vr)
+        Y[:, nb + nv :] = np.diag(v)
         return Y
 
     def parameters(self, model: pin.Model, motors: MotorBank) -> np.ndarray:

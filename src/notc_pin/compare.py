@@ -390,11 +390,16 @@ def event_time(sc: Scenario) -> float | None:
 
 
 def error_elimination_time(
-    result: Result, t_event: float, tolerance: float = 0.1, horizon: float = 1.4
+    result: Result,
+    t_event: float,
+    tolerance: float = 0.1,
+    band: float = 0.01,
+    horizon: float = 1.4,
 ) -> float:
-    """Time [s] after ``t_event`` from which |e_m - e_m before| stays below ``tolerance`` x its
-    peak after the event, until ``t_event + horizon``; the worst joint; inf if never (an error
-    that settles at a new level, e.g. without integral action, is never eliminated)."""
+    """Time [s] after ``t_event`` from which |e_m - e_m before| (motor side) stays below
+    max(``tolerance`` x its peak after the event, ``band`` [rad]) until ``t_event + horizon``;
+    the worst joint; 0 if it never leaves the band; inf if it never comes back (an error that
+    settles at a new level, as without integral action, is never eliminated)."""
     t = result.time
     em = result["em"]
     before = (t >= t_event - 0.1 - 1e-9) & (t < t_event - 1e-9)
@@ -404,10 +409,9 @@ def error_elimination_time(
     dev = np.abs(em[after] - em[before].mean(axis=0))
     worst = 0.0
     for j in range(em.shape[1]):
-        peak = dev[:, j].max()
-        if peak == 0.0:
+        out = np.flatnonzero(dev[:, j] > max(tolerance * dev[:, j].max(), band))
+        if out.size == 0:
             continue
-        out = np.flatnonzero(dev[:, j] > tolerance * peak)
         if out[-1] == dev.shape[0] - 1:
             return math.inf
         worst = max(worst, t[after][out[-1] + 1] - t_event)
@@ -548,7 +552,8 @@ def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
         "the last 0.5 s; torque elim. = the paper's disturbance elimination time (disturbance "
         "torque on the motor back within 5 % of the step, metrics.elimination_time, step "
         "scenarios); error elim. = time after the 5 s event (step or payload) until "
-        "|e_m - e_m before| stays below 10 % of its peak, 'never' = not within 1.4 s; worst "
+        "|e_m - e_m before| (motor side) stays below max(10 % of its peak, 0.01 rad), "
+        "'never' = not within 1.4 s; worst "
         "joint; voltages largest over joints; step = controller wall time per control step "
         "(includes sampling the reference).",
         "",
