@@ -188,5 +188,7 @@ def test_adaptive_stays_bounded_with_measurement_noise():
     sc = replace(scenario_set(paper_setup())["noise"], controller="slotine-li", name="sl-noise")
     res = run(sc)
     assert res.status == "ok"
-    assert max(res.metrics["em_maxabs_dwell_after_rad"]) < 0.05
+    # the true joint error (e_m holds the measurement noise, n x 1e-4 rad): bounded and small
+    late = res.window(9.5, 10.0)
+    assert np.abs(res["q_des"] - res["q"])[late].max() < 1e-3
     assert max(res.metrics["peak_voltage_V"]) < 20.0
