@@ -192,3 +192,27 @@ def test_adaptive_stays_bounded_with_measurement_noise():
     late = res.window(9.5, 10.0)
     assert np.abs(res["q_des"] - res["q"])[late].max() < 1e-3
     assert max(res.metrics["peak_voltage_V"]) < 20.0
+
+
+def test_pid_anti_windup_clamps_and_holds():
+    from notc_pin.baselines import MotorPID
+    from notc_pin.trajectories import paper_reference
+
+    sc = paper_scenario("ct-structured")
+    model = paper_arm(with_visuals=False).model
+    motors = MotorBank(sc.model_motors)
+    pid = MotorPID(model, motors, sc.kp, sc.kd, paper_reference(), omega_i=90.0, vi_max=2.0)
+    pid.reset()
+    q, v = np.array([-0.5, -0.5]), np.zeros(2)  # far below the reference: positive error
+    for k in range(2000):
+        pid.step(k * 1e-3, q, v)
+    assert pid.signals["v_i"] == pytest.approx([2.0, 2.0])  # clamped at vi_max
+    # with an output limit, the integrator does not grow while the output is saturated
+    sat = MotorPID(model, motors, sc.kp, sc.kd, paper_reference(), vi_max=50.0, v_max=12.0)
+    sat.reset()
+    out = [sat.step(k * 1e-3, q, v) for k in range(2000)]
+    assert np.max(np.abs(out)) <= 12.0 + 1e-12
+    assert np.all(sat.signals["v_i"] < 12.0)
+    # on the reference again: the output leaves saturation at once (no wound-up integrator)
+    qd, vd, _, _ = paper_reference().sample(2.0)
+    assert np.all(np.abs(sat.step(2.0, qd, vd)) < 12.0)
