@@ -216,3 +216,10 @@ def test_pid_anti_windup_clamps_and_holds():
     # on the reference again: the output leaves saturation at once (no wound-up integrator)
     qd, vd, _, _ = paper_reference().sample(2.0)
     assert np.all(np.abs(sat.step(2.0, qd, vd)) < 12.0)
+
+
+def test_baselines_run_on_the_ur5(tmp_path):
+    """The controllers are written for any nv: a short UR5 comparison runs and tracks."""
+    rows = compare("ur5", ["paper"], ["pid", "ctc", "slotine-li"], tmp_path, 0.5, plots=False)
+    assert all(r["status"] == "ok" for r in rows)
+    assert all(r["max_err_rad"] < 1e-3 for r in rows)
