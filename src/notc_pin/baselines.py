@@ -357,7 +357,10 @@ class SlotineLi(Controller):
         gamma [1/(N m rad)]: adaptation gain; Gamma = gamma diag(scale^2), scale = magnitude of
             each parameter class of each body in the initial estimate (mass, first moments,
             inertias; armature and viscous of each joint), so gamma sets a relative rate.
-        projection: keep masses >= ``min_mass`` [kg] and armature, viscous >= 0.
+        projection: keep masses >= ``min_mass`` [kg] and armature, viscous >= 0 (not the full
+            physical consistency of the inertias, which would need an LMI projection).
+        theta_true: the true theta, used only to log ``theta_error_norm`` (the scaled distance
+            |(theta^ - theta) / scale|); never used by the control law.
     """
 
     signal_names = ("v_id", "v_emf", "em", "dem", "s")
