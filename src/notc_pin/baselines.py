@@ -546,7 +546,13 @@ def slotine_li_gamma_rule(ctx: BuildContext) -> float:
     omega_i n^2 K^ Kp / R^ = omega_i D^_jj omega_n^2. With Gamma = gamma diag(scale^2) and Y the
     gravity regressor at q_d(0), gamma is the largest value for which no joint's adaptive
     integral gain exceeds the PID's: gamma = min_j omega_i D^_jj omega_n_j / (Y Gamma_1 Y^T)_jj
-    (joints without gravity load are skipped).
+    (joints without gravity load are skipped). One gain per robot, independent of the scenario.
+
+    Known limit: the rule looks at gravity at rest only. Along fast motions the inertial and
+    viscous columns raise the adaptation rate; on the UR5's fast trajectory the rule's 88
+    diverges within 0.3 s (checked by hand: 40 diverges, 20 and 9 stay stable over 4 s), while on
+    the paper arm it is stable in every scenario. A trajectory-aware rule (the same bound along
+    the reference) gives 0.5-1.2 on the fast trajectory, far below what is stable.
     """
     g = baseline_gains(ctx)
     reg = SlotineLiRegressor(ctx.robot.model)
