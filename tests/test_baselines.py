@@ -223,3 +223,18 @@ def test_baselines_run_on_the_ur5(tmp_path):
     rows = compare("ur5", ["paper"], ["pid", "ctc", "slotine-li"], tmp_path, 0.5, plots=False)
     assert all(r["status"] == "ok" for r in rows)
     assert all(r["max_err_rad"] < 1e-3 for r in rows)
+
+
+def test_error_elimination_time_on_synthetic_errors():
+    from notc_pin.compare import error_elimination_time
+    from notc_pin.results import Result
+
+    t = np.arange(0.0, 7.0, 1e-3)
+    decaying = np.where(t >= 5.0, 0.5 * np.exp(-(t - 5.0) / 0.05), 0.0)
+    settled = np.where(t >= 5.0, 0.5, 0.0)
+    sig = {"em": np.column_stack([decaying, 0.001 * np.sin(t)])}
+    res = Result(t, sig, ("a", "b"))
+    # 0.5 exp(-x / 0.05) < 0.05 from x = 0.05 ln 10 = 0.115 s; joint b never leaves the band
+    assert error_elimination_time(res, 5.0) == pytest.approx(0.05 * np.log(10), abs=2e-3)
+    res2 = Result(t, {"em": np.column_stack([settled, settled])}, ("a", "b"))
+    assert error_elimination_time(res2, 5.0) == np.inf

@@ -142,6 +142,10 @@ def cmd_scenarios(args) -> int:
 def cmd_compare(args) -> int:
     from .compare import compare
 
+    if args.adaptation_gain is not None:
+        from .baselines import register_slotine_li
+
+        register_slotine_li("slotine-li", args.adaptation_gain)
     t0 = time.perf_counter()
     rows = compare(
         robot=args.robot,
@@ -242,6 +246,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, type=Path, help="output folder")
     c.add_argument("--duration", type=float, help="simulated time per run [s] (default 10)")
     c.add_argument("--jobs", type=int, default=1, help="parallel runs (processes, default 1)")
+    c.add_argument(
+        "--adaptation-gain",
+        type=float,
+        metavar="GAMMA",
+        help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
+    )
     c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_compare)
