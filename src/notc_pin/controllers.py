@@ -60,6 +60,7 @@ class IndependentJointCT(Controller):
 
     V = V_pd + V_ffc + V_ct (DESIGN.md s.2), all from the controller's (estimated) model:
         V_pd  = Kp e_m + Kd e_m',  e_m = n q_d - n q       (motor side, rad)
+    (for continuous joints, nq != nv: e_m = n pin.difference(q, q_d), per velocity dimension)
         V_ffc = (R^ (J^ th'' + B^ th') + L^ (J^ th''' + B^ th'')) / K_m^ + K_b^ th',  th = n q_d
         V_ct  = (R^ / K_m^) (1/n) tau_ct,  tau_ct = D^(q_d) q_d'' + H^(q_d, q_d')   (RNEA)
 
@@ -89,13 +90,13 @@ class IndependentJointCT(Controller):
     ) -> None:
         super().__init__()
         motors_hat.check_size(model_hat.nv, "controller model")
-        if model_hat.nq != model_hat.nv:
-            raise ConfigError("IndependentJointCT needs nq == nv (revolute/prismatic joints)")
         if reference.nq != model_hat.nq:
             raise ConfigError(
                 f"reference has {reference.nq} joints, the controller model has {model_hat.nq}"
             )
         self.nv = model_hat.nv
+        # continuous joints (nq != nv): position errors through pin.difference(q, q_d)
+        self._same_size = model_hat.nq == model_hat.nv
         self.model = pin.Model(model_hat)
         self.model.armature = np.zeros(self.nv)
         self.data = self.model.createData()
@@ -127,7 +128,10 @@ class IndependentJointCT(Controller):
         qd, vd, ad, jd = self.reference.sample(t)
         s = self.signals
         n = self._n
-        s["em"][:] = n * (qd - q)
+        if self._same_size:
+            s["em"][:] = n * (qd - q)
+        else:
+            s["em"][:] = n * pin.difference(self.model, q, qd)
         s["dem"][:] = n * (vd - v)
         s["v_pd"][:] = self.kp * s["em"] + self.kd * s["dem"]
         s["v_ffc"][:] = n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
@@ -146,6 +150,28 @@ class IndependentJointCT(Controller):
         }
 
 
+NOTC_SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des")
+
+
+def parse_inputs(inputs: str) -> tuple[str, ...]:
+    """NOTC input spec "q" / "q,v" / any comma list of :data:`NOTC_SIGNALS` -> names."""
+    if not isinstance(inputs, str) or not inputs.strip():
+        raise ConfigError(f"NOTC inputs must be a comma list of {NOTC_SIGNALS}, got {inputs!r}")
+    names = tuple(x.strip() for x in inputs.split(","))
+    names = tuple("dq" if x == "v" else x for x in names)  # "q,v" is the old spelling
+    bad = [x for x in names if x not in NOTC_SIGNALS]
+    if bad or len(set(names)) != len(names):
+        raise ConfigError(
+            f"NOTC inputs {inputs!r}: each of {list(NOTC_SIGNALS)} at most once (got {bad or names})"
+        )
+    return names
+
+
+def input_size(names: Sequence[str], nq: int, nv: int) -> int:
+    """Length of the NOTC input vector: positions have nq entries, rates nv."""
+    return sum(nq if x in ("q", "q_des") else nv for x in names)
+
+
 class NOTC(Controller):
     """Neural Online Torque Compensator wrapped around a base controller (paper section II).
 
@@ -155,9 +181,13 @@ class NOTC(Controller):
 
     Args:
         base: the controller being compensated.
-        network: the perceptron; n_in must match the input, n_out the joints.
+        network: the perceptron; n_in must match the input, n_out the joints. Its input_offset
+            and input_scale normalise the input.
         teaching: name of the base signal used as error e(k) [V].
-        inputs: "q" (measured joint angles, the paper) or "q,v" (angles and velocities).
+        inputs: comma list of "q" (measured joint configuration, the paper), "dq" (measured
+            joint velocity), "q_des", "dq_des", "ddq_des" (reference); "q,v" = "q,dq".
+        reference: the desired motion, needed for the "*_des" inputs.
+        nq: configuration size (default nv; differs for continuous joints).
     """
 
     scalar_signal_names = ("nn_weight_norm",)
@@ -168,18 +198,25 @@ class NOTC(Controller):
         network: TwoLayerPerceptron,
         teaching: str = "v_pd",
         inputs: str = "q",
+        reference: Reference | None = None,
+        nq: int | None = None,
     ) -> None:
         super().__init__()
         self.base = base
         self.nv = base.nv
+        self.nq = self.nv if nq is None else int(nq)
         if teaching not in base.signal_names:
             raise ConfigError(
                 f"NOTC teaching signal '{teaching}' is not a signal of {type(base).__name__} "
                 f"(has {list(base.signal_names)})"
             )
-        if inputs not in ("q", "q,v"):
-            raise ConfigError(f"NOTC inputs must be 'q' or 'q,v', got {inputs!r}")
-        n_in = self.nv * (1 if inputs == "q" else 2)
+        self.input_names = parse_inputs(inputs)
+        if reference is None:
+            reference = getattr(base, "reference", None)
+        if any(x.endswith("_des") for x in self.input_names) and reference is None:
+            raise ConfigError(f"NOTC inputs {inputs!r} use the reference; pass reference=")
+        self.reference = reference
+        n_in = input_size(self.input_names, self.nq, self.nv)
         if network.sizes[0] != n_in or network.sizes[2] != self.nv:
             raise ConfigError(
                 f"NOTC network sizes {network.sizes} do not fit: need {n_in} inputs "
@@ -200,15 +237,25 @@ class NOTC(Controller):
         self.signals["v_nn"][:] = 0.0
         self.signals["nn_weight_norm"][0] = self.network.weight_norm()
 
+    def _input(self, t, q, v) -> np.ndarray:
+        if self.input_names == ("q",):
+            return q
+        ref = None
+        if any(x.endswith("_des") for x in self.input_names):
+            ref = self.reference.sample(t)
+        parts = {"q": q, "dq": v}
+        if ref is not None:
+            parts.update(q_des=ref[0], dq_des=ref[1], ddq_des=ref[2])
+        k = 0
+        for name in self.input_names:
+            x = parts[name]
+            self._x[k : k + x.size] = x
+            k += x.size
+        return self._x
+
     def step(self, t, q, v):
         v_base = self.base.step(t, q, v)
-        if self.inputs == "q":
-            x = q
-        else:
-            self._x[: self.nv] = q
-            self._x[self.nv :] = v
-            x = self._x
-        y = self.network.forward(x)
+        y = self.network.forward(self._input(t, q, v))
         self.signals["v_nn"][:] = y
         self.network.train(self.base.signals[self.teaching])
         self.signals["nn_weight_norm"][0] = self.network.weight_norm()
@@ -225,4 +272,34 @@ class NOTC(Controller):
             "learning_rate": net.learning_rate,
             "seed": net.seed,
             "init_range": net.init_range,
+            "input_offset": net.input_offset.tolist(),
+            "input_scale": net.input_scale.tolist(),
         }
+
+
+def pd_gains_for_bandwidth(
+    model_hat: pin.Model,
+    motors_hat: MotorBank,
+    q: np.ndarray,
+    bandwidth: float,
+    damping: float = 1.0,
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Default PD gains (Kp [V/rad], Kd [V s/rad], on motor position) that give every joint,
+    seen alone with the controller's model, a second-order error response of natural frequency
+    ``bandwidth`` [rad/s] and damping ratio ``damping``.
+
+    Joint j: inertia I = M^(q)[j, j] + n^2 J_m^ (CRBA at ``q``), stiffness n^2 K_m^ Kp / R^,
+    damping n^2 (K_m^ (Kd + K_b^) / R^ + B_m^) (back-EMF and rotor friction included), so
+    Kp = w^2 I R^ / (n^2 K_m^) and Kd = max(0, 2 zeta w I R^ / (n^2 K_m^) - K_b^ - R^ B_m^ / K_m^).
+    """
+    from .errors import check_positive
+
+    w = check_positive("bandwidth [rad/s]", bandwidth)
+    z = check_positive("damping ratio", damping)
+    M = pin.crba(model_hat, model_hat.createData(), np.asarray(q, dtype=float))
+    m = motors_hat
+    inertia = np.diag(M) + m.n**2 * m.J_m
+    per = m.n**2 * m.K_m / m.R  # joint torque per volt of V_pd per (rad / n)
+    kp = w**2 * inertia / per
+    kd = np.maximum(0.0, 2 * z * w * inertia / per - m.K_b - m.R * m.B_m / m.K_m)
+    return tuple(float(x) for x in kp), tuple(float(x) for x in kd)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -173,24 +173,47 @@ def _child_link_name(model: pin.Model, j: int) -> str:
     return model.names[j]
 
 
+def _missing_inertial_links(root: ET.Element) -> set[str]:
+    """Names of the URDF links that have no <inertial> element."""
+    return {link.get("name", "?") for link in root.findall("link") if link.find("inertial") is None}
+
+
 def load_urdf(
-    path: str | Path, package_dirs: Sequence[str | Path] = (), with_visuals: bool = True
+    path: str | Path,
+    package_dirs: Sequence[str | Path] = (),
+    with_visuals: bool = True,
+    lock_joints: Sequence[str] = (),
+    name: str | None = None,
 ) -> RobotModel:
     """Load a fixed-base URDF into Pinocchio (gravity -z, 9.81 m/s^2) and validate it.
 
+    Args:
+        path: the URDF file.
+        package_dirs: folders searched for ``package://`` meshes of the visual geometry.
+        with_visuals: also build the visual geometry (for the viewer).
+        lock_joints: joints fixed at their neutral position through Pinocchio's reduced model
+            (``pin.buildReducedModel``), e.g. a gripper's fingers.
+        name: robot name (default: the URDF's).
+
     Raises:
-        RobotModelError: file missing, malformed XML, floating base, zero/negative/non-numeric
-            mass, inconsistent inertia; the message names the file and the link or joint.
+        RobotModelError: file missing, malformed XML, floating base, missing <inertial>,
+            zero/negative/non-numeric mass, inconsistent inertia, unknown locked joint; the
+            message names the file and the link or joint.
     """
     path = Path(path)
     if not path.is_file():
         raise RobotModelError(f"URDF file not found: {path}")
     root = _validate_urdf_xml(path)
+    for jn in root.findall("joint"):
+        if jn.get("type") in ("floating", "planar"):
+            raise RobotModelError(
+                f"URDF {path}: joint '{jn.get('name', '?')}' is of type '{jn.get('type')}' "
+                "(a floating base); only fixed-base arms are supported"
+            )
     try:
         model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # Pinocchio raises one generic ValueError/RuntimeError
         raise RobotModelError(f"URDF {path} failed to load in Pinocchio: {exc}") from None
-    validate_model(model, f"URDF {path}")
     dirs = tuple(str(d) for d in package_dirs)
     visual = None
     if with_visuals:
@@ -200,17 +223,158 @@ def load_urdf(
             )
         except Exception:  # meshes unavailable: dynamics still work, the viewer will say so
             visual = None
+    if lock_joints:
+        ids = []
+        for jname in lock_joints:
+            if not model.existJointName(jname):
+                raise RobotModelError(
+                    f"URDF {path}: joint to lock '{jname}' is not in the model "
+                    f"(joints: {list(model.names[1:])})"
+                )
+            ids.append(model.getJointId(jname))
+        q_lock = pin.neutral(model)
+        if visual is not None:
+            model, visual = pin.buildReducedModel(model, visual, ids, q_lock)
+        else:
+            model = pin.buildReducedModel(model, ids, q_lock)
+    missing = _missing_inertial_links(root)
+    for j in range(1, model.njoints):
+        link = _child_link_name(model, j)
+        if link in missing and not model.inertias[j].mass > 0:
+            raise RobotModelError(
+                f"URDF {path}: link '{link}' (moved by joint '{model.names[j]}') has no "
+                "<inertial> element; every moving link needs an <inertial> with mass > 0 kg"
+            )
+    validate_model(model, f"URDF {path}")
     reductions = _transmission_reductions(root)
     gears = tuple(reductions.get(n) for n in model.names[1:])
     ee = model.frames[len(model.frames) - 1].name
     return RobotModel(
-        name=model.name or path.stem,
+        name=name or model.name or path.stem,
         model=model,
         visual_model=visual,
         urdf_path=path,
         package_dirs=dirs,
         gear_ratios=gears,
         end_effector_frame=ee,
+    )
+
+
+@dataclass(frozen=True)
+class ERDRobot:
+    """A fixed-base arm shipped by example-robot-data.
+
+    Attributes:
+        urdf: path of the URDF below the package's ``robots`` folder.
+        lock_joints: joints fixed through Pinocchio's reduced model (e.g. gripper fingers).
+        end_effector: frame treated as the end effector (where payloads go by default).
+        description: one line.
+    """
+
+    urdf: str
+    end_effector: str
+    lock_joints: tuple[str, ...] = ()
+    description: str = ""
+
+
+ERD_ROBOTS: dict[str, ERDRobot] = {
+    "ur3": ERDRobot("ur_description/urdf/ur3_robot.urdf", "tool0", (), "UR3, 6 revolute"),
+    "ur5": ERDRobot("ur_description/urdf/ur5_robot.urdf", "tool0", (), "UR5, 6 revolute"),
+    "ur10": ERDRobot("ur_description/urdf/ur10_robot.urdf", "tool0", (), "UR10, 6 revolute"),
+    "panda": ERDRobot(
+        "panda_description/urdf/panda.urdf",
+        "panda_hand",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+        "Franka Panda, 7 revolute (finger joints locked)",
+    ),
+    "double_pendulum": ERDRobot(
+        "double_pendulum_description/urdf/double_pendulum.urdf", "link2", (), "2 revolute"
+    ),
+    "double_pendulum_simple": ERDRobot(
+        "double_pendulum_description/urdf/double_pendulum_simple.urdf", "link2", (), "2 revolute"
+    ),
+    "double_pendulum_continuous": ERDRobot(
+        "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
+        "link2",
+        (),
+        "2 continuous joints (nq = 4, nv = 2)",
+    ),
+    "kinova": ERDRobot(
+        "kinova_description/robots/kinova.urdf",
+        "j2s6s200_end_effector",
+        (),
+        "Kinova Jaco2 6-DOF, 3 continuous joints (nq = 9, nv = 6)",
+    ),
+    "xarm7": ERDRobot("xarm_description/urdf/xarm7.urdf", "link7", (), "xArm7, 7 revolute"),
+    "z1": ERDRobot("z1_description/urdf/z1.urdf", "link06", ("jointGripper",), "Unitree Z1"),
+    "so101": ERDRobot("so_arm_description/urdf/so101.urdf", "gripper_link", ("gripper",), "SO-101"),
+    "talos_left_arm": ERDRobot(
+        "talos_data/robots/talos_left_arm.urdf",
+        "arm_left_7_link",
+        ("gripper_left_joint",),
+        "TALOS left arm, 7 revolute (gripper locked)",
+    ),
+    "asr_twodof": ERDRobot("asr_twodof_description/urdf/TwoDofs.urdf", "link2", (), "planar 2R"),
+    "finger_edu": ERDRobot(
+        "finger_edu_description/robots/finger_edu.urdf", "finger_tip_link", (), "3 revolute"
+    ),
+}
+
+
+def erd_share_dir() -> Path:
+    """The ``share`` folder of the installed example-robot-data distribution (holds
+    ``example-robot-data/robots/...``), found through ``importlib.metadata`` (DESIGN.md s.5)."""
+    import importlib.metadata as md
+
+    try:
+        dist = md.distribution("example-robot-data")
+    except md.PackageNotFoundError:
+        raise RobotModelError(
+            "example-robot-data is not installed (pip install example-robot-data)"
+        ) from None
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        for k in range(len(parts) - 2):
+            if parts[k] == "share" and parts[k + 1] == "example-robot-data":
+                return Path(dist.locate_file(Path(*parts[: k + 1])))
+    raise RobotModelError(
+        f"example-robot-data {dist.version} is installed but ships no share/example-robot-data"
+    )
+
+
+def erd_robot_names() -> tuple[str, ...]:
+    """Names accepted by :func:`load_robot` whose URDF the installed package ships."""
+    base = erd_share_dir() / "example-robot-data" / "robots"
+    return tuple(sorted(n for n, r in ERD_ROBOTS.items() if (base / r.urdf).is_file()))
+
+
+def load_robot(name_or_path: str | Path, with_visuals: bool = True) -> RobotModel:
+    """A robot by example-robot-data name (see :data:`ERD_ROBOTS`) or by URDF path.
+
+    Names are looked up in the installed example-robot-data (never a hard-coded path); its
+    ``share`` folder is passed as ``package_dirs`` so the visual meshes resolve.
+    """
+    key = str(name_or_path)
+    if key in ERD_ROBOTS:
+        spec = ERD_ROBOTS[key]
+        share = erd_share_dir()
+        path = share / "example-robot-data" / "robots" / spec.urdf
+        if not path.is_file():
+            raise RobotModelError(
+                f"robot '{key}': the installed example-robot-data does not ship {spec.urdf}"
+            )
+        robot = load_urdf(path, (share,), with_visuals, spec.lock_joints, name=key)
+        if robot.model.existFrame(spec.end_effector):
+            robot = replace(robot, end_effector_frame=spec.end_effector)
+        return robot
+    path = Path(key)
+    if path.suffix.lower() == ".urdf" or path.exists():
+        dirs = [path.resolve().parent, *path.resolve().parents[:3]]
+        return load_urdf(path, dirs, with_visuals)
+    known = ", ".join(sorted(ERD_ROBOTS))
+    raise RobotModelError(
+        f"robot '{key}' is neither a URDF file nor an example-robot-data name; known names: "
+        f"{known} (iiwa is not shipped by example-robot-data 6.0.0)"
     )
 
 
@@ -249,48 +413,154 @@ class LinkPerturbation:
 
 @dataclass(frozen=True)
 class Perturbation:
-    """Per-link changes that turn the nominal (controller) model into the true model.
+    """Changes that turn the nominal (controller) model into the true model; any URDF accepts it.
 
     Attributes:
         links: link name -> LinkPerturbation, stored as a sorted tuple of pairs.
+        default: applied to every moving link not named in ``links`` (None: leave them).
+        payload: a rigid payload on the true arm from the start (mass, COM, inertia on a frame),
+            or None. (A payload attaching mid-run is a scenario's ``PayloadEvent``.)
     """
 
     links: tuple[tuple[str, LinkPerturbation], ...] = field(default_factory=tuple)
+    default: LinkPerturbation | None = None
+    payload: Payload | None = None
 
-    def __init__(self, links: Mapping[str, LinkPerturbation] | Sequence = ()) -> None:
+    def __init__(
+        self,
+        links: Mapping[str, LinkPerturbation] | Sequence = (),
+        default: LinkPerturbation | None = None,
+        payload: Payload | None = None,
+    ) -> None:
         items = dict(links).items() if isinstance(links, Mapping) else dict(links).items()
         for name, lp in items:
             if not isinstance(lp, LinkPerturbation):
                 raise ConfigError(
                     f"Perturbation link '{name}' must be a LinkPerturbation, got {type(lp).__name__}"
                 )
+        if default is not None and not isinstance(default, LinkPerturbation):
+            raise ConfigError(
+                f"Perturbation.default must be a LinkPerturbation, got {type(default).__name__}"
+            )
+        if payload is not None and not isinstance(payload, Payload):
+            raise ConfigError(f"Perturbation.payload must be a Payload, got {payload!r}")
         object.__setattr__(self, "links", tuple(sorted(items)))
+        object.__setattr__(self, "default", default)
+        object.__setattr__(self, "payload", payload)
 
     def as_dict(self) -> dict[str, LinkPerturbation]:
         return dict(self.links)
 
-    def to_dict(self) -> dict[str, dict]:
-        """JSON/TOML-friendly form: link name -> field -> value."""
-        return {name: asdict(lp) | {"com_offset": list(lp.com_offset)} for name, lp in self.links}
+    def to_dict(self) -> dict:
+        """JSON/TOML-friendly form: link name -> field -> value; plus "default" and "payload"
+        tables when set (no link may be called "default" or "payload")."""
+        out: dict = {
+            name: asdict(lp) | {"com_offset": list(lp.com_offset)} for name, lp in self.links
+        }
+        if self.default is not None:
+            out["default"] = asdict(self.default) | {"com_offset": list(self.default.com_offset)}
+        if self.payload is not None:
+            out["payload"] = self.payload.to_dict()
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Mapping]) -> Perturbation:
-        """Inverse of :meth:`to_dict`; unknown fields raise ConfigError naming them."""
+        """Inverse of :meth:`to_dict`; unknown fields raise ConfigError naming them.
+
+        ``{"link_name": {"mass_scale": 1.2, ...}, "default": {...}, "payload": {"frame": ...,
+        "mass": 1.0, "com": [...], "inertia": [...]}}``.
+        """
         if not isinstance(data, Mapping):
             raise ConfigError(f"perturbation must be a table of links, got {type(data).__name__}")
         allowed = {f.name for f in fields(LinkPerturbation)}
         links = {}
+        default = payload = None
         for name, spec in data.items():
             if not isinstance(spec, Mapping):
                 raise ConfigError(f"perturbation of link '{name}' must be a table, got {spec!r}")
+            if name == "payload":
+                payload = Payload.from_dict(spec)
+                continue
             unknown = set(spec) - allowed
             if unknown:
                 raise ConfigError(
                     f"perturbation of link '{name}' has unknown fields {sorted(unknown)}; "
                     f"allowed: {sorted(allowed)}"
                 )
-            links[name] = LinkPerturbation(**spec)
-        return cls(links)
+            try:
+                lp = LinkPerturbation(**spec)
+            except ConfigError as exc:
+                raise ConfigError(f"perturbation of link '{name}': {exc}") from None
+            if name == "default":
+                default = lp
+            else:
+                links[name] = lp
+        return cls(links, default, payload)
+
+
+def _range(name: str, value) -> tuple[float, float]:
+    lo, hi = check_vector(name, value, 2)
+    if lo > hi:
+        raise ConfigError(f"{name} = {value!r} must be (low, high) with low <= high")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class PerturbationDistribution:
+    """A seeded random draw of a :class:`Perturbation` (for sweeps): independently per moving
+    link, factors uniform in the given (low, high) ranges and a COM offset uniform in
+    +-com_offset [m] per axis.
+
+    Attributes:
+        mass_scale, inertia_scale, length_scale: (low, high) ranges [-], low > 0.
+        com_offset: half-width of the uniform COM offset per axis [m] (>= 0).
+        links: link names to perturb; empty: every moving link.
+    """
+
+    mass_scale: tuple[float, float] = (0.8, 1.2)
+    inertia_scale: tuple[float, float] = (1.0, 1.0)
+    length_scale: tuple[float, float] = (1.0, 1.0)
+    com_offset: float = 0.0
+    links: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale", "length_scale"):
+            lo, hi = _range(f"PerturbationDistribution.{name}", getattr(self, name))
+            if lo <= 0:
+                raise ConfigError(f"PerturbationDistribution.{name} low must be > 0, got {lo}")
+            object.__setattr__(self, name, (lo, hi))
+        c = float(self.com_offset)
+        if not (math.isfinite(c) and c >= 0):
+            raise ConfigError(
+                f"PerturbationDistribution.com_offset must be >= 0 m, got {self.com_offset!r}"
+            )
+        object.__setattr__(self, "com_offset", c)
+        object.__setattr__(self, "links", tuple(self.links))
+
+    def sample(self, model: pin.Model, seed: int) -> Perturbation:
+        """One draw from ``np.random.default_rng(seed)``; validated by applying it to ``model``."""
+        if not isinstance(seed, int | np.integer):
+            raise ConfigError(
+                f"PerturbationDistribution.sample seed must be an integer, got {seed!r}"
+            )
+        rng = np.random.default_rng(int(seed))
+        names = self.links or tuple(moving_links(model))
+        out = {}
+        for name in names:
+            out[name] = LinkPerturbation(
+                mass_scale=float(rng.uniform(*self.mass_scale)),
+                length_scale=float(rng.uniform(*self.length_scale)),
+                com_offset=tuple(float(x) for x in rng.uniform(-1, 1, 3) * self.com_offset),
+                inertia_scale=float(rng.uniform(*self.inertia_scale)),
+            )
+        pert = Perturbation(out)
+        apply_perturbation(model, pert)  # validates: link names, masses, inertias
+        return pert
+
+
+def moving_links(model: pin.Model) -> list[str]:
+    """The link (body frame) moved by each joint, in joint order."""
+    return [_child_link_name(model, j) for j in range(1, model.njoints)]
 
 
 def _link_joint(model: pin.Model, link: str) -> int:
@@ -313,8 +583,13 @@ def _link_joint(model: pin.Model, link: str) -> int:
 def apply_perturbation(model: pin.Model, perturbation: Perturbation) -> pin.Model:
     """A perturbed copy of ``model``: the true robot (DESIGN.md section 1, 'accurate' values)."""
     true = pin.Model(model)
-    for link, lp in perturbation.links:
-        j = _link_joint(true, link)
+    todo = [(link, _link_joint(true, link), lp) for link, lp in perturbation.links]
+    if perturbation.default is not None:
+        named = {j for _, j, _ in todo}
+        for j in range(1, true.njoints):
+            if j not in named:
+                todo.append((_child_link_name(true, j), j, perturbation.default))
+    for link, j, lp in todo:
         s = lp.length_scale
         inertia = true.inertias[j]
         mass = inertia.mass * lp.mass_scale
@@ -333,6 +608,8 @@ def apply_perturbation(model: pin.Model, perturbation: Perturbation) -> pin.Mode
     # frames are copies when read from the list: write them back through the vector
     for fid, f in enumerate(true.frames):
         true.frames[fid] = f
+    if perturbation.payload is not None:
+        true = attach_payload(true, perturbation.payload)
     return true
 
 
@@ -382,6 +659,34 @@ class Payload:
             inertia = tuple(tuple(float(x) for x in row) for row in arr)
         object.__setattr__(self, "inertia", inertia)
         check_inertia("Payload", pin.Inertia(self.mass, np.zeros(3), np.array(self.inertia)))
+
+    def to_dict(self) -> dict:
+        return {
+            "frame": self.frame,
+            "mass": self.mass,
+            "com": list(self.com),
+            "inertia": [list(r) for r in self.inertia],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> Payload:
+        """From a table {frame, mass [kg], com [m], inertia [kg m^2]}; unknown keys rejected."""
+        allowed = {"frame", "mass", "com", "inertia"}
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"payload must be a table, got {data!r}")
+        unknown = set(data) - allowed
+        if unknown:
+            raise ConfigError(
+                f"payload has unknown fields {sorted(unknown)}; allowed {sorted(allowed)}"
+            )
+        if "frame" not in data or "mass" not in data:
+            raise ConfigError("payload needs 'frame' (a frame name) and 'mass' [kg]")
+        return cls(
+            frame=str(data["frame"]),
+            mass=data["mass"],
+            com=tuple(data.get("com", (0.0, 0.0, 0.0))),
+            inertia=tuple(data.get("inertia", ())),
+        )
 
 
 def attach_payload(model: pin.Model, payload: Payload) -> pin.Model:

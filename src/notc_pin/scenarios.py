@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 
 from .actuators import PAPER_GEARS, DCMotor, MotorBank, paper_motor
-from .controllers import NOTC, Controller, IndependentJointCT
-from .disturbances import ExternalTorque, NoTorque, StepTorque
+from .controllers import NOTC, Controller, IndependentJointCT, input_size, parse_inputs
+from .disturbances import ExternalTorque, NoTorque, SineTorque, StepTorque, SumTorque
 from .errors import ConfigError, check_finite, check_positive, check_vector
 from .metrics import Windows, standard_metrics
 from .nn import TwoLayerPerceptron
@@ -25,11 +24,11 @@ from .robots import (
     RobotModel,
     apply_perturbation,
     attach_payload,
-    load_urdf,
+    load_robot,
     paper_perturbation,
 )
 from .simulation import MeasurementNoise, SimulationSettings, simulate
-from .trajectories import Reference, paper_reference
+from .trajectories import Reference, ReferenceSpec, paper_reference
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,13 @@ class NOTCConfig:
         learning_rate: alpha of eqs. (1)-(2) at the control period Ts [-].
         seed: seed of the initial W1, b1 draw.
         init_range: W1, b1 uniform in +-init_range.
-        inputs: "q" (measured joint angles, the paper) or "q,v".
+        inputs: comma list of "q" (measured joint angles, the paper), "dq" (measured joint
+            velocities), "q_des", "dq_des", "ddq_des" (the reference); "q,v" means "q,dq".
+        normalise: "none" (the paper), or "reference": each input entry x is fed as
+            (x - c) / r with c the midpoint and r the half-range of the matching reference
+            signal over the run (q and q_des from q_des, dq/dq_des from dq_des, ddq_des from
+            ddq_des; r at least ``min_range``).
+        min_range: smallest half-range used by the normalisation (rad, rad/s, rad/s^2).
     """
 
     hidden: int = 3
@@ -49,6 +54,8 @@ class NOTCConfig:
     seed: int = 0
     init_range: float = 0.5
     inputs: str = "q"
+    normalise: str = "none"
+    min_range: float = 0.1
 
     def __post_init__(self) -> None:
         if not isinstance(self.hidden, int) or self.hidden < 1:
@@ -57,8 +64,15 @@ class NOTCConfig:
         check_positive("NOTCConfig.init_range", self.init_range)
         if not isinstance(self.seed, int):
             raise ConfigError(f"NOTCConfig.seed must be an integer, got {self.seed!r}")
-        if self.inputs not in ("q", "q,v"):
-            raise ConfigError(f"NOTCConfig.inputs must be 'q' or 'q,v', got {self.inputs!r}")
+        try:
+            parse_inputs(self.inputs)
+        except ConfigError as exc:
+            raise ConfigError(f"NOTCConfig.inputs: {exc}") from None
+        if self.normalise not in ("none", "reference"):
+            raise ConfigError(
+                f"NOTCConfig.normalise must be 'none' or 'reference', got {self.normalise!r}"
+            )
+        check_positive("NOTCConfig.min_range", self.min_range)
 
 
 @dataclass(frozen=True)
@@ -78,6 +92,36 @@ class StepDisturbance:
                 f"StepDisturbance.torque has {len(self.torque)} entries, the robot has {nv} joints"
             )
         return StepTorque(self.time, self.torque)
+
+
+@dataclass(frozen=True)
+class SineDisturbance:
+    """External joint torque amplitude * sin(2 pi frequency (t - start) + phase), from ``start``.
+
+    Attributes:
+        amplitude: per joint [N m]; frequency [Hz]; phase [rad]; start [s].
+    """
+
+    amplitude: tuple[float, ...]
+    frequency: float = 1.0
+    phase: float = 0.0
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "amplitude", check_vector("SineDisturbance.amplitude [N m]", self.amplitude)
+        )
+        check_positive("SineDisturbance.frequency [Hz]", self.frequency)
+        check_finite("SineDisturbance.phase [rad]", self.phase)
+        check_finite("SineDisturbance.start [s]", self.start)
+
+    def build(self, nv: int) -> ExternalTorque:
+        if len(self.amplitude) != nv:
+            raise ConfigError(
+                f"SineDisturbance.amplitude has {len(self.amplitude)} entries, the robot has "
+                f"{nv} joints"
+            )
+        return SineTorque(self.amplitude, self.frequency, self.phase, self.start)
 
 
 @dataclass(frozen=True)
@@ -121,21 +165,26 @@ class Scenario:
     Attributes:
         name: identifier used in file names.
         description: one line for reports.
-        urdf: the controller's (nominal) robot model.
+        urdf: the controller's (nominal) robot model: a URDF path or an example-robot-data name
+            (see :func:`notc_pin.robots.load_robot`).
         perturbation: nominal -> true robot (structured uncertainty of the arm).
         true_motors, model_motors: the plant's motors and the controller's estimates.
         kp [V/rad], kd [V s/rad]: PD gains per joint, on motor position.
         controller: name of the base controller in :data:`CONTROLLERS` ("ct": the paper's
             PD + FFC + computed torque; "pd-ffc": without the computed-torque term).
         notc: the compensator wrapped around the base controller, or None.
-        disturbance: the external torque step (unstructured uncertainty), or None.
+        disturbance: the external torque step (unstructured uncertainty), or None; its time
+            and size feed the elimination-time metric.
+        torques: further external torques on the true arm (steps and sines), summed.
         friction: unmodelled joint friction of the true arm, or None.
         payload: a payload on the true arm (from a given time on), or None.
         noise: measurement noise on the joint angles, or None.
         electrical: full motor model (L di/dt) in plant and feedforward, else the reduced L -> 0.
         duration, Ts, h [s]: run length, control period, integration step.
         windows: read-out windows of the metrics [s].
-        reference: desired motion factory (called once per build).
+        reference: desired motion factory (called once per build), used unless
+            ``reference_spec`` is set.
+        reference_spec: an n-joint reference built from the robot model (within its limits).
     """
 
     name: str
@@ -149,6 +198,7 @@ class Scenario:
     controller: str = "ct"
     notc: NOTCConfig | None = None
     disturbance: StepDisturbance | None = None
+    torques: tuple[StepDisturbance | SineDisturbance, ...] = ()
     friction: FrictionSpec | None = None
     payload: PayloadEvent | None = None
     noise: MeasurementNoise | None = None
@@ -158,8 +208,15 @@ class Scenario:
     h: float = 2e-4
     windows: Windows = field(default_factory=Windows)
     reference: Callable[[], Reference] = paper_reference
+    reference_spec: ReferenceSpec | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "torques", tuple(self.torques))
+        for k, d in enumerate(self.torques):
+            if not isinstance(d, StepDisturbance | SineDisturbance):
+                raise ConfigError(
+                    f"Scenario.torques[{k}] must be a StepDisturbance or SineDisturbance, got {d!r}"
+                )
         if not self.name or not isinstance(self.name, str):
             raise ConfigError(f"Scenario.name must be a non-empty string, got {self.name!r}")
         object.__setattr__(self, "kp", check_vector("Scenario.kp [V/rad]", self.kp))
@@ -202,8 +259,10 @@ class Scenario:
             "disturbance": None
             if self.disturbance is None
             else {"time_s": self.disturbance.time, "torque_Nm": list(self.disturbance.torque)},
+            "torques": [{"type": type(d).__name__} | asdict(d) for d in self.torques],
             "electrical_model": self.electrical,
             "windows_s": asdict(self.windows),
+            "reference_spec": None if self.reference_spec is None else asdict(self.reference_spec),
         }
 
 
@@ -261,7 +320,7 @@ class Built:
 
 def build(scenario: Scenario) -> Built:
     """Load the robot, perturb it, and assemble plant, controller and reference."""
-    robot = load_urdf(Path(scenario.urdf))
+    robot = load_robot(scenario.urdf, with_visuals=False)
     nv = robot.nv
     true_model = apply_perturbation(robot.model, scenario.perturbation)
     true_motors, model_motors = MotorBank(scenario.true_motors), MotorBank(scenario.model_motors)
@@ -272,7 +331,11 @@ def build(scenario: Scenario) -> Built:
             raise ConfigError(
                 f"Scenario.{name} has {len(gains)} entries, the robot has {nv} joints"
             )
-    disturbance = NoTorque(nv) if scenario.disturbance is None else scenario.disturbance.build(nv)
+    parts = [d.build(nv) for d in (scenario.disturbance, *scenario.torques) if d is not None]
+    if not parts:
+        disturbance: ExternalTorque = NoTorque(nv)
+    else:
+        disturbance = parts[0] if len(parts) == 1 else SumTorque(parts)
     friction = None if scenario.friction is None else scenario.friction.build(nv)
     changes = ()
     if scenario.payload is not None:
@@ -289,18 +352,50 @@ def build(scenario: Scenario) -> Built:
         friction=friction,
         model_changes=changes,
     )
-    reference = scenario.reference()
+    if scenario.reference_spec is not None:
+        reference = scenario.reference_spec.build(robot.model)
+    else:
+        reference = scenario.reference()
     controller = CONTROLLERS[scenario.controller](
         BuildContext(scenario, robot, model_motors, reference)
     )
     if scenario.notc is not None:
         cfg = scenario.notc
-        n_in = nv * (1 if cfg.inputs == "q" else 2)
+        names = parse_inputs(cfg.inputs)
+        n_in = input_size(names, robot.nq, nv)
+        offset, scale = None, None
+        if cfg.normalise == "reference":
+            offset, scale = _normalisation(names, reference, scenario, cfg.min_range)
         net = TwoLayerPerceptron(
-            n_in, cfg.hidden, nv, cfg.learning_rate, seed=cfg.seed, init_range=cfg.init_range
+            n_in,
+            cfg.hidden,
+            nv,
+            cfg.learning_rate,
+            seed=cfg.seed,
+            init_range=cfg.init_range,
+            input_offset=offset,
+            input_scale=scale,
         )
-        controller = NOTC(controller, net, teaching="v_pd", inputs=cfg.inputs)
+        controller = NOTC(
+            controller, net, teaching="v_pd", inputs=cfg.inputs, reference=reference, nq=robot.nq
+        )
     return Built(robot, true_model, plant, controller, reference, scenario.settings())
+
+
+def _normalisation(names, reference: Reference, scenario: Scenario, min_range: float):
+    """Input offset and scale from the reference over the run (NOTCConfig.normalise)."""
+    import numpy as np
+
+    t = np.arange(0.0, scenario.duration + 0.5 * scenario.Ts, scenario.Ts)
+    q, dq, ddq, _ = reference.sample_grid(t)
+    source = {"q": q, "q_des": q, "dq": dq, "dq_des": dq, "ddq_des": ddq}
+    offs, scls = [], []
+    for name in names:
+        x = source[name]
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        offs.append(0.5 * (lo + hi))
+        scls.append(1.0 / np.maximum(0.5 * (hi - lo), min_range))
+    return np.concatenate(offs), np.concatenate(scls)
 
 
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:
@@ -323,7 +418,24 @@ def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> 
         step_torque=None if step is None else step.torque,
         gear_ratios=[m.n for m in scenario.true_motors],
     )
+    if scenario.payload is not None and 0.0 < scenario.payload.time < result.time[-1]:
+        result.metrics.update(payload_metrics(result, scenario.payload.time))
     return result
+
+
+def payload_metrics(result: Result, t_attach: float) -> dict:
+    """RMS joint tracking error [rad] after a payload attaches: per joint, and over all joints
+    (sqrt of the mean over joints of the per-joint mean squares)."""
+    import numpy as np
+
+    w = result.window(t_attach, result.time[-1] + 1e-9)
+    e = result["q_des"][w] - result["q"][w]
+    per = np.sqrt(np.mean(e**2, axis=0))
+    return {
+        "rms_q_error_after_payload_rad": per.tolist(),
+        "rms_q_error_after_payload_all_rad": float(np.sqrt(np.mean(per**2))),
+        "max_q_error_after_payload_rad": float(np.abs(e).max()),
+    }
 
 
 _STEP = StepDisturbance(time=5.0, torque=(-2.0, -2.0))

@@ -102,6 +102,8 @@ def simulate(
     Ts, h = settings.Ts, settings.h
     times = np.arange(N + 1) * Ts
     q_des, dq_des, _, _ = reference.sample_grid(times)
+    # continuous joints (nq != nv): log joint angles, pin.difference from the neutral configuration
+    angle = None if plant.nq == nv else _angle_map(plant.model)
 
     q_start = q_des[0].copy() if q0 is None else np.asarray(q0, dtype=float)
     x = plant.make_state(q_start, np.zeros(nv))
@@ -136,7 +138,7 @@ def simulate(
             log["q_meas"][k] = q + q_noise[k]
             V = controller.step(t, log["q_meas"][k].copy(), v.copy())
         acc = plant.acceleration(t, x, V)
-        log["q"][k] = q
+        log["q"][k] = q if angle is None else angle(q)
         log["dq"][k] = v
         log["current"][k] = plant.current(x, V)
         log["voltage"][k] = V
@@ -162,6 +164,8 @@ def simulate(
     if progress is not None:
         progress(1.0)
     sl = slice(0, last + 1)
+    if angle is not None:
+        q_des = np.stack([angle(row) for row in q_des])
     signals = {
         "q_des": q_des[sl],
         "q": log["q"][sl],
@@ -190,6 +194,13 @@ def simulate(
         status=status,
         message=message,
     )
+
+
+def _angle_map(model):
+    import pinocchio as pin
+
+    q0 = pin.neutral(model)
+    return lambda q: pin.difference(model, q0, q)
 
 
 def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: SimulationSettings):
