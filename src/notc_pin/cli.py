@@ -49,12 +49,37 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _base_scenario(args):
+    """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
+    or (with --robot) the default n-DOF set-up of :func:`notc_pin.config.ndof_scenario`."""
+    from .scenarios import NOTCConfig, paper_scenario
+
+    name = args.scenario
+    robot = getattr(args, "robot", None)
+    if name is not None and name.endswith(".toml"):
+        from .config import load_scenario_toml
+
+        return load_scenario_toml(name, robot=robot, log=_log).scenario
+    if robot is not None:
+        from .config import ndof_scenario
+
+        notc = NOTCConfig(hidden=20, learning_rate=0.004, inputs=NDOF_INPUTS, normalise="reference")
+        use_notc = name is not None and name.startswith("notc")
+        return ndof_scenario(robot, notc=notc if use_notc else None, log=_log).scenario
+    if name is None:
+        raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    return paper_scenario(name)
+
+
+NDOF_INPUTS = "q,dq,q_des,dq_des,ddq_des"
+
+
 def _scenario_from_args(args):
     from dataclasses import replace
 
-    from .scenarios import NOTCConfig, StepDisturbance, paper_scenario
+    from .scenarios import NOTCConfig, StepDisturbance
 
-    sc = paper_scenario(args.scenario)
+    sc = _base_scenario(args)
     changes = {}
     for field_name, attr in (("duration", "duration"), ("Ts", "Ts"), ("h", "h")):
         val = getattr(args, attr)
@@ -84,7 +109,12 @@ def _scenario_from_args(args):
         if v is not None
     }
     if args.notc or (notc_changes and sc.notc is not None):
-        changes["notc"] = replace(sc.notc or NOTCConfig(), **notc_changes)
+        default = NOTCConfig()
+        if sc.notc is None and len(sc.kp) != 2:  # n-DOF default (see README)
+            default = NOTCConfig(
+                hidden=20, learning_rate=0.004, inputs=NDOF_INPUTS, normalise="reference"
+            )
+        changes["notc"] = replace(sc.notc or default, **notc_changes)
     elif notc_changes:
         raise ConfigError(
             f"--learning-rate/--seed/--hidden apply to NOTC, but scenario '{sc.name}' has none; "
@@ -112,6 +142,8 @@ def cmd_run(args) -> int:
     from .scenarios import run
 
     sc = _scenario_from_args(args)
+    if args.scenario is None and args.robot is None:
+        raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
     t0 = time.perf_counter()
     res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
     wall = time.perf_counter() - t0
@@ -136,6 +168,16 @@ def cmd_scenarios(args) -> int:
 
     for name, sc in PAPER_SCENARIOS.items():
         print(f"{name:16s} {sc.description}")
+    from .robots import ERD_ROBOTS, erd_robot_names
+
+    try:
+        names = erd_robot_names()
+    except ConfigError as exc:
+        print(f"robots: {exc}")
+        return 0
+    print("robots for --robot (example-robot-data):")
+    for name in names:
+        print(f"  {name:28s} {ERD_ROBOTS[name].description}")
     return 0
 
 
@@ -166,7 +208,20 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run one scenario (see `notc-pin scenarios`) and write OUT/NAME.csv and "
         "OUT/NAME.json; print its metrics.",
     )
-    u.add_argument("scenario", help="scenario name: ct-structured, ct-disturbed, notc-disturbed")
+    u.add_argument(
+        "scenario",
+        nargs="?",
+        help="scenario name (ct-structured, ct-disturbed, notc-disturbed), or a scenario TOML "
+        "file (examples/ur5_notc.toml); with --robot and no TOML, 'ct' or 'notc' picks the "
+        "controller of the default n-DOF set-up",
+    )
+    u.add_argument(
+        "--robot",
+        metavar="NAME|PATH",
+        help="robot: an example-robot-data name (ur5, panda, double_pendulum, ...) or a URDF "
+        "path; alone it runs the default n-DOF set-up (20 %% mass error, 1 kg payload at 5 s, "
+        "joint friction), with a TOML it replaces the file's robot",
+    )
     u.add_argument("--out", required=True, type=Path, help="output folder")
     u.add_argument("--name", help="file stem of the result (default: the scenario name)")
     u.add_argument("--duration", type=float, help="simulated time [s] (default 10)")

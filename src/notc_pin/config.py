@@ -69,6 +69,7 @@ def _windows_for(reference, t_split: float, duration: float) -> Windows:
     first move; dwell_after: the run's last 0.5 s (for a quintic reference); fixed 0.5 s windows
     before t_split and at the end otherwise."""
     angles = getattr(reference, "angles", reference)
+    t_split = min(t_split, duration)
     end = (max(0.0, duration - 0.5), duration)
     if isinstance(angles, QuinticPointToPoint) and angles.move_time.size:
         segs = angles.segments()

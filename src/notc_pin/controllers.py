@@ -73,6 +73,10 @@ class IndependentJointCT(Controller):
         reference: desired joint motion.
         inductance_feedforward: include the L^ terms (False for the reduced motor model).
         computed_torque: include V_ct (False gives PD + FFC only).
+        ct_inductance: also feed forward the inductance term of the computed torque,
+            (L^ / K_m^) (1/n) d tau_ct/dt, with d tau_ct/dt = dtau/dq qd_dot + dtau/dv qd_ddot
+            + M qd_dddot (pin.computeRNEADerivatives). Not in the paper (default False); with it
+            and a matched model, CT tracking is exact up to the hold and integration error.
     """
 
     signal_names = ("v_pd", "v_ffc", "v_ct", "em", "dem")
@@ -87,6 +91,7 @@ class IndependentJointCT(Controller):
         reference: Reference,
         inductance_feedforward: bool = True,
         computed_torque: bool = True,
+        ct_inductance: bool = False,
     ) -> None:
         super().__init__()
         motors_hat.check_size(model_hat.nv, "controller model")
@@ -108,7 +113,9 @@ class IndependentJointCT(Controller):
         self.reference = reference
         self.inductance_feedforward = bool(inductance_feedforward)
         self.computed_torque = bool(computed_torque)
+        self.ct_inductance = bool(ct_inductance)
         m = motors_hat
+        self._ct_l_gain = m.L / m.K_m / m.n
         self._n = np.array(m.n)
         self._ct_gain = m.R / m.K_m / m.n  # volts per joint-side N m
         self._ff1 = m.R * m.B_m / m.K_m + m.K_b  # on th'
@@ -137,6 +144,9 @@ class IndependentJointCT(Controller):
         s["v_ffc"][:] = n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
         if self.computed_torque:
             s["v_ct"][:] = self._ct_gain * pin.rnea(self.model, self.data, qd, vd, ad)
+            if self.ct_inductance:
+                dq, dv, M = pin.computeRNEADerivatives(self.model, self.data, qd, vd, ad)
+                s["v_ct"] += self._ct_l_gain * (dq @ vd + dv @ ad + M @ jd)
         return s["v_pd"] + s["v_ffc"] + s["v_ct"]
 
     def describe(self) -> dict:
@@ -146,6 +156,7 @@ class IndependentJointCT(Controller):
             "kd_Vs_per_rad": self.kd.tolist(),
             "inductance_feedforward": self.inductance_feedforward,
             "computed_torque": self.computed_torque,
+            "ct_inductance": self.ct_inductance,
             "motors_hat": [vars(m) for m in self.motors.motors],
         }
 

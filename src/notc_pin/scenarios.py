@@ -185,6 +185,7 @@ class Scenario:
         reference: desired motion factory (called once per build), used unless
             ``reference_spec`` is set.
         reference_spec: an n-joint reference built from the robot model (within its limits).
+        ct_inductance: the "ct" controller also feeds forward L^ d(tau_ct)/dt (not in the paper).
     """
 
     name: str
@@ -209,6 +210,7 @@ class Scenario:
     windows: Windows = field(default_factory=Windows)
     reference: Callable[[], Reference] = paper_reference
     reference_spec: ReferenceSpec | None = None
+    ct_inductance: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "torques", tuple(self.torques))
@@ -294,7 +296,14 @@ def register_controller(name: str) -> Callable[[ControllerFactory], ControllerFa
 def _ct(ctx: BuildContext) -> Controller:
     sc = ctx.scenario
     return IndependentJointCT(
-        ctx.robot.model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, True
+        ctx.robot.model,
+        ctx.model_motors,
+        sc.kp,
+        sc.kd,
+        ctx.reference,
+        sc.electrical,
+        True,
+        ct_inductance=sc.ct_inductance and sc.electrical,
     )
 
 

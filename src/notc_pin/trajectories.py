@@ -350,7 +350,8 @@ class ReferenceSpec:
 
     Attributes:
         kind: "quintic" (point-to-point with dwells) or "sines" (sum of sines).
-        home: start / centre position per joint [rad]; empty: 0 clipped into the limits.
+        home: start / centre position per joint [rad]; empty: 0, moved inside the limits by at
+            least the amplitude (the limits' midpoint where they are narrower).
         waypoints: quintic: explicit waypoints after ``home`` [rad]; empty: ``moves`` automatic
             ones, home + amplitude * (+1, -1, ...) alternating per joint and per move.
         amplitude: automatic waypoint offset / sine amplitude per joint [rad] (one or nv).
@@ -406,8 +407,14 @@ class ReferenceSpec:
         nv = model.nv
         lo, hi = _tangent_limits(model)
         lo, hi = lo + self.margin, hi - self.margin
-        home = np.clip(np.zeros(nv), lo, hi) if not self.home else self._vec("home", self.home, nv)
         amp = self._vec("amplitude", self.amplitude, nv)
+        if self.home:
+            home = self._vec("home", self.home, nv)
+        else:  # 0, moved inside the limits far enough for the amplitude (midpoint if too narrow)
+            a, b = lo + np.abs(amp), hi - np.abs(amp)
+            with np.errstate(invalid="ignore"):
+                mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+            home = np.where(a <= b, np.clip(0.0, a, b), mid)
         if self.kind == "quintic":
             if self.waypoints:
                 wp = [home, *[self._vec("waypoints", w, nv) for w in self.waypoints]]
@@ -415,7 +422,7 @@ class ReferenceSpec:
                 wp = [home]
                 for k in range(self.moves):
                     sign = np.array([(-1.0) ** (k + j) for j in range(nv)])
-                    wp.append(home + amp * sign)
+                    wp.append(np.clip(home + amp * sign, lo, hi))
             ref = QuinticPointToPoint(wp, self.move_time, self.dwell, lo, hi)
         else:
             K = len(self.frequencies)
@@ -433,7 +440,8 @@ def _tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
         if jm.nq == jm.nv:
             lo[jm.idx_v : jm.idx_v + jm.nv] = model.lowerPositionLimit[jm.idx_q : jm.idx_q + jm.nq]
             hi[jm.idx_v : jm.idx_v + jm.nv] = model.upperPositionLimit[jm.idx_q : jm.idx_q + jm.nq]
-    # URDFs without limits give +-max float: treat as unbounded
-    lo[lo < -1e10] = -np.inf
-    hi[hi > 1e10] = np.inf
+    # URDFs without limits give +-max float, some give lower = upper = 0: treat as unbounded
+    empty = lo >= hi
+    lo[(lo < -1e10) | empty] = -np.inf
+    hi[(hi > 1e10) | empty] = np.inf
     return lo, hi
