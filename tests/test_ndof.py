@@ -415,3 +415,21 @@ def test_scenario_toml_example_and_cli_robot(tmp_path, capsys):
     assert code == 0 and (tmp_path / "dp.json").exists()
     assert main(["run", "--robot", "nope_robot", "--out", str(tmp_path)]) == 2
     assert "neither a URDF" in capsys.readouterr().err
+
+
+def test_perturbation_toml_file_and_random_draw(tmp_path, robots):
+    from notc_pin.config import load_perturbation_toml
+
+    model = robots["ur5"].model
+    pert = load_perturbation_toml(ROOT / "examples" / "perturbation_ur5.toml", model)
+    assert pert.default.mass_scale == 1.2 and pert.payload.mass == 0.5
+    assert dict(pert.links)["forearm_link"].length_scale == 1.02
+    p = _write(tmp_path, "r.toml", "[random]\nmass_scale = [0.9, 1.1]\nseed = 7\n")
+    a = load_perturbation_toml(p, model)
+    assert a == load_perturbation_toml(p, model) and len(a.links) == model.nv
+    bad = _write(tmp_path, "b.toml", "[upper_arm_link]\nmass_scale = -1.0\n")
+    with pytest.raises(ConfigError, match="upper_arm_link"):
+        load_perturbation_toml(bad, model)
+    bad = _write(tmp_path, "c.toml", "[payload]\nframe = 'tool0'\nmass = 0.0\n")
+    with pytest.raises(ConfigError, match="mass"):
+        load_perturbation_toml(bad, model)

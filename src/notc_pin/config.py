@@ -370,3 +370,31 @@ def load_scenario_toml(path: str | Path, robot: str | None = None, log=None) -> 
     """A scenario TOML file -> concrete scenario; ``robot`` overrides the file's ``robot``."""
     path = Path(path)
     return scenario_from_dict(read_toml(path), path.resolve().parent, robot, log)
+
+
+def load_perturbation_toml(path: str | Path, model: pin.Model | None = None) -> Perturbation:
+    """A perturbation file: link tables, ``[default]``, ``[payload]`` (as ``[perturbation]`` of a
+    scenario TOML, at top level or under ``[perturbation]``), or ``[random]`` with a seed (drawn
+    from :class:`~notc_pin.robots.PerturbationDistribution` for ``model``). With ``model`` the
+    result is validated against it (link names, masses, inertias)."""
+    from .robots import apply_perturbation
+
+    data = read_toml(path)
+    data = data.get("perturbation", data)
+    if "random" in data:
+        if model is None:
+            raise ConfigError(f"{path}: [random] needs the robot model to draw for")
+        tab = dict(data["random"])
+        if "seed" not in tab:
+            raise ConfigError(f"{path}: [random] needs an integer seed")
+        seed = tab.pop("seed")
+        allowed = {f.name for f in fields(PerturbationDistribution)}
+        _only("random", tab, allowed)
+        dist = PerturbationDistribution(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in tab.items()}
+        )
+        return dist.sample(model, seed)
+    pert = Perturbation.from_dict(data)
+    if model is not None:
+        apply_perturbation(model, pert)
+    return pert
