@@ -9,7 +9,7 @@ import sys
 from notc_pin.ndof import RICH_INPUTS, main
 from notc_pin.scenarios import NOTCConfig
 
-NOTC = NOTCConfig(hidden=20, learning_rate=0.002, inputs=RICH_INPUTS, normalise="reference")
+NOTC = NOTCConfig(hidden=20, learning_rate=0.004, inputs=RICH_INPUTS, normalise="reference")
 
 if __name__ == "__main__":
     sys.exit(main("panda", NOTC))

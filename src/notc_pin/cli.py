@@ -63,7 +63,7 @@ def _base_scenario(args):
     if robot is not None:
         from .config import ndof_scenario
 
-        notc = NOTCConfig(hidden=20, learning_rate=0.004, inputs=NDOF_INPUTS, normalise="reference")
+        notc = NOTCConfig(hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference")
         use_notc = name is not None and name.startswith("notc")
         return ndof_scenario(robot, notc=notc if use_notc else None, log=_log).scenario
     if name is None:
@@ -112,7 +112,7 @@ def _scenario_from_args(args):
         default = NOTCConfig()
         if sc.notc is None and len(sc.kp) != 2:  # n-DOF default (see README)
             default = NOTCConfig(
-                hidden=20, learning_rate=0.004, inputs=NDOF_INPUTS, normalise="reference"
+                hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference"
             )
         changes["notc"] = replace(sc.notc or default, **notc_changes)
     elif notc_changes:

@@ -111,7 +111,7 @@ def ndof_scenario(
     reference: ReferenceSpec | None = None,
     motors: MotorSpec | None = None,
     bandwidth: float = 20.0,
-    damping: float = 1.0,
+    damping: float = 2.0,
     kp=None,
     kd=None,
     torques: tuple = (),
@@ -128,7 +128,9 @@ def ndof_scenario(
     (viscous [N m s/rad], Coulomb [N m]) on the true arm, a quintic point-to-point reference
     with dwells inside the joint limits, the paper's motors (true: accurate, controller:
     inaccurate values) geared by :func:`size_gears` for the reference's peak torque with the
-    payload (at 50 % of stall at 24 V), and PD gains from ``bandwidth`` [rad/s] / ``damping``.
+    payload (at 50 % of stall at 24 V, n >= 50), and PD gains from ``bandwidth`` [rad/s] /
+    ``damping`` (default 20 rad/s, damping ratio 2: with damping 1, NOTC on the UR5 drives the
+    elbow into a ~90 Hz voltage oscillation of +-130 V; see README).
     """
     rob = load_robot(robot, with_visuals=False)
     model, nv = rob.model, rob.nv

@@ -97,6 +97,10 @@ def compare(robot: str, notc: NOTCConfig, out: Path, log=print, **kw) -> str:
         float(np.sqrt(np.mean(np.square(nn["rms_q_error_rad"])))),
     )
     row("peak voltage, any joint [V]", max(ct["peak_voltage_V"]), max(nn["peak_voltage_V"]))
+    chatter = [
+        float(np.abs(np.diff(results[k][1]["voltage"], axis=0)).mean()) for k in ("ct", "notc")
+    ]
+    row("voltage chatter: mean |V(k+1) - V(k)| per step and joint [V]", *chatter)
     row("peak current, any joint [A]", max(ct["peak_current_A"]), max(nn["peak_current_A"]))
     table = "\n".join(rows) + "\n"
     (out / f"{robot}_table.md").write_text(table)
