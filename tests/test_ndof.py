@@ -433,3 +433,42 @@ def test_perturbation_toml_file_and_random_draw(tmp_path, robots):
     bad = _write(tmp_path, "c.toml", "[payload]\nframe = 'tool0'\nmass = 0.0\n")
     with pytest.raises(ConfigError, match="mass"):
         load_perturbation_toml(bad, model)
+
+
+def test_scenario_dict_torques_friction_and_errors():
+    from notc_pin.config import scenario_from_dict
+
+    data = {
+        "robot": "double_pendulum",
+        "duration": 1.0,
+        "reference": {"amplitude": 0.2, "move_time": 0.3, "dwell": 0.2, "moves": 2},
+        "torques": [
+            {"type": "step", "time": 0.5, "torque": -0.1},
+            {"type": "sine", "amplitude": [0.05, 0.0], "frequency": 2.0},
+        ],
+        "friction": {"viscous": 0.1, "coulomb": [0.05, 0.02]},
+        "payload": {"mass": 0.2, "time": 0.5},
+    }
+    sc = scenario_from_dict(data).scenario
+    assert sc.friction.viscous == (0.1, 0.1) and sc.friction.coulomb == (0.05, 0.02)
+    assert sc.payload.payload.frame == "link2" and sc.payload.time == 0.5
+    b = build(sc)
+    np.testing.assert_allclose(b.plant.disturbance.torque(0.625), (-0.1 + 0.05, -0.1), atol=1e-12)
+    np.testing.assert_allclose(b.plant.disturbance.torque(0.25), (0.0, 0.0), atol=1e-12)
+    for bad, culprit in (
+        ({**data, "torques": [{"type": "ramp"}]}, "type"),
+        ({**data, "friction": {"viscous": [1.0, 2.0, 3.0]}}, "friction.viscous"),
+        ({**data, "gains": {"bandwidth": -1.0}}, "bandwidth"),
+        ({**data, "colour": "red"}, "unknown keys"),
+        ({**data, "notc": {"hidden": 0}}, "hidden"),
+    ):
+        with pytest.raises(ConfigError, match=culprit):
+            scenario_from_dict(bad)
+
+
+def test_cli_scenarios_lists_robots(capsys):
+    from notc_pin.cli import main
+
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "notc-disturbed" in out and "ur5" in out and "panda" in out
