@@ -322,8 +322,9 @@ def size_gears(
         if g is not None:
             n, how = float(g), "given"
         else:
-            n = max(float(min_gear), float(np.ceil(abs(peak[k]) / (f * per_ratio))))
-            how = "sized"
+            need = float(np.ceil(abs(peak[k]) / (f * per_ratio)))
+            n = max(float(min_gear), need)
+            how = "sized" if need >= min_gear else f"min_gear; {need:g} would do"
         ratios.append(n)
         stalls.append(n * per_ratio)
         lines.append(
