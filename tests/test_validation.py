@@ -200,7 +200,7 @@ def test_urdf_moving_link_without_inertial(tmp_path):
     text = re.sub(r'(<link name="link2">)\s*<inertial>.*?</inertial>', r"\1", URDF_TEXT, flags=re.S)
     assert text.count("<inertial>") == 1
     with pytest.raises(
-        RobotModelError, match=r"link 'link2' \(moved by joint 'elbow'\) has mass 0"
+        RobotModelError, match=r"link 'link2' \(moved by joint 'elbow'\) has no <inertial>"
     ):
         load_urdf(_write(tmp_path, "noinertial", text))
 
@@ -231,7 +231,9 @@ def test_urdf_floating_base_joint(tmp_path, joint_type):
     text = URDF_TEXT.replace(
         '<joint name="shoulder" type="revolute">', f'<joint name="shoulder" type="{joint_type}">'
     )
-    with pytest.raises(RobotModelError, match="joint 'shoulder' is a floating base"):
+    with pytest.raises(
+        RobotModelError, match=r"joint 'shoulder' is of type '\w+' \(a floating base\)"
+    ):
         load_urdf(_write(tmp_path, joint_type, text))
 
 
@@ -290,8 +292,8 @@ def test_scenario_other_fields():
         Scenario("m", true_motors=(paper_motor(True, 88.0),) * 3)
     with pytest.raises(ConfigError, match=r"NOTCConfig\.learning_rate must be > 0"):
         NOTCConfig(learning_rate=0.0)
-    with pytest.raises(ConfigError, match=r"NOTCConfig\.inputs must be 'q' or 'q,v'"):
-        NOTCConfig(inputs="v")
+    with pytest.raises(ConfigError, match=r"NOTC inputs 'torque'"):
+        NOTCConfig(inputs="torque")
 
 
 def _base_controller():
@@ -340,8 +342,8 @@ def test_notc_bad_teaching_and_inputs():
     net = TwoLayerPerceptron(2, 3, 2, 0.045)
     with pytest.raises(ConfigError, match="NOTC teaching signal 'foo'"):
         NOTC(_base_controller(), net, teaching="foo")
-    with pytest.raises(ConfigError, match="NOTC inputs must be 'q' or 'q,v'"):
-        NOTC(_base_controller(), net, inputs="v")
+    with pytest.raises(ConfigError, match="NOTC inputs 'q,q'"):
+        NOTC(_base_controller(), net, inputs="q,q")
 
 
 @pytest.mark.parametrize("alpha", [0.0, -0.045, math.nan])
