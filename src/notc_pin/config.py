@@ -88,7 +88,11 @@ def _windows_for(reference, t_split: float, duration: float) -> Windows:
 
 
 def _per_joint(name: str, value, nv: int) -> tuple[float, ...]:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    """One number for every joint, or one per joint; ConfigError naming ``name`` otherwise."""
+    items = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(x, bool) or not isinstance(x, int | float | np.floating) for x in items):
+        raise ConfigError(f"{name} must be a number or an array of {nv} numbers, got {value!r}")
+    arr = np.atleast_1d(np.asarray(items, dtype=float))
     if arr.size == 1:
         arr = np.full(nv, arr[0])
     if arr.size != nv:
@@ -252,11 +256,77 @@ def load_motor_toml(path: str | Path) -> MotorSpec:
     return MotorSpec.from_dict(read_toml(path))
 
 
+_NUMBER = (int, float)
+# type of each top-level key of a scenario TOML, and how to name it in an error
+_TOP_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "name": ((str,), "a string"),
+    "description": ((str,), "a string"),
+    "robot": ((str,), "a robot name or URDF path"),
+    "duration": (_NUMBER, "a number of seconds"),
+    "Ts": (_NUMBER, "a number of seconds"),
+    "h": (_NUMBER, "a number of seconds"),
+    "electrical": ((bool,), "true or false"),
+    "controller": ((str,), "a controller name"),
+    "perturbation": ((dict,), "a table"),
+    "perturbation_random": ((dict,), "a table"),
+    "reference": ((dict,), "a table"),
+    "motors": ((dict,), "a table"),
+    "motors_file": ((str,), "a file path"),
+    "gains": ((dict,), "a table"),
+    "notc": ((dict,), "a table"),
+    "torques": ((list,), "an array of tables [[torques]]"),
+    "friction": ((dict, bool), "a table (or false)"),
+    "payload": ((dict,), "a table"),
+    "windows": ((dict,), "a table"),
+}
+
+
+def _array_of(where: str, value) -> list:
+    if not isinstance(value, list):
+        raise ConfigError(f"scenario TOML: {where} must be an array, got {value!r}")
+    return value
+
+
+def _array(where: str, value) -> tuple:
+    """A TOML array of numbers as a tuple; ConfigError naming ``where`` otherwise."""
+    _array_of(where, value)
+    for x in value:
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            raise ConfigError(f"scenario TOML: {where} must be an array of numbers, got {value!r}")
+    return tuple(value)
+
+
+def _check_top_types(data: dict) -> None:
+    for key, value in data.items():
+        types, what = _TOP_TYPES.get(key, ((object,), ""))
+        bad_bool = isinstance(value, bool) and bool not in types and types != (object,)
+        if not isinstance(value, types) or bad_bool:
+            raise ConfigError(f"scenario TOML: {key} must be {what}, got {value!r}")
+    for k, tab in enumerate(data.get("torques", [])):
+        if not isinstance(tab, dict):
+            raise ConfigError(f"scenario TOML: torques[{k}] must be a table, got {tab!r}")
+
+
 def scenario_from_dict(
     data: dict, base_dir: Path = Path("."), robot: str | None = None, log=None
 ) -> Resolved:
-    """A concrete scenario from a parsed scenario TOML (see ``examples/ur5_notc.toml``)."""
+    """A concrete scenario from a parsed scenario TOML (see ``examples/ur5_notc.toml``).
+
+    Raises:
+        ConfigError: naming the key and the value, for any invalid entry.
+    """
     _only("scenario", data, _TOP)
+    _check_top_types(data)
+    try:
+        return _scenario_from_dict(data, base_dir, robot, log)
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        # a value of the wrong shape deep inside a table: name it rather than crash
+        raise ConfigError(f"scenario TOML: invalid entry ({type(exc).__name__}: {exc})") from None
+
+
+def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> Resolved:
     robot = robot or data.get("robot")
     if not robot:
         raise ConfigError("scenario TOML needs robot = NAME or PATH (or pass --robot)")
@@ -293,7 +363,10 @@ def scenario_from_dict(
         tab = _only("reference", data["reference"], {f.name for f in fields(ReferenceSpec)})
         tab = {
             k: (
-                tuple(tuple(w) for w in v)
+                tuple(
+                    _array(f"reference.waypoints[{i}] [rad]", w)
+                    for i, w in enumerate(_array_of("reference.waypoints", v))
+                )
                 if k == "waypoints"
                 else tuple(v)
                 if isinstance(v, list)
@@ -364,7 +437,7 @@ def scenario_from_dict(
         kw["payload_mass"] = None
     if "windows" in data:
         t = _only("windows", data["windows"], {"dwell_before", "ramp", "dwell_after"})
-        kw["windows"] = Windows(**{k: tuple(v) for k, v in t.items()})
+        kw["windows"] = Windows(**{k: _array(f"windows.{k} [s]", v) for k, v in t.items()})
     return ndof_scenario(robot, data.get("name"), log=log, **kw)
 
 

@@ -25,7 +25,10 @@ class SimulationDiverged(RuntimeError):
 
 
 def check_finite(name: str, value: float) -> float:
-    """Return ``value`` as float, or raise ConfigError if it is not a finite real number."""
+    """Return ``value`` as float, or raise ConfigError if it is not a finite real number
+    (booleans and strings are refused, not converted)."""
+    if isinstance(value, bool | str | bytes):
+        raise ConfigError(f"{name} must be a finite number, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -52,7 +55,11 @@ def check_nonnegative(name: str, value: float) -> float:
 
 
 def check_vector(name: str, value: Sequence[float] | np.ndarray, size: int | None = None) -> tuple:
-    """Return ``value`` as a tuple of finite floats of length ``size`` (any length if None)."""
+    """Return ``value`` as a tuple of finite floats of length ``size`` (any length if None);
+    booleans and strings are refused, not converted."""
+    items = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(x, bool | str | bytes) for x in items):
+        raise ConfigError(f"{name} must be a vector of numbers, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):

@@ -650,6 +650,11 @@ class Payload:
     def __post_init__(self) -> None:
         object.__setattr__(self, "mass", check_positive("Payload.mass [kg]", self.mass))
         object.__setattr__(self, "com", check_vector("Payload.com [m]", self.com, 3))
+        if not isinstance(self.inertia, Sequence | np.ndarray) or isinstance(self.inertia, str):
+            raise ConfigError(
+                f"Payload.inertia [kg m^2] must be 3 principal moments or a 3x3 matrix, "
+                f"got {self.inertia!r}"
+            )
         if len(self.inertia) == 0:
             d = 0.4 * self.mass * 0.02**2
             inertia = ((d, 0.0, 0.0), (0.0, d, 0.0), (0.0, 0.0, d))
@@ -687,8 +692,8 @@ class Payload:
         return cls(
             frame=str(data["frame"]),
             mass=data["mass"],
-            com=tuple(data.get("com", (0.0, 0.0, 0.0))),
-            inertia=tuple(data.get("inertia", ())),
+            com=data.get("com", (0.0, 0.0, 0.0)),
+            inertia=data.get("inertia", ()),
         )
 
 

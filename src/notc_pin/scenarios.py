@@ -487,3 +487,42 @@ def paper_scenario(name: str) -> Scenario:
 
 
 from . import baselines as _baselines  # noqa: E402, F401  (registers the baseline controllers)
+
+
+def endurance_scenario(duration: float = 600.0, period: float = 20.0) -> Scenario:
+    """A long NOTC run of the paper arm: every ``period`` [s] a move out (from 1.5 s into the
+    period) and, half a period later, the move back, with the 2 N m load switched on 5 s into each
+    period and off again 10 s later. For checking long-run stability and bounded weights."""
+    from .trajectories import Move, RampDwellReference
+
+    duration = check_positive("endurance duration [s]", duration)
+    period = check_positive("endurance period [s]", period)
+    if period < 16.0:
+        raise ConfigError(f"endurance period must be >= 16 s (two moves, two steps), got {period}")
+    cycles = int(duration // period)
+    if cycles < 1:
+        raise ConfigError(f"endurance duration {duration} s is shorter than one period {period} s")
+    v = 0.048
+    moves = []
+    for k in range(cycles):
+        t0 = k * period
+        moves.append(Move(t0 + 1.5, 1.5, (-v, -v), 0.05))
+        moves.append(Move(t0 + 0.5 * period + 1.5, 1.5, (v, v), 0.05))
+    torques = []
+    for k in range(cycles):
+        t0 = k * period
+        torques.append(StepDisturbance(t0 + 5.0, (-2.0, -2.0)))
+        torques.append(StepDisturbance(t0 + 15.0, (2.0, 2.0)))
+
+    def reference() -> RampDwellReference:
+        return RampDwellReference((0.0, 0.0), moves)
+
+    return Scenario(
+        "notc-endurance",
+        f"CT + NOTC, {duration:g} s of repeated moves and 2 N m load steps (period {period:g} s)",
+        notc=NOTCConfig(),
+        torques=tuple(torques),
+        duration=duration,
+        windows=Windows((4.5, 5.0), (2.5, 2.95), (duration - 0.5, duration)),
+        reference=reference,
+    )

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError, check_finite, check_positive, check_vector
+from .errors import ConfigError, check_finite, check_nonnegative, check_positive, check_vector
 
 
 class Reference(ABC):
@@ -387,12 +387,16 @@ class ReferenceSpec:
         object.__setattr__(
             self, "frequencies", check_vector("ReferenceSpec.frequencies [Hz]", self.frequencies)
         )
-        if not isinstance(self.moves, int) or self.moves < 1:
+        if isinstance(self.moves, bool) or not isinstance(self.moves, int) or self.moves < 1:
             raise ConfigError(f"ReferenceSpec.moves must be an integer >= 1, got {self.moves!r}")
-        check_positive("ReferenceSpec.move_time [s]", self.move_time)
-        check_positive("ReferenceSpec.ramp [s]", self.ramp)
-        if self.dwell < 0 or self.margin < 0:
-            raise ConfigError("ReferenceSpec.dwell [s] and .margin [rad] must be >= 0")
+        object.__setattr__(
+            self, "move_time", check_positive("ReferenceSpec.move_time [s]", self.move_time)
+        )
+        object.__setattr__(self, "ramp", check_positive("ReferenceSpec.ramp [s]", self.ramp))
+        object.__setattr__(self, "dwell", check_nonnegative("ReferenceSpec.dwell [s]", self.dwell))
+        object.__setattr__(
+            self, "margin", check_nonnegative("ReferenceSpec.margin [rad]", self.margin)
+        )
 
     def _vec(self, name: str, v: tuple, nv: int) -> np.ndarray:
         if len(v) == 1:
