@@ -175,12 +175,12 @@ class Result:
         for key in ("joint_names", "samples", "signals"):
             if key not in meta:
                 raise ConfigError(f"result metadata {json_path} has no '{key}' field")
-        with open(csv_path, encoding="utf-8") as f:
-            header = f.readline().strip().split(",")
-            try:
+        try:
+            with open(csv_path, encoding="utf-8") as f:
+                header = f.readline().strip().split(",")
                 table = np.loadtxt(f, delimiter=",", ndmin=2)
-            except ValueError as exc:
-                raise ConfigError(f"result table {csv_path} is corrupt: {exc}") from None
+        except (ValueError, UnicodeDecodeError) as exc:  # UnicodeDecodeError is a ValueError
+            raise ConfigError(f"result table {csv_path} is corrupt: {exc}") from None
         if header[0] != "t":
             raise ConfigError(f"result table {csv_path}: first column must be 't', got {header[0]}")
         if table.shape[0] != meta["samples"]:

@@ -1,0 +1,112 @@
+"""Bad inputs from outside (robot names, configuration, results, CLI): each is refused with the
+exact error type and a message naming the culprit; unstable learning rates stop the run early
+with a diverged, partial result that says when and which joint."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from notc_pin.actuators import paper_motors
+from notc_pin.errors import ConfigError, RobotModelError
+from notc_pin.metrics import Windows
+from notc_pin.plant import JointFriction, Plant
+from notc_pin.results import Result
+from notc_pin.robots import (
+    LinkPerturbation,
+    Payload,
+    Perturbation,
+    apply_perturbation,
+    attach_payload,
+    load_robot,
+    paper_arm,
+)
+from notc_pin.scenarios import FrictionSpec, NOTCConfig, Scenario, build, paper_scenario, run
+
+ARM = paper_arm(with_visuals=False).model
+
+
+@pytest.mark.parametrize(
+    "make, error, culprit",
+    [
+        (lambda: load_robot("nonexistent_bot"), RobotModelError, "nonexistent_bot"),
+        (lambda: load_robot("iiwa"), RobotModelError, "iiwa"),
+        (lambda: load_robot("/no/such/arm.urdf"), RobotModelError, "/no/such/arm.urdf"),
+        (
+            lambda: apply_perturbation(ARM, Perturbation({"forearm": LinkPerturbation()})),
+            ConfigError,
+            "forearm",
+        ),
+        (
+            lambda: apply_perturbation(ARM, Perturbation({"tool": LinkPerturbation()})),
+            ConfigError,
+            "tool",
+        ),
+        (lambda: attach_payload(ARM, Payload("gripper", 1.0)), ConfigError, "gripper"),
+        (lambda: Payload("tool", -1.0), ConfigError, "Payload.mass"),
+        (lambda: Payload("tool", 1.0, com=(0.0, 0.0)), ConfigError, "Payload.com"),
+        (lambda: Payload("tool", 1.0, inertia=(1.0, 1.0, 5.0)), ConfigError, "triangle"),
+        (lambda: Perturbation.from_dict({"link1": {"mass": 2.0}}), ConfigError, "mass"),
+        (lambda: Perturbation.from_dict({"link1": 3}), ConfigError, "link1"),
+        (lambda: JointFriction((1.0, 1.0), (1.0,)), ConfigError, "same size"),
+        (lambda: JointFriction((1.0, -1.0), (1.0, 1.0)), ConfigError, "viscous[1]"),
+        (
+            lambda: Plant(ARM, paper_motors(True), friction=JointFriction((1.0,) * 3, (0.0,) * 3)),
+            ConfigError,
+            "JointFriction has 3 joints",
+        ),
+        (
+            lambda: build(Scenario("f", friction=FrictionSpec((1.0,) * 3, (1.0,) * 3))),
+            ConfigError,
+            "FrictionSpec has 3 joints",
+        ),
+        (lambda: Scenario("c", controller="lqr"), ConfigError, "'lqr'"),
+        (lambda: Scenario("d", duration=3.0), ConfigError, "Windows.dwell_before ends at 5.0 s"),
+        (lambda: Scenario("w", windows=Windows(ramp=(2.0, 12.0))), ConfigError, "Windows.ramp"),
+        (lambda: NOTCConfig(hidden=0), ConfigError, "NOTCConfig.hidden"),
+        (lambda: NOTCConfig(seed=1.5), ConfigError, "NOTCConfig.seed"),
+        (lambda: NOTCConfig(learning_rate=float("nan")), ConfigError, "learning_rate"),
+    ],
+)
+def test_bad_input_is_refused_naming_the_culprit(make, error, culprit):
+    with pytest.raises(error) as info:
+        make()
+    assert type(info.value) is error
+    assert culprit in str(info.value)
+
+
+@pytest.mark.parametrize("alpha", [0.5, 5.0])
+def test_unstable_learning_rate_stops_with_a_partial_diverged_result(tmp_path, alpha):
+    sc = paper_scenario("notc-disturbed")
+    res = run(sc.with_(notc=NOTCConfig(learning_rate=alpha)))
+    assert res.status == "diverged"
+    assert "joint 'shoulder'" in res.message or "joint 'elbow'" in res.message
+    assert "at t=" in res.message
+    assert res.time[-1] < 1.0  # stopped early, not run to 10 s
+    assert np.all(np.isfinite(res["q"]))
+    csv_path, _ = res.save(tmp_path, "bad")
+    back = Result.load(csv_path)
+    assert back.status == "diverged" and back.message == res.message
+
+
+def test_binary_garbage_result_file_is_refused(tmp_path):
+    csv_path, _ = run(
+        paper_scenario("ct-structured").with_(
+            duration=0.1, windows=Windows((0.0, 0.05), (0.05, 0.08), (0.08, 0.1))
+        )
+    ).save(tmp_path, "r")
+    csv_path.write_bytes(b"\x00\xff\xfe garbage \x00" * 50)
+    with pytest.raises(ConfigError, match=r"r\.csv"):
+        Result.load(csv_path)
+
+
+def test_cli_debug_shows_the_traceback():
+    base = [sys.executable, "-m", "notc_pin.cli"]
+    plain = subprocess.run([*base, "run", "nope", "--out", "x"], capture_output=True, text=True)
+    debug = subprocess.run(
+        [*base, "--debug", "run", "nope", "--out", "x"], capture_output=True, text=True
+    )
+    assert plain.returncode == 2 and "Traceback" not in plain.stderr
+    assert len(plain.stderr.strip().splitlines()) == 1
+    assert debug.returncode != 0 and "Traceback" in debug.stderr and "ConfigError" in debug.stderr
