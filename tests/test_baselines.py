@@ -16,15 +16,15 @@ from notc_pin.baselines import (
 from notc_pin.cli import main
 from notc_pin.compare import (
     CONTROLLER_SPECS,
-    SumOfSines,
+    ReferenceFactory,
     compare,
     paper_setup,
+    robot_setup,
     scenario_set,
-    ur5_urdf,
-    urdf_setup,
 )
+from notc_pin.errors import ConfigError
 from notc_pin.metrics import Windows
-from notc_pin.robots import apply_perturbation, load_urdf, paper_arm
+from notc_pin.robots import apply_perturbation, load_robot, paper_arm
 from notc_pin.scenarios import build, paper_scenario, run
 from notc_pin.simulation import simulate
 
@@ -36,8 +36,8 @@ def _true_paper():
 
 
 def _ur5():
-    setup = urdf_setup(ur5_urdf(), "ur5")
-    model = load_urdf(setup.urdf, with_visuals=False).model
+    setup = robot_setup("ur5")
+    model = load_robot(setup.urdf, with_visuals=False).model
     return apply_perturbation(model, setup.perturbation), MotorBank(setup.true_motors)
 
 
@@ -146,16 +146,24 @@ def test_adaptive_estimate_moves_toward_true_parameters_on_exciting_trajectory()
     assert res["theta_error_norm"][-1] < res["theta_error_norm"][0]
 
 
-def test_sum_of_sines_derivatives_match_finite_differences():
-    ref = SumOfSines((0.1, -0.2), (0.2, 0.1), (0.5, 1.0))
-    t, h = 0.37, 1e-6
-    q0, v0, a0, j0 = ref.sample(t)
-    q1, v1, a1, _ = ref.sample(t + h)
-    assert (q1 - q0) / h == pytest.approx(v0, rel=1e-4)
-    assert (v1 - v0) / h == pytest.approx(a0, rel=1e-4)
-    assert (a1 - a0) / h == pytest.approx(j0, rel=1e-4)
+def test_fast_reference_derivatives_match_finite_differences_and_start_at_rest():
+    """The 'fast' scenario's sines (trajectories.SumOfSines, 0.2 rad at 0.5 Hz + 0.1 rad at 1 Hz
+    per joint): consistent derivatives, at rest at q0 at t = 0, inside the joint limits."""
+    factory = ReferenceFactory("sines", (0.1, -0.2), (-1.0, -1.0), (1.0, 1.0))
+    ref = factory()
+    for t in (0.37, 1.6):  # during and after the 1 s fade-in
+        h = 1e-6
+        q0, v0, a0, j0 = ref.sample(t)
+        q1, v1, a1, _ = ref.sample(t + h)
+        assert (q1 - q0) / h == pytest.approx(v0, rel=1e-4)
+        assert (v1 - v0) / h == pytest.approx(a0, rel=1e-4)
+        assert (a1 - a0) / h == pytest.approx(j0, rel=1e-4, abs=1e-4)
     assert ref.sample(0.0)[0] == pytest.approx([0.1, -0.2])
     assert ref.sample(0.0)[1] == pytest.approx([0.0, 0.0])
+    q = ref.sample_grid(np.linspace(0.0, 10.0, 2001))[0]
+    assert 0.25 < np.abs(q - [0.1, -0.2]).max() <= 0.3  # within the sum of the amplitudes
+    with pytest.raises(ConfigError, match="joint 1 leaves its limits"):
+        ReferenceFactory("sines", (0.9, 0.0), (-1.0, -1.0), (1.0, 1.0))()
 
 
 def test_compare_writes_table_and_plots(tmp_path):
@@ -175,6 +183,8 @@ def test_compare_writes_table_and_plots(tmp_path):
         (["compare", "--out", "x", "--controllers", "nope"], "unknown controller"),
         (["compare", "--out", "x", "--scenarios", "paper,bad"], "unknown scenario"),
         (["compare", "--out", "x", "--robot", "nothing"], "--robot"),
+        (["compare", "--out", "x", "--robot", "kinova"], "continuous joints"),
+        (["compare", "--out", "x", "--robot", "panda", "--scenarios", "fast"], "leaves its limits"),
     ],
 )
 def test_compare_bad_input_one_line(argv, culprit, capsys):
@@ -216,6 +226,14 @@ def test_pid_anti_windup_clamps_and_holds():
     # on the reference again: the output leaves saturation at once (no wound-up integrator)
     qd, vd, _, _ = paper_reference().sample(2.0)
     assert np.all(np.abs(sat.step(2.0, qd, vd)) < 12.0)
+
+
+def test_robot_setup_takes_example_robot_data_names():
+    """Any name of robots.ERD_ROBOTS is a --robot (loaded by robots.load_robot, joints locked)."""
+    setup = robot_setup("panda")
+    assert setup.name == "panda" and setup.urdf == "panda" and len(setup.kp) == 7
+    assert setup.payload_frame == "panda_hand"
+    assert len(scenario_set(setup)["paper"].reference().sample(0.0)[0]) == 7
 
 
 def test_baselines_run_on_the_ur5(tmp_path):

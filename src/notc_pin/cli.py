@@ -294,7 +294,10 @@ def build_parser() -> argparse.ArgumentParser:
         "slotine-li. Lists may be comma or space separated; 'all' selects every one.",
     )
     c.add_argument(
-        "--robot", default="paper", help="'paper' (default), 'ur5', or a fixed-base URDF path"
+        "--robot",
+        default="paper",
+        help="'paper' (default), an example-robot-data name (ur5, panda, ...; listed by `notc-pin "
+        "scenarios`), or a fixed-base URDF path",
     )
     c.add_argument("--scenarios", nargs="+", help="scenario names (default: all)")
     c.add_argument("--controllers", nargs="+", help="controller names (default: all)")

@@ -4,8 +4,8 @@
 ``DIR/compare.csv``, ``DIR/compare.md`` and ``DIR/<scenario>.png`` (|q_d - q| and voltage of every
 controller, per joint).
 
-Robots: ``paper`` (the 2-DOF arm of the paper, DESIGN.md s.1), ``ur5`` (example-robot-data's
-``ur5_robot.urdf``, located through the installed distribution) or a path to a fixed-base URDF.
+Robots: ``paper`` (the 2-DOF arm of the paper, DESIGN.md s.1), an example-robot-data name
+(``ur5``, ``panda``, ...: :func:`notc_pin.robots.load_robot`) or a path to a fixed-base URDF.
 For a URDF robot the set-up follows documented rules (:func:`urdf_setup`): Table I motors,
 gears from the effort limits, PD gains with the paper's elbow loop dynamics, a 20 % heavier
 true robot.
@@ -13,7 +13,6 @@ true robot.
 
 from __future__ import annotations
 
-import importlib.metadata
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -24,18 +23,21 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .actuators import DCMotor, paper_motor
-from .controllers import Controller
+from .actuators import DCMotor, MotorBank, paper_motor, paper_motors
+from .baselines import pd_bandwidth
+from .controllers import Controller, pd_gains_for_bandwidth
 from .errors import ConfigError
 from .metrics import Windows, standard_metrics
 from .results import Result, _atomic_write_text
 from .robots import (
+    ERD_ROBOTS,
     PAPER_URDF,
     LinkPerturbation,
     Payload,
     Perturbation,
     _child_link_name,
-    load_urdf,
+    load_robot,
+    paper_arm,
     paper_perturbation,
 )
 from .scenarios import (
@@ -47,57 +49,48 @@ from .scenarios import (
     build,
 )
 from .simulation import MeasurementNoise, simulate
-from .trajectories import Move, RampDwellReference, Reference, paper_reference
+from .trajectories import (
+    Move,
+    RampDwellReference,
+    Reference,
+    SumOfSines,
+    _tangent_limits,
+    paper_reference,
+)
 
 # ---------------------------------------------------------------------------------------------
-# a minimal periodic reference (issue 4 adds a general one to trajectories.py)
+# references
 
-
-class SumOfSines(Reference):
-    """q_d(t) = q0 + sum_k A_k (1 - cos(w_k t)) per joint: starts at rest at q0, periodic.
-
-    Args:
-        q0: start [rad] per joint; amplitudes: A_k [rad] (same for every joint);
-        frequencies: f_k [Hz].
-    """
-
-    def __init__(self, q0: Sequence[float], amplitudes: Sequence[float], frequencies) -> None:
-        self.q0 = np.asarray(q0, dtype=float)
-        self.nq = self.q0.size
-        self.A = np.asarray(amplitudes, dtype=float)
-        self.w = 2.0 * np.pi * np.asarray(frequencies, dtype=float)
-        if self.A.shape != self.w.shape or self.A.ndim != 1:
-            raise ConfigError("SumOfSines: amplitudes and frequencies must be equal-length lists")
-
-    def sample(self, t):
-        t_arr = np.asarray(t, dtype=float)
-        tt = t_arr.reshape(-1, 1, 1)
-        wt = self.w * tt  # (N, 1, K)
-        A, w = self.A, self.w
-        one = np.ones(self.nq)[None, :, None]
-        q = self.q0 + ((A * (1 - np.cos(wt))) * one).sum(-1)
-        dq = ((A * w * np.sin(wt)) * one).sum(-1)
-        ddq = ((A * w**2 * np.cos(wt)) * one).sum(-1)
-        dddq = ((-A * w**3 * np.sin(wt)) * one).sum(-1)
-        if t_arr.ndim == 0:
-            return q[0], dq[0], ddq[0], dddq[0]
-        return q, dq, ddq, dddq
+FAST_AMPLITUDES = (0.2, 0.1)  # rad, every joint
+FAST_FREQUENCIES = (0.5, 1.0)  # Hz
+FAST_RAMP = 1.0  # s, fade-in of the sines (trajectories.SumOfSines)
 
 
 @dataclass(frozen=True)
 class ReferenceFactory:
     """A picklable reference factory: ``kind`` "ramp" (the paper's ramps and dwells from q0) or
-    "sines" (:class:`SumOfSines`, amplitudes 0.2 and 0.1 rad at 0.5 and 1 Hz)."""
+    "sines" (:class:`~notc_pin.trajectories.SumOfSines` centred at q0: 0.2 rad at 0.5 Hz +
+    0.1 rad at 1 Hz on every joint, zero phase, faded in over 1 s so it starts at rest at q0;
+    ConfigError if q0 +- 0.3 rad leaves the joint limits ``lower``, ``upper`` [rad])."""
 
     kind: str
     q0: tuple[float, ...]
+    lower: tuple[float, ...] | None = None
+    upper: tuple[float, ...] | None = None
 
     def __call__(self) -> Reference:
         if self.kind == "ramp":
             v = tuple(-0.048 for _ in self.q0)
             return RampDwellReference(self.q0, (Move(1.5, 1.5, v, 0.05), Move(6.5, 1.5, v, 0.05)))
         if self.kind == "sines":
-            return SumOfSines(self.q0, (0.2, 0.1), (0.5, 1.0))
+            return SumOfSines(
+                self.q0,
+                [FAST_AMPLITUDES for _ in self.q0],
+                FAST_FREQUENCIES,
+                ramp=FAST_RAMP,
+                lower=self.lower,
+                upper=self.upper,
+            )
         raise ConfigError(f"ReferenceFactory.kind must be 'ramp' or 'sines', got {self.kind!r}")
 
 
@@ -122,11 +115,19 @@ class RobotSetup:
     step_torque: tuple[float, ...]
     friction: FrictionSpec
     ramp: Callable[[], Reference] = field(default=paper_reference)
+    lower: tuple[float, ...] | None = None  # joint limits [rad] the 'fast' sines must respect
+    upper: tuple[float, ...] | None = None
+
+
+def _limits(model: pin.Model) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    lo, hi = _tangent_limits(model)
+    return tuple(float(x) for x in lo), tuple(float(x) for x in hi)
 
 
 def paper_setup() -> RobotSetup:
     """The paper's arm (DESIGN.md s.1). Friction rule: Coulomb 2 % and viscous 1 % (per rad/s)
     of the URDF effort limit (20, 10 N m)."""
+    lower, upper = _limits(paper_arm(with_visuals=False).model)
     return RobotSetup(
         name="paper",
         urdf=str(PAPER_URDF),
@@ -140,19 +141,9 @@ def paper_setup() -> RobotSetup:
         payload_mass=0.5,
         step_torque=(-2.0, -2.0),
         friction=FrictionSpec(viscous=(0.2, 0.1), coulomb=(0.4, 0.2)),
+        lower=lower,
+        upper=upper,
     )
-
-
-def ur5_urdf() -> Path:
-    """Path of example-robot-data's ``ur5_robot.urdf`` in the installed distribution."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise ConfigError("robot 'ur5' needs the example-robot-data package installed") from None
-    for f in dist.files or ():
-        if str(f).endswith("ur_description/urdf/ur5_robot.urdf"):
-            return Path(dist.locate_file(f))
-    raise ConfigError("ur5_robot.urdf not found in the example-robot-data distribution")
 
 
 # The paper's elbow loop, the template of the PD gain rule for URDF robots.
@@ -160,85 +151,96 @@ _V_NOM = 24.0  # V, supply voltage of the gear rule
 
 
 def _paper_elbow_loop() -> tuple[float, float]:
-    """(omega_n^2 [1/s^2], 2 zeta omega_n [1/s]) of the paper's elbow PD loop, motor side, at
-    q = 0 with the controller's model: J theta'' + (B + K^2/R + K Kd/R) theta' + K Kp/R theta
-    (omega_n = 169 rad/s, zeta = 2.9)."""
-    robot = load_urdf(PAPER_URDF, with_visuals=False)
-    m = paper_motor(False, 210.0)
-    M = pin.crba(robot.model, robot.model.createData(), np.zeros(2))
+    """(omega_n [rad/s], zeta) of the paper's elbow PD loop, motor side, at q = 0 with the
+    controller's model: J theta'' + (B + K K_b/R + K Kd/R) theta' + K Kp/R theta, J = J_m +
+    M_11/n^2 (omega_n = 169 rad/s, zeta = 2.9)."""
+    model = paper_arm(with_visuals=False).model
+    motors = paper_motors(False)
+    kp, kd = (7.45, 9.40), (5.0, 0.20)
+    wn = float(pd_bandwidth(model, motors, kp, np.zeros(2))[1])
+    m = paper_motor(False, motors.n[1])
+    M = pin.crba(model, model.createData(), np.zeros(2))
     J = m.J_m + M[1, 1] / m.n**2
-    return m.K_m * 9.40 / (m.R * J), (m.B_m + m.K_m**2 / m.R + m.K_m * 0.20 / m.R) / J
+    return wn, (m.B_m + m.K_m * m.K_b / m.R + m.K_m * kd[1] / m.R) / (J * 2.0 * wn)
 
 
-def urdf_setup(path: str | Path, name: str | None = None) -> RobotSetup:
-    """Set-up of any fixed-base URDF arm, by documented rules:
+def urdf_setup(robot: str | Path, name: str | None = None) -> RobotSetup:
+    """Set-up of any fixed-base arm, an example-robot-data name or a URDF path
+    (:func:`notc_pin.robots.load_robot`), by documented rules:
 
     * motors: Table I (accurate in the plant, inaccurate in the controller), one per joint;
     * gears: the URDF's transmission reduction if given and > 1, else n_j = effort_limit_j / stall
       torque of the true motor at 24 V (K_m 24 / R), rounded, at least 1;
     * PD gains: per joint the motor-side loop, linearised at q0 = neutral with the controller's
       model, has the natural frequency and damping of the paper's elbow loop
-      (Kp = omega_n^2 R^ J / K^, Kd = (2 zeta omega_n J - B^ - K^^2/R^) R^/K^, >= 0). Not the
-      shoulder's: its zeta = 26 needs a velocity gain K Kd / (R J) whose product with Ts exceeds
-      2 on the light UR5 joints, a velocity loop that the 1 ms sampling makes unstable;
+      (:func:`notc_pin.controllers.pd_gains_for_bandwidth`: Kp = omega_n^2 R^ J / K^,
+      Kd = (2 zeta omega_n J - B^ - K^ K_b^/R^) R^/K^, >= 0). Not the shoulder's: its zeta = 26
+      needs a velocity gain K Kd / (R J) whose product with Ts exceeds 2 on the light UR5 joints,
+      a velocity loop that the 1 ms sampling makes unstable;
     * true robot: every moving link 20 % heavier with 20 % more rotational inertia;
-    * payload 1 kg on the last frame; step -2 N m per joint; friction as :func:`paper_setup`
-      (Coulomb 2 %, viscous 1 % per rad/s of the effort limit).
+    * payload 1 kg on the end-effector frame (the last frame, unless example-robot-data names
+      one); step -2 N m per joint; friction as :func:`paper_setup` (Coulomb 2 %, viscous 1 % per
+      rad/s of the effort limit);
+    * reference: the paper's ramps from q0; 'fast': sines within the joint limits.
     """
-    robot = load_urdf(path, with_visuals=False)
-    model = robot.model
+    loaded = load_robot(robot, with_visuals=False)
+    model = loaded.model
     nv = model.nv
+    if model.nq != nv:
+        raise ConfigError(
+            f"robot {str(robot)!r} has continuous joints (nq = {model.nq}, nv = {nv}); the "
+            "comparison needs revolute/prismatic joints (nq == nv)"
+        )
     effort = np.asarray(model.effortLimit, dtype=float)
     if np.any(~np.isfinite(effort)) or np.any(effort <= 0):
-        raise ConfigError(f"URDF {path}: every joint needs an effort limit > 0 for the gear rule")
+        raise ConfigError(f"URDF {robot}: every joint needs an effort limit > 0 for the gear rule")
     true0, hat0 = paper_motor(True, 1.0), paper_motor(False, 1.0)
-    stall = true0.K_m * _V_NOM / true0.R
+    stall = true0.stall_torque(_V_NOM)
     gears = []
     for j in range(nv):
-        g = robot.gear_ratios[j] if j < len(robot.gear_ratios) else None
+        g = loaded.gear_ratios[j] if j < len(loaded.gear_ratios) else None
         # a reduction of 1 in a URDF transmission is a placeholder (e.g. the UR description)
         gears.append(float(g) if g and g > 1 else float(max(1, round(effort[j] / stall))))
     q0 = pin.neutral(model)
-    M = pin.crba(model, model.createData(), q0)
-    w2, two_zw = _paper_elbow_loop()
-    kp, kd = [], []
-    for j, n in enumerate(gears):
-        J = hat0.J_m + M[j, j] / n**2
-        kp.append(float(w2 * hat0.R * J / hat0.K_m))
-        kd.append(
-            float(max(0.0, (two_zw * J - hat0.B_m - hat0.K_m**2 / hat0.R) * hat0.R / hat0.K_m))
-        )
+    model_motors = tuple(hat0.with_gear(n) for n in gears)
+    wn, zeta = _paper_elbow_loop()
+    kp, kd = pd_gains_for_bandwidth(model, MotorBank(model_motors), q0, wn, zeta)
     links = {
         _child_link_name(model, j): LinkPerturbation(mass_scale=1.2, inertia_scale=1.2)
         for j in range(1, model.njoints)
     }
+    lower, upper = _limits(model)
     return RobotSetup(
-        name=name or robot.name,
-        urdf=str(path),
+        name=name or loaded.name,
+        urdf=str(robot),
         perturbation=Perturbation(links),
         true_motors=tuple(true0.with_gear(n) for n in gears),
-        model_motors=tuple(hat0.with_gear(n) for n in gears),
-        kp=tuple(kp),
-        kd=tuple(kd),
+        model_motors=model_motors,
+        kp=kp,
+        kd=kd,
         q0=tuple(float(x) for x in q0),
-        payload_frame=model.frames[len(model.frames) - 1].name,
+        payload_frame=loaded.end_effector_frame,
         payload_mass=1.0,
         step_torque=tuple(-2.0 for _ in range(nv)),
         friction=FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort)),
         ramp=ReferenceFactory("ramp", tuple(float(x) for x in q0)),
+        lower=lower,
+        upper=upper,
     )
 
 
 def robot_setup(robot: str) -> RobotSetup:
-    """``paper``, ``ur5`` or a URDF path."""
+    """``paper``, an example-robot-data name of :data:`notc_pin.robots.ERD_ROBOTS` (``ur5``,
+    ``panda``, ...) or a URDF path."""
     if robot == "paper":
         return paper_setup()
-    if robot == "ur5":
-        return urdf_setup(ur5_urdf(), "ur5")
     p = Path(robot)
-    if p.suffix.lower() == ".urdf" or p.is_file():
-        return urdf_setup(p)
-    raise ConfigError(f"--robot must be 'paper', 'ur5' or a URDF file, got {robot!r}")
+    if robot in ERD_ROBOTS or p.suffix.lower() == ".urdf" or p.is_file():
+        return urdf_setup(robot)
+    raise ConfigError(
+        f"--robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
+        f"or a URDF file, got {robot!r}"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -254,7 +256,8 @@ def scenario_set(setup: RobotSetup) -> dict[str, Scenario]:
     * paper: the paper's conditions, step load ``step_torque`` at 5 s;
     * payload: a payload attached to ``payload_frame`` at 5 s, no step;
     * friction: unmodelled joint friction, no step;
-    * fast: sum of sines, 0.2 rad at 0.5 Hz + 0.1 rad at 1 Hz on every joint, no step;
+    * fast: sum of sines (:class:`~notc_pin.trajectories.SumOfSines`) centred at q0, 0.2 rad
+      at 0.5 Hz + 0.1 rad at 1 Hz on every joint, faded in over 1 s, no step;
     * noise: the paper scenario with Gaussian noise of 1e-4 rad on the measured angles.
     """
     base = Scenario(
@@ -279,7 +282,7 @@ def scenario_set(setup: RobotSetup) -> dict[str, Scenario]:
             base,
             name="fast",
             description="fast periodic trajectory",
-            reference=ReferenceFactory("sines", setup.q0),
+            reference=ReferenceFactory("sines", setup.q0, setup.lower, setup.upper),
         ),
         "noise": replace(
             base,
@@ -510,6 +513,11 @@ def compare(
     all_sc = scenario_set(setup)
     sc_names = _names(scenarios, SCENARIO_NAMES, "scenario")
     ctl_names = _names(controllers, tuple(CONTROLLER_SPECS), "controller")
+    for s in sc_names:  # references fail here, in one line, rather than in a worker process
+        try:
+            all_sc[s].reference()
+        except ConfigError as exc:
+            raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
     tasks = [
         (_with_duration(all_sc[s], duration), CONTROLLER_SPECS[c], c)
         for s in sc_names
