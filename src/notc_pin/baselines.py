@@ -550,9 +550,10 @@ def slotine_li_gamma_rule(ctx: BuildContext) -> float:
 
     Known limit: the rule looks at gravity at rest only. Along fast motions the inertial and
     viscous columns raise the adaptation rate; on the UR5's fast trajectory the rule's 88
-    diverges within 0.3 s (checked by hand: 40 diverges, 20 and 9 stay stable over 4 s), while on
-    the paper arm it is stable in every scenario. A trajectory-aware rule (the same bound along
-    the reference) gives 0.5-1.2 on the fast trajectory, far below what is stable.
+    diverges at 1.5 s, soon after the sines' 1 s fade-in ends (checked by hand: 40 diverges at
+    2.2 s, 20 stays stable over 4 s), while on the paper arm it is stable in every scenario. A
+    trajectory-aware rule (the same bound along the reference) gave 0.5-1.2 on the earlier
+    (1 - cos) fast trajectory, far below what is stable.
     """
     g = baseline_gains(ctx)
     reg = SlotineLiRegressor(ctx.robot.model)
