@@ -42,6 +42,11 @@ class Controller(ABC):
         self.signals = {name: np.zeros(self.nv) for name in self.signal_names}
         self.signals.update({name: np.zeros(1) for name in self.scalar_signal_names})
 
+    def prepare(self, times: np.ndarray) -> None:  # noqa: B027 (optional hook)
+        """Optional: precompute what depends only on time along the control grid ``times`` [s]
+        (e.g. the reference and feedforward terms), called once by the simulation before the run.
+        ``step`` must still accept any t; the default does nothing."""
+
     @abstractmethod
     def reset(self) -> None:
         """Return to the initial internal state (integrators, network weights)."""
@@ -123,17 +128,50 @@ class IndependentJointCT(Controller):
         for arr in self.signals.values():
             arr[:] = 0.0
 
+    def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
+        """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
+        v_ffc = self._n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
+        v_ct = np.zeros_like(v_ffc)
+        if self.computed_torque:
+            for k in range(v_ct.shape[0]):
+                v_ct[k] = self._ct_gain * pin.rnea(self.model, self.data, qd[k], vd[k], ad[k])
+        return v_ffc, v_ct
+
+    def prepare(self, times):
+        """Sample the reference and V_ffc, V_ct (one RNEA per control instant) along ``times``."""
+        times = np.asarray(times, dtype=float)
+        qd, vd, ad, jd = self.reference.sample_grid(times)
+        v_ffc, v_ct = self._feedforward(qd, vd, ad, jd)
+        self._grid = {float(t): k for k, t in enumerate(times)}
+        self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
+        self._v_ff = v_ffc + v_ct
+        self._out = np.zeros(self.nv)
+        self._tmp = np.zeros(self.nv)
+
     def step(self, t, q, v):
-        qd, vd, ad, jd = self.reference.sample(t)
         s = self.signals
         n = self._n
-        s["em"][:] = n * (qd - q)
-        s["dem"][:] = n * (vd - v)
-        s["v_pd"][:] = self.kp * s["em"] + self.kd * s["dem"]
-        s["v_ffc"][:] = n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
-        if self.computed_torque:
-            s["v_ct"][:] = self._ct_gain * pin.rnea(self.model, self.data, qd, vd, ad)
-        return s["v_pd"] + s["v_ffc"] + s["v_ct"]
+        k = self._grid.get(t) if hasattr(self, "_grid") else None
+        if k is None:  # off the prepared grid: sample the reference now
+            qd, vd, ad, jd = self.reference.sample(t)
+            s["em"][:] = n * (qd - q)
+            s["dem"][:] = n * (vd - v)
+            s["v_pd"][:] = self.kp * s["em"] + self.kd * s["dem"]
+            v_ffc, v_ct = self._feedforward(qd[None], vd[None], ad[None], jd[None])
+            s["v_ffc"][:] = v_ffc[0]
+            s["v_ct"][:] = v_ct[0]
+            return s["v_pd"] + s["v_ffc"] + s["v_ct"]
+        em, dem, v_pd, tmp, out = s["em"], s["dem"], s["v_pd"], self._tmp, self._out
+        np.subtract(self._qd[k], q, out=em)
+        em *= n
+        np.subtract(self._vd[k], v, out=dem)
+        dem *= n
+        np.multiply(self.kp, em, out=v_pd)
+        np.multiply(self.kd, dem, out=tmp)
+        v_pd += tmp
+        s["v_ffc"][:] = self._v_ffc[k]
+        s["v_ct"][:] = self._v_ct[k]
+        return np.add(v_pd, self._v_ff[k], out=out)
 
     def describe(self) -> dict:
         return {
@@ -193,6 +231,9 @@ class NOTC(Controller):
         self._x = np.zeros(n_in)
         self._init_signals()
         self.signals.update(base.signals)  # share the base's arrays: no copy per step
+
+    def prepare(self, times) -> None:
+        self.base.prepare(times)
 
     def reset(self) -> None:
         self.base.reset()

@@ -17,6 +17,11 @@ class ExternalTorque(ABC):
     def torque(self, t: float) -> np.ndarray:
         """tau_ext at time ``t`` [s], shape (nv,). Callers must not modify the returned array."""
 
+    def constant_on(self, t0: float, t1: float) -> bool:
+        """True if :meth:`torque` is the same at every time in [t0, t1] [s] (lets the integrator
+        evaluate it once per control period). The default, False, is always safe."""
+        return False
+
 
 class NoTorque(ExternalTorque):
     """Zero external torque."""
@@ -27,6 +32,9 @@ class NoTorque(ExternalTorque):
 
     def torque(self, t: float) -> np.ndarray:
         return self._zero
+
+    def constant_on(self, t0: float, t1: float) -> bool:
+        return True
 
 
 class StepTorque(ExternalTorque):
@@ -43,6 +51,9 @@ class StepTorque(ExternalTorque):
 
     def torque(self, t: float) -> np.ndarray:
         return self.value if t >= self._on_from else self._zero
+
+    def constant_on(self, t0: float, t1: float) -> bool:
+        return not (t0 < self._on_from <= t1)
 
     def __repr__(self) -> str:
         return f"StepTorque(time={self.time}, torque={self.value.tolist()})"
@@ -75,6 +86,9 @@ class SineTorque(ExternalTorque):
             )
         return self._out
 
+    def constant_on(self, t0: float, t1: float) -> bool:
+        return t1 < self.start
+
 
 class SumTorque(ExternalTorque):
     """The sum of several external torques."""
@@ -92,3 +106,6 @@ class SumTorque(ExternalTorque):
         for p in self.parts:
             self._out += p.torque(t)
         return self._out
+
+    def constant_on(self, t0: float, t1: float) -> bool:
+        return all(p.constant_on(t0, t1) for p in self.parts)

@@ -12,9 +12,11 @@ which is gradient descent on |t - y|^2 with t = y + e (Hagan, Demuth & Beale).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.special import expit
 
 from .errors import ConfigError, check_positive, check_vector
 
@@ -58,54 +60,71 @@ class TwoLayerPerceptron:
         self.reset()
 
     def reset(self) -> None:
-        """Redraw the initial weights from the seed; clear the cached activations."""
+        """Redraw the initial weights from the seed; clear the cached activations.
+
+        All weights and biases live in one flat vector (W1 | b1 row by row, then W2 | b2), so a
+        layer is one matrix [W b] applied to the input with a 1 appended, and the weight norm is
+        one dot product; ``W1``, ``b1``, ``W2``, ``b2`` are views into it.
+        """
         n_in, n_h, n_out = self.sizes
         rng = np.random.default_rng(self.seed)
         r = self.init_range
-        self.W1 = rng.uniform(-r, r, size=(n_h, n_in))
-        self.b1 = rng.uniform(-r, r, size=n_h)
-        self.W2 = np.zeros((n_out, n_h))
-        self.b2 = np.zeros(n_out)
-        self._x = np.zeros(n_in)
-        self._a1 = np.zeros(n_h)
+        self._theta = np.zeros(n_h * (n_in + 1) + n_out * (n_h + 1))
+        self._L1 = self._theta[: n_h * (n_in + 1)].reshape(n_h, n_in + 1)  # [W1 | b1]
+        self._L2 = self._theta[n_h * (n_in + 1) :].reshape(n_out, n_h + 1)  # [W2 | b2]
+        self.W1, self.b1 = self._L1[:, :n_in], self._L1[:, n_in]
+        self.W2, self.b2 = self._L2[:, :n_h], self._L2[:, n_h]
+        self.W1[:] = rng.uniform(-r, r, size=(n_h, n_in))
+        self.b1[:] = rng.uniform(-r, r, size=n_h)
+        self._xa = np.ones(n_in + 1)  # (x - offset) * scale, then 1
+        self._x = self._xa[:n_in]
+        self._a1a = np.ones(n_h + 1)  # hidden activations, then 1
+        self._a1 = self._a1a[:n_h]
+        self._n1 = np.zeros(n_h)
         self._y = np.zeros(n_out)
+        self._S1, self._S2, self._g = np.zeros(n_h), np.zeros(n_out), np.zeros(n_h)
+        self._G1, self._G2 = np.zeros_like(self._L1), np.zeros_like(self._L2)
 
     def forward(self, x: np.ndarray) -> np.ndarray:
-        """Network output y for input x; caches the activations for :meth:`train`."""
+        """Network output y for input x; caches the activations for :meth:`train`.
+
+        The returned array is reused by the next call."""
         np.subtract(x, self.input_offset, out=self._x)
         self._x *= self.input_scale
-        n1 = self.W1 @ self._x + self.b1
-        self._a1 = 1.0 / (1.0 + np.exp(-n1))
-        self._y = self.W2 @ self._a1 + self.b2
-        return self._y
+        np.dot(self._L1, self._xa, out=self._n1)  # W1 x + b1
+        expit(self._n1, out=self._a1)  # 1 / (1 + exp(-n1))
+        return np.dot(self._L2, self._a1a, out=self._y)  # W2 a1 + b2
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass."""
-        S2 = -2.0 * np.asarray(e, dtype=float)
-        S1 = self._a1 * (1.0 - self._a1) * (self.W2.T @ S2)
+        """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
+        S1, S2 = self._S1, self._S2
+        np.multiply(e, -2.0, out=S2)
+        np.dot(self.W2.T, S2, out=self._g)
+        np.subtract(1.0, self._a1, out=S1)
+        S1 *= self._a1
+        S1 *= self._g  # a1 (1 - a1) W2^T S2
         return S1, S2
 
     def gradients(self, e: np.ndarray) -> tuple[np.ndarray, ...]:
         """(dW1, db1, dW2, db2): gradient of |t - y|^2, t = y + e, at the last forward pass."""
         S1, S2 = self.sensitivities(e)
-        return np.outer(S1, self._x), S1, np.outer(S2, self._a1), S2
+        return np.outer(S1, self._x), S1.copy(), np.outer(S2, self._a1), S2.copy()
 
     def train(self, e: np.ndarray) -> None:
         """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`."""
-        dW1, db1, dW2, db2 = self.gradients(e)
+        S1, S2 = self.sensitivities(e)
         a = self.learning_rate
-        self.W1 -= a * dW1
-        self.b1 -= a * db1
-        self.W2 -= a * dW2
-        self.b2 -= a * db2
+        G1, G2 = self._G1, self._G2
+        np.outer(S1, self._xa, out=G1)  # [dW1 | db1]
+        G1 *= a
+        self._L1 -= G1
+        np.outer(S2, self._a1a, out=G2)  # [dW2 | db2]
+        G2 *= a
+        self._L2 -= G2
 
     def weight_norm(self) -> float:
         """Frobenius norm of all weights and biases [-]."""
-        return float(
-            np.sqrt(
-                np.sum(self.W1**2) + np.sum(self.b1**2) + np.sum(self.W2**2) + np.sum(self.b2**2)
-            )
-        )
+        return math.sqrt(np.dot(self._theta, self._theta))
 
     def parameters(self) -> np.ndarray:
         """All weights and biases as one flat vector (W1, b1, W2, b2)."""

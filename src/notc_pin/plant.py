@@ -108,6 +108,13 @@ class Plant:
                 k += 1
         return self.models[k], self.datas[k]
 
+    def constant_on(self, t0: float, t1: float) -> bool:
+        """True if the external torque and the true model are the same at every t in [t0, t1]."""
+        for tc in self.change_times:
+            if t0 < tc - 1e-9 <= t1:
+                return False
+        return self.disturbance.constant_on(t0, t1)
+
     # --- state helpers -------------------------------------------------------------------
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Views (q, v, i) into state ``x``; i is None for the reduced model."""
@@ -186,12 +193,139 @@ class Plant:
             tau -= self.friction.torque(v)
         return tau
 
+    def stepper(self, h: float) -> RK4Stepper:
+        """The fast RK4 integrator of this plant with step h [s] (see :class:`RK4Stepper`)."""
+        return RK4Stepper(self, h)
+
     def energy(self, x: np.ndarray) -> float:
         """Mechanical energy [J]: arm kinetic + potential + rotor kinetic (armature) energy."""
         q, v, _ = self.split(x)
         ke = pin.computeKineticEnergy(self.model, self.data, q, v)
         pe = pin.computePotentialEnergy(self.model, self.data, q)
         return float(ke + pe + 0.5 * np.dot(self.model.armature * v, v))
+
+
+class RK4Stepper:
+    """Classical RK4 of a :class:`Plant` with the voltage held, at one Python-level cost per stage.
+
+    Everything in the state derivative except the accelerations is linear in the state, the held
+    voltage V and the external torque: q' = v, L i' = V - R i - K_b n v, and the ABA input torque
+    tau = n K_m i - n^2 B_m v + tau_ext (reduced model: i = (V - K_b n v) / R). So the inputs of
+    each RK4 stage (q_j, v_j, tau_j), and the state after the step, are *fixed* linear maps of one
+    work vector
+
+        z = [x (nx) | V (nv) | tau_ext at the 4 stages (4 nv) | ABA outputs a_1..a_4 (4 nv)].
+
+    The maps are built once; a stage is one ``np.dot`` into a preallocated buffer, one
+    ``pin.aba`` on views of it, and one slice assignment of the accelerations into z. The result
+    equals :meth:`Plant.rk4_step` up to floating-point rounding (the sums are ordered
+    differently). Unmodelled friction, time-varying torques and model changes are evaluated per
+    stage at the same stage times as :meth:`Plant.rk4_step`.
+
+    Needs nq == nv (revolute and prismatic joints: ``pin.integrate`` is then q + dq).
+    """
+
+    def __init__(self, plant: Plant, h: float) -> None:
+        if plant.nq != plant.nv:
+            raise ConfigError(
+                f"the RK4 stepper needs nq == nv (revolute/prismatic joints); "
+                f"the model has nq={plant.nq}, nv={plant.nv}"
+            )
+        self.plant = plant
+        self.h = h = check_positive("h (integration step, s)", h)
+        nv, nx = plant.nv, plant.nx
+        self.nv, self.nx = nv, nx
+        iV, iE, iA = nx, nx + nv, nx + 5 * nv
+        nz = nx + 9 * nv
+        self.z = np.zeros(nz)
+        self._iV, self._iE, self._iA = iV, iE, iA
+        # views of z that the simulation writes into
+        self.x = self.z[:nx]
+        self.voltage = self.z[iV:iE]
+        self.tau_ext = self.z[iE:iA].reshape(4, nv)  # per stage
+        self.accelerations = self.z[iA:].reshape(4, nv)  # a_1 .. a_4 of the last sub-step
+        I = np.eye(nv)
+        qr, vr, ir = slice(0, nv), slice(nv, 2 * nv), slice(2 * nv, nx)
+        m = plant.motors
+        # state derivative without accelerations, K = D x + DV V, and the ABA torque T x + TV V
+        D = np.zeros((nx, nx))
+        DV = np.zeros((nx, nv))
+        T = np.zeros((nv, nx))
+        TV = np.zeros((nv, nv))
+        D[qr, vr] = I
+        if plant.electrical:
+            D[ir, vr] = np.diag(-plant._kbn / plant._L)
+            D[ir, ir] = np.diag(-plant._R / plant._L)
+            DV[ir, :] = np.diag(1.0 / plant._L)
+            T[:, ir] = np.diag(m.torque_gain)
+            T[:, vr] = np.diag(-m.viscous)
+        else:
+            T[:, vr] = np.diag(-(m.viscous + m.torque_gain * plant._kbn / plant._R))
+            TV[:, :] = np.diag(m.torque_gain / plant._R)
+
+        def select(start: int, rows: int) -> np.ndarray:
+            P = np.zeros((rows, nz))
+            P[:, start : start + rows] = np.eye(rows)
+            return P
+
+        PV = select(iV, nv)
+        S = [select(0, nx)]  # stage states as maps of z
+        K = []
+        coef = (0.5 * h, 0.5 * h, h)
+        for j in range(4):
+            Kj = D @ S[j] + DV @ PV
+            Kj[vr, iA + j * nv : iA + (j + 1) * nv] += I  # v' = a_j
+            K.append(Kj)
+            if j < 3:
+                S.append(S[0] + coef[j] * Kj)
+        self._final = S[0] + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
+        self._stages = []
+        for j in range(4):
+            U = np.vstack([S[j][: 2 * nv], T @ S[j] + TV @ PV + select(iE + j * nv, nv)])
+            u = np.zeros(3 * nv)
+            a0 = iA + j * nv
+            self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], a0, a0 + nv, j))
+        self._stage_offsets = (0.0, 0.5 * h, 0.5 * h, h)
+        self._xnew = np.zeros(nx)
+        self.start_acceleration = np.zeros(nv)
+
+    def set_state(self, x: np.ndarray) -> None:
+        self.x[:] = x
+
+    def advance(self, t: float, steps: int) -> None:
+        """``steps`` RK4 sub-steps of h from time t [s] with ``self.voltage`` held.
+
+        The external torque and the true model are taken once when they are constant over the
+        interval (:meth:`Plant.constant_on`), else evaluated at every stage time. Afterwards ``self.x`` is the new state and
+        ``accelerations[0]`` of the *first* sub-step is kept in ``self.start_acceleration``.
+        """
+        p = self.plant
+        h, z, nx = self.h, self.z, self.nx
+        t_end = t + steps * h
+        per_stage = not p.constant_on(t, t_end + 1e-12)
+        if not per_stage:
+            self.tau_ext[:] = p.disturbance.torque(t)
+        fric = p.friction
+        dist = p.disturbance
+        model, data = p.model_at(t)
+        dot, aba = np.dot, pin.aba
+        final, xnew = self._final, self._xnew
+        offsets = self._stage_offsets
+        for s in range(steps):
+            ts = t + s * h
+            for U, u, uq, uv, ut, a0, a1, j in self._stages:
+                if per_stage:
+                    tj = ts + offsets[j]
+                    self.tau_ext[j] = dist.torque(tj)
+                    model, data = p.model_at(tj)
+                dot(U, z, out=u)
+                if fric is not None:
+                    ut += fric.torque(uv)
+                z[a0:a1] = aba(model, data, uq, uv, ut)
+            if s == 0:
+                self.start_acceleration[:] = self.accelerations[0]
+            dot(final, z, out=xnew)
+            z[:nx] = xnew
 
 
 def check_steps(Ts: float, h: float) -> int:

@@ -92,7 +92,7 @@ def simulate(
         progress: called with the fraction of the run done, about 100 times per run.
         noise: noise on the measured joint angles (the log keeps the true ``q``, and ``q_meas``).
     """
-    nv = plant.nv
+    nv, nq = plant.nv, plant.nq
     if controller.nv != nv:
         raise ConfigError(f"controller has {controller.nv} joints, the plant has {nv}")
     if reference.nq != plant.nq:
@@ -102,76 +102,104 @@ def simulate(
     Ts, h = settings.Ts, settings.h
     times = np.arange(N + 1) * Ts
     q_des, dq_des, _, _ = reference.sample_grid(times)
+    controller.prepare(times)  # work along the whole control grid, done once
 
     q_start = q_des[0].copy() if q0 is None else np.asarray(q0, dtype=float)
     x = plant.make_state(q_start, np.zeros(nv))
     controller.reset()
     _, v0, _ = plant.split(x)
-    V0 = np.array(controller.step(0.0, x[: plant.nq].copy(), v0.copy()))
+    V0 = np.array(controller.step(0.0, x[:nq].copy(), v0.copy()))
     controller.reset()
     x = plant.make_state(q_start, np.zeros(nv), V0 / plant.motors.R)
+    stepper = plant.stepper(h)
+    stepper.set_state(x)
 
-    n = np.array(plant.motors.n)
-    comp_gain = np.array(plant.motors.K_m / plant.motors.R)
-    log = {
-        name: np.zeros((N + 1, nv))
-        for name in ("q", "dq", "current", "voltage", "tau_ext", "tau_load", "dist_motor")
-    }
+    # Logs are preallocated; the loop only copies rows. Signals that are functions of logged
+    # ones (currents of the reduced model, load and disturbance torques) are computed after it.
+    states = np.zeros((N + 1, plant.nx))
+    voltages = np.zeros((N + 1, nv))
+    accelerations = np.zeros((N + 1, nv))  # q'' at each control instant (first RK4 stage)
     ctrl_log = {name: np.zeros((N + 1, nv)) for name in controller.signal_names}
     scal_log = {name: np.zeros(N + 1) for name in controller.scalar_signal_names}
+    copies = [(ctrl_log[n], controller.signals[n]) for n in controller.signal_names]
+    copies += [
+        (scal_log[n][:, None], controller.signals[n]) for n in controller.scalar_signal_names
+    ]
     if noise is not None and noise.q_std > 0:
         rng = np.random.default_rng(noise.seed)
         q_noise = rng.normal(0.0, noise.q_std, size=(N + 1, plant.nq))
-        log["q_meas"] = np.zeros((N + 1, nv))
+        q_meas = np.zeros((N + 1, nv))
     else:
-        q_noise = None
+        q_noise = q_meas = None
     status, message, last = "ok", "", N
     every = max(1, N // 100)
-    for k in range(N + 1):
-        t = k * Ts
-        q, v, _ = plant.split(x)
-        if q_noise is None:
-            V = controller.step(t, q.copy(), v.copy())
-        else:
-            log["q_meas"][k] = q + q_noise[k]
-            V = controller.step(t, log["q_meas"][k].copy(), v.copy())
-        acc = plant.acceleration(t, x, V)
-        log["q"][k] = q
-        log["dq"][k] = v
-        log["current"][k] = plant.current(x, V)
-        log["voltage"][k] = V
-        log["tau_ext"][k] = plant.disturbance.torque(t)
-        log["tau_load"][k] = plant.load_torque(t, x, acc)
-        comp = sum(controller.signals[c] for c in controller.compensation_signals)
-        log["dist_motor"][k] = comp_gain * comp - log["tau_load"][k] / n
-        for name in controller.signal_names:
-            ctrl_log[name][k] = controller.signals[name]
-        for name in controller.scalar_signal_names:
-            scal_log[name][k] = controller.signals[name][0]
-        try:
-            _check_bounds(t, x, V, plant, settings)
-        except SimulationDiverged as exc:
-            status, message, last = "diverged", str(exc), k
-            break
-        if k == N:
-            break
-        for s in range(m):
-            x = plant.rk4_step(t + s * h, x, V, h)
-        if progress is not None and k % every == 0:
-            progress(k / N)
+    check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_row
+    checked = 0
+    x_now, V_in = stepper.x, stepper.voltage
+    step = controller.step
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is caught below
+        for k in range(N + 1):
+            t = k * Ts
+            row = states[k]
+            row[:] = x_now
+            q, v = row[:nq], row[nq : nq + nv]
+            if q_noise is None:
+                V = step(t, q, v)
+            else:
+                np.add(q, q_noise[k], out=q_meas[k])
+                V = step(t, q_meas[k], v)
+            voltages[k] = V
+            for dst, src in copies:
+                dst[k] = src
+            if k == N or k - checked >= check_every:
+                bad = _first_bad_row(states, voltages, checked, k, plant, settings)
+                if bad is not None:
+                    status, last = "diverged", bad
+                    try:
+                        _check_bounds(bad * Ts, states[bad], voltages[bad], plant, settings)
+                    except SimulationDiverged as exc:
+                        message = str(exc)
+                    break
+                checked = k
+            if k == N:
+                break
+            V_in[:] = V
+            stepper.advance(t, m)
+            accelerations[k] = stepper.start_acceleration
+            if progress is not None and k % every == 0:
+                progress(k / N)
     if progress is not None:
         progress(1.0)
     sl = slice(0, last + 1)
+    S, Vs = states[sl], voltages[sl]
+    qs, vs = S[:, :nq], S[:, nq : nq + nv]
+    # the last row was not stepped from (end of run, or the row that left the bounds)
+    accelerations[last] = plant.acceleration(last * Ts, S[-1], Vs[-1])
+    acc = accelerations[sl]
+    n = np.array(plant.motors.n)
+    comp_gain = np.array(plant.motors.K_m / plant.motors.R)
+    current = S[:, nq + nv :] if plant.electrical else (Vs - plant._kbn * vs) / plant._R
+    motor_torque = plant._gain * current - plant._visc * vs
+    # (M + A) q'' + h = tau_motor + tau_ext + tau_f, so M q'' + h - tau_ext - tau_f = tau_motor - A q''
+    tau_load = motor_torque - np.array(plant.model.armature) * acc
+    tau_ext = np.array([plant.disturbance.torque(k * Ts) for k in range(last + 1)]).reshape(-1, nv)
+    comp = sum(ctrl_log[c][sl] for c in controller.compensation_signals)
     signals = {
         "q_des": q_des[sl],
-        "q": log["q"][sl],
+        "q": qs,
         "dq_des": dq_des[sl],
-        "dq": log["dq"][sl],
+        "dq": vs,
         "thm_des": q_des[sl] * n,
-        "thm": log["q"][sl] * n,
+        "thm": qs * n,
     }
     signals.update({name: arr[sl] for name, arr in ctrl_log.items()})
-    signals.update({name: log[name][sl] for name in log if name not in ("q", "dq")})
+    signals["current"] = current
+    signals["voltage"] = Vs
+    signals["tau_ext"] = tau_ext
+    signals["tau_load"] = tau_load
+    signals["dist_motor"] = comp_gain * comp - tau_load / n
+    if q_meas is not None:
+        signals["q_meas"] = q_meas[sl]
     signals.update({name: arr[sl] for name, arr in scal_log.items()})
     run_config = {
         "settings": {"duration_s": settings.duration, "Ts_s": Ts, "h_s": h},
@@ -190,6 +218,18 @@ def simulate(
         status=status,
         message=message,
     )
+
+
+def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
+    """First row in [k0, k1] whose state or voltage is out of bounds (as :func:`_check_bounds`)."""
+    nq, nv = plant.nq, plant.nv
+    S, V = states[k0 : k1 + 1], voltages[k0 : k1 + 1]
+    bad = ~np.isfinite(S).all(axis=1) | ~np.isfinite(V).all(axis=1)
+    bad |= (np.abs(S[:, nq : nq + nv]) > s.max_speed).any(axis=1)
+    if plant.electrical:
+        bad |= (np.abs(S[:, nq + nv :]) > s.max_current).any(axis=1)
+    idx = np.flatnonzero(bad)
+    return None if idx.size == 0 else k0 + int(idx[0])
 
 
 def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: SimulationSettings):
