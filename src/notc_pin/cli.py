@@ -1,4 +1,4 @@
-"""Command line: ``notc-pin reproduce | run | view | scenarios``.
+"""Command line: ``notc-pin reproduce | run | view | scenarios | bench | sweep``.
 
 Errors in the input are printed on one line and exit with status 2; ``--debug`` shows the traceback.
 """
@@ -139,6 +139,19 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from .bench import bench
+
+    bench(args.cases, repeats=args.repeats, duration=args.duration)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import sweep_command
+
+    return sweep_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="notc-pin",
@@ -205,6 +218,42 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
     v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
     v.set_defaults(func=cmd_view)
+
+    b = sub.add_parser(
+        "bench",
+        help="time single runs: wall time, real-time factor, plant/control split, Pinocchio floor",
+        description="Time the paper's NOTC run and CT runs of the UR5 and the Panda (10 s "
+        "simulated, Ts = 1 ms, h = 0.2 ms, full electrical model). Prints the median wall time, "
+        "the real-time factor, the split between plant sub-steps and control steps, the floor "
+        "(the Pinocchio calls alone: 4 ABA per RK4 sub-step, 1 RNEA per control step) and the "
+        "ratio run / floor. Figures only, no pass/fail.",
+    )
+    b.add_argument(
+        "cases", nargs="*", default=["paper", "ur5", "panda"], help="paper, ur5, panda (all)"
+    )
+    b.add_argument("--repeats", type=int, default=7, help="runs per case; the median is shown")
+    b.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
+    b.set_defaults(func=cmd_bench)
+
+    w = sub.add_parser(
+        "sweep",
+        help="run a grid or Monte Carlo sweep from a TOML file into a tidy table",
+        description="Run every point of SWEEP.toml (a grid and/or seeded random draws over "
+        "scenario fields, perturbations, learning rate, gains, seeds), one row of metrics per run, "
+        "into OUT/results.csv (and results.parquet if pyarrow is installed) and a summary "
+        "figure OUT/summary.png. Runs already in OUT/results.csv are skipped (resume). Failed "
+        "runs are recorded with their error and the sweep goes on.",
+    )
+    w.add_argument("spec", type=Path, help="sweep description (TOML), see examples/")
+    w.add_argument("--out", required=True, type=Path, help="output folder")
+    w.add_argument(
+        "--workers", type=int, help="local processes (default: all cores; 1 runs in-process)"
+    )
+    w.add_argument("--scheduler", help="address of a dask.distributed scheduler (tcp://host:port)")
+    w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
+    w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("scenarios", help="list the scenarios")
     s.set_defaults(func=cmd_scenarios)

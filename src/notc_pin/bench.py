@@ -1,0 +1,292 @@
+"""Benchmark of single runs: wall time, real-time factor, plant/control split and the Pinocchio floor.
+
+``notc-pin bench`` times three runs (10 s simulated, Ts = 1 ms, h = 0.2 ms, full electrical model):
+
+* ``paper-notc``: the paper's NOTC scenario on the 2-DOF arm (``notc-disturbed``);
+* ``ur5-ct`` and ``panda-ct``: the UR5 and the Panda (example-robot-data URDFs, the Panda's fingers
+  locked) under the paper's PD + FFC + computed-torque law, true links 10 % heavier than the
+  controller's model, following a smooth (1 - cos) reference on every joint.
+
+For each it prints the median wall time of ``simulate`` over several runs, the real-time factor
+(simulated / wall time), the cost split between plant sub-steps and control steps (replayed
+separately on the logged trajectory, so the timed run itself carries no instrumentation), and the
+*floor*: the time of the Pinocchio calls alone that the run needs (4 ABA per RK4 sub-step, one RNEA
+per control step, each called from a Python loop on the run's own models), measured in the same
+process. The ratio run / floor says how much the loop adds to Pinocchio.
+
+Motors of the n-DOF arms (per joint, documented choice, not a catalogue part): R = 1.0 ohm,
+L = 1.0 mH, K_b = K_m = 0.1 V s/rad, J_m = 1e-5 kg m^2, B_m = 1e-4 N m s/rad, gear n = 100
+(stall torque at 24 V: 240 N m joint side), in plant and controller alike (the mismatch is in the
+links). PD on motor position: Kp = 2 V/rad, Kd = 0.05 V s/rad on every joint.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .actuators import DCMotor, MotorBank
+from .controllers import Controller, IndependentJointCT
+from .errors import ConfigError
+from .plant import Plant
+from .robots import LinkPerturbation, Perturbation, apply_perturbation, load_urdf
+from .scenarios import PAPER_SCENARIOS, build
+from .simulation import SimulationSettings, simulate
+from .trajectories import Reference
+
+BENCH_MOTOR = DCMotor(R=1.0, L=1.0e-3, K_b=0.1, K_m=0.1, J_m=1.0e-5, B_m=1.0e-4, n=100.0)
+
+
+class CosineReference(Reference):
+    """q_d(t) = q0 + A (1 - cos(2 pi f t)) / 2 per joint: starts at rest, smooth to any order.
+
+    Args:
+        q0: start configuration [rad]; amplitude: A per joint [rad]; frequency: f [Hz].
+    """
+
+    def __init__(self, q0: Sequence[float], amplitude: Sequence[float], frequency: float) -> None:
+        self.q0 = np.asarray(q0, dtype=float)
+        self.amplitude = np.asarray(amplitude, dtype=float)
+        if self.q0.shape != self.amplitude.shape or self.q0.ndim != 1:
+            raise ConfigError("CosineReference: q0 and amplitude must be vectors of one size")
+        self.nq = self.q0.size
+        self.w = 2.0 * np.pi * float(frequency)
+
+    def sample(self, t):
+        t_arr = np.asarray(t, dtype=float)
+        wt = self.w * t_arr.reshape(-1, 1)
+        c, s = np.cos(wt), np.sin(wt)
+        half = 0.5 * self.amplitude
+        q = self.q0 + half * (1.0 - c)
+        qd = half * self.w * s
+        qdd = half * self.w**2 * c
+        qddd = -half * self.w**3 * s
+        if t_arr.ndim == 0:
+            return q[0], qd[0], qdd[0], qddd[0]
+        return q, qd, qdd, qddd
+
+
+def robot_data_share() -> Path:
+    """The ``share`` folder of the installed example-robot-data (holds ``example-robot-data/``)."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise ConfigError("example-robot-data is not installed") from None
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        if "example-robot-data" in parts and "share" in parts:
+            path = Path(dist.locate_file(f))
+            while path.name != "share":
+                path = path.parent
+            return path
+    raise ConfigError("example-robot-data has no share/example-robot-data folder")
+
+
+def load_robot_data_arm(name: str) -> pin.Model:
+    """The UR5 ("ur5") or the Panda with its fingers locked ("panda") as a Pinocchio model."""
+    share = robot_data_share()
+    robots = share / "example-robot-data" / "robots"
+    if name == "ur5":
+        return load_urdf(
+            robots / "ur_description/urdf/ur5_robot.urdf", [share], with_visuals=False
+        ).model
+    if name == "panda":
+        model = load_urdf(
+            robots / "panda_description/urdf/panda.urdf", [share], with_visuals=False
+        ).model
+        lock = [model.getJointId(n) for n in model.names[1:] if "finger" in n]
+        return pin.buildReducedModel(model, lock, pin.neutral(model))
+    raise ConfigError(f"unknown benchmark robot {name!r}; choose 'ur5' or 'panda'")
+
+
+@dataclass(eq=False)
+class BenchCase:
+    """What one benchmark run needs."""
+
+    name: str
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    settings: SimulationSettings
+    controller_model: pin.Model
+
+
+def paper_case(duration: float = 10.0) -> BenchCase:
+    sc = PAPER_SCENARIOS["notc-disturbed"].with_(duration=duration)
+    if duration < 10.0:
+        from .metrics import Windows
+
+        sc = sc.with_(windows=Windows((0.0, duration / 2), (0.0, duration / 2), (0.0, duration)))
+    b = build(sc)
+    return BenchCase("paper-notc", b.plant, b.controller, b.reference, b.settings, b.robot.model)
+
+
+def arm_case(name: str, duration: float = 10.0) -> BenchCase:
+    """CT on the UR5 or Panda: controller on the URDF model, true links 10 % heavier."""
+    nominal = load_robot_data_arm(name)
+    links = {
+        f.name: LinkPerturbation(mass_scale=1.1)
+        for f in nominal.frames
+        if f.type == pin.FrameType.BODY
+        and f.parentJoint > 0
+        and f.placement.isIdentity()
+        and f.name == _child_body(nominal, f.parentJoint)
+    }
+    true = apply_perturbation(nominal, Perturbation(links))
+    nv = nominal.nv
+    motors = [BENCH_MOTOR] * nv
+    q0 = 0.5 * (nominal.lowerPositionLimit + nominal.upperPositionLimit)
+    q0 = np.where(np.isfinite(q0), q0, 0.0)
+    q0 = np.clip(q0, -1.0, 1.0) + 0.3  # away from the straight (singular) configurations
+    ref = CosineReference(q0, np.full(nv, 0.4), 0.25)
+    plant = Plant(true, MotorBank(motors))
+    ctrl = IndependentJointCT(nominal, MotorBank(motors), [2.0] * nv, [0.05] * nv, ref)
+    settings = SimulationSettings(duration=duration, Ts=1e-3, h=2e-4)
+    return BenchCase(f"{name}-ct", plant, ctrl, ref, settings, nominal)
+
+
+def _child_body(model: pin.Model, j: int) -> str:
+    for f in model.frames:
+        if f.type == pin.FrameType.BODY and f.parentJoint == j:
+            return f.name
+    return ""
+
+
+CASES: dict[str, Callable[[float], BenchCase]] = {
+    "paper": paper_case,
+    "ur5": lambda d: arm_case("ur5", d),
+    "panda": lambda d: arm_case("panda", d),
+}
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def pinocchio_floor(case: BenchCase, repeats: int = 3) -> float:
+    """Seconds of the Pinocchio calls the run needs, called from a bare Python loop:
+    4 ABA per RK4 sub-step on the true model, one RNEA per control step on the controller's."""
+    s = case.settings
+    n_aba = 4 * s.substeps * s.control_steps
+    n_rnea = s.control_steps + 1
+    p = case.plant
+    model, data = p.model, p.model.createData()
+    rng = np.random.default_rng(0)
+    q, v, tau = (rng.uniform(-0.5, 0.5, p.nv) for _ in range(3))
+    cm = case.controller_model
+    cd = cm.createData()
+    aba, rnea = pin.aba, pin.rnea
+
+    def calls() -> None:
+        for _ in range(n_aba):
+            aba(model, data, q, v, tau)
+        for _ in range(n_rnea):
+            rnea(cm, cd, q, v, tau)
+
+    return _median_time(calls, repeats)
+
+
+def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
+    """(plant sub-steps, control steps) seconds, replayed on the logged run."""
+    s = case.settings
+    N, m, Ts = s.control_steps, s.substeps, s.Ts
+    nq, nv = case.plant.nq, case.plant.nv
+    X = np.hstack(
+        [result["q"], result["dq"]] + ([result["current"]] if case.plant.electrical else [])
+    )
+    V = result["voltage"]
+    stepper = case.plant.stepper(s.h)
+
+    def plant_part() -> None:
+        for k in range(N):
+            stepper.set_state(X[k])
+            stepper.voltage[:] = V[k]
+            stepper.advance(k * Ts, m)
+
+    ctrl = case.controller
+    times = np.arange(N + 1) * Ts
+    Q, DQ = result["q"], result["dq"]
+
+    def control_part() -> None:
+        ctrl.prepare(times)
+        ctrl.reset()
+        for k in range(N + 1):
+            ctrl.step(k * Ts, Q[k][:nq], DQ[k][:nv])
+
+    return _median_time(plant_part, repeats), _median_time(control_part, repeats)
+
+
+def bench(
+    names: Sequence[str] = ("paper", "ur5", "panda"),
+    repeats: int = 5,
+    duration: float = 10.0,
+    log: Callable[[str], None] = print,
+) -> list[dict]:
+    """Run the benchmark; print one block per case and return the figures."""
+    rows = []
+    for name in names:
+        if name not in CASES:
+            raise ConfigError(f"unknown benchmark case {name!r}; choose from {sorted(CASES)}")
+        case = CASES[name](duration)
+        s = case.settings
+        result = None
+
+        def one_run(case=case):
+            nonlocal result
+            result = simulate(case.plant, case.controller, case.reference, case.settings)
+
+        one_run()  # warm-up (imports, caches)
+        wall = _median_time(one_run, repeats)
+        plant_s, ctrl_s = split(case, result, max(1, repeats // 2))
+        floor = pinocchio_floor(case, max(1, repeats // 2))
+        row = {
+            "case": case.name,
+            "nv": case.plant.nv,
+            "status": result.status,
+            "simulated_s": s.duration,
+            "wall_median_s": wall,
+            "real_time_factor": s.duration / wall,
+            "wall_per_simulated_s": wall / s.duration,
+            "plant_substeps_s": plant_s,
+            "control_steps_s": ctrl_s,
+            "other_s": wall - plant_s - ctrl_s,
+            "floor_s": floor,
+            "ratio_to_floor": wall / floor,
+            "max_abs_q_error_rad": float(np.max(np.abs(result["q_des"] - result["q"]))),
+        }
+        rows.append(row)
+        log(
+            f"{row['case']:11s} nv={row['nv']}  {s.duration:g} s simulated "
+            f"(Ts={s.Ts * 1e3:g} ms, h={s.h * 1e3:g} ms, {s.control_steps} control steps, "
+            f"{s.control_steps * s.substeps} RK4 sub-steps), status {row['status']}, "
+            f"max |q_des - q| {row['max_abs_q_error_rad']:.2e} rad\n"
+            f"  wall (median of {repeats})  {wall:8.3f} s   real-time factor {row['real_time_factor']:6.1f}x"
+            f"   {1e3 * row['wall_per_simulated_s']:.1f} ms per simulated s\n"
+            f"  split: plant sub-steps {plant_s:.3f} s ({100 * plant_s / wall:.0f} %), "
+            f"control steps {ctrl_s:.3f} s ({100 * ctrl_s / wall:.0f} %), "
+            f"logging and the rest {row['other_s']:.3f} s\n"
+            f"  floor (Pinocchio calls alone: {4 * s.substeps * s.control_steps} ABA + "
+            f"{s.control_steps + 1} RNEA)  {floor:.3f} s   run / floor = {row['ratio_to_floor']:.2f}"
+        )
+    by = {r["case"]: r for r in rows}
+    if "paper-notc" in by:
+        base = by["paper-notc"]["wall_per_simulated_s"]
+        for r in rows:
+            if r["case"] != "paper-notc":
+                log(
+                    f"{r['case']}: cost per simulated second = "
+                    f"{r['wall_per_simulated_s'] / base:.2f} x the 2-DOF paper run's"
+                )
+    return rows
