@@ -119,11 +119,12 @@ class BenchCase:
 
 
 def paper_case(duration: float = 10.0) -> BenchCase:
-    sc = PAPER_SCENARIOS["notc-disturbed"].with_(duration=duration)
-    if duration < 10.0:
+    sc = PAPER_SCENARIOS["notc-disturbed"]
+    if duration != sc.duration:
         from .metrics import Windows
 
-        sc = sc.with_(windows=Windows((0.0, duration / 2), (0.0, duration / 2), (0.0, duration)))
+        half = (0.0, duration / 2)
+        sc = sc.with_(duration=duration, windows=Windows(half, half, (duration / 2, duration)))
     b = build(sc)
     return BenchCase("paper-notc", b.plant, b.controller, b.reference, b.settings, b.robot.model)
 

@@ -393,6 +393,16 @@ def read_rows(path: Path) -> list[dict]:
     return rows
 
 
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line left incomplete by an interrupted write, so appends start on a new line."""
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
 def table(rows: list[dict]) -> tuple[list[str], list[dict]]:
     """(columns, rows sorted by run id): lead columns, parameters, then metrics, sorted."""
     rows = sorted({r["run_id"]: r for r in rows}.values(), key=lambda r: r["run_id"])
@@ -506,6 +516,7 @@ def run_sweep(
             f"{out} holds runs of a different sweep description (hash {sorted(other)[0]}, "
             f"this file {spec.text_hash}); use another --out folder"
         )
+    _drop_torn_tail(log_path)
     finished = {r["run_id"] for r in done}
     todo = [p for p in spec.points() if p["run_id"] not in finished]
     if limit is not None:
