@@ -138,3 +138,16 @@ def test_measurement_noise_run_is_seeded():
     np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
     np.testing.assert_allclose(a["q_meas"] - a["q"], a["q_meas"] - a["q"])
     assert 0.5e-4 < np.std(a["q_meas"] - a["q"]) < 2e-4
+
+
+def test_stepper_block_sizes_agree():
+    plant = _plants()["electrical"]
+    x = plant.make_state(np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.5, -0.2]))
+    out = []
+    for block in (1, 5):
+        st = plant.stepper(H) if block == 5 else type(plant.stepper(H))(plant, H, block=1)
+        st.set_state(x)
+        st.voltage[:] = (2.0, -1.0)
+        st.advance(0.0995, 10)  # crosses the step at 0.1 s
+        out.append(st.x.copy())
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-12, atol=1e-14)

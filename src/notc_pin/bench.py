@@ -167,16 +167,23 @@ CASES: dict[str, Callable[[float], BenchCase]] = {
 }
 
 
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    times = []
+def _median_times(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median (wall, CPU) seconds of ``fn()``; CPU time is this process's (less sensitive to
+    other processes on a shared machine)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
-def pinocchio_floor(case: BenchCase, repeats: int = 3) -> float:
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    return _median_times(fn, repeats)[0]
+
+
+def pinocchio_floor(case: BenchCase, repeats: int = 3) -> tuple[float, float]:
     """Seconds of the Pinocchio calls the run needs, called from a bare Python loop:
     4 ABA per RK4 sub-step on the true model, one RNEA per control step on the controller's."""
     s = case.settings
@@ -196,11 +203,11 @@ def pinocchio_floor(case: BenchCase, repeats: int = 3) -> float:
         for _ in range(n_rnea):
             rnea(cm, cd, q, v, tau)
 
-    return _median_time(calls, repeats)
+    return _median_times(calls, repeats)
 
 
 def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
-    """(plant sub-steps, control steps) seconds, replayed on the logged run."""
+    """(plant sub-steps, control steps) CPU seconds, replayed on the logged run."""
     s = case.settings
     N, m, Ts = s.control_steps, s.substeps, s.Ts
     nq, nv = case.plant.nq, case.plant.nv
@@ -226,7 +233,7 @@ def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
         for k in range(N + 1):
             ctrl.step(k * Ts, Q[k][:nq], DQ[k][:nv])
 
-    return _median_time(plant_part, repeats), _median_time(control_part, repeats)
+    return _median_times(plant_part, repeats)[1], _median_times(control_part, repeats)[1]
 
 
 def bench(
@@ -249,20 +256,23 @@ def bench(
             result = simulate(case.plant, case.controller, case.reference, case.settings)
 
         one_run()  # warm-up (imports, caches)
-        wall = _median_time(one_run, repeats)
+        wall, cpu = _median_times(one_run, repeats)
         plant_s, ctrl_s = split(case, result, max(1, repeats // 2))
-        floor = pinocchio_floor(case, max(1, repeats // 2))
+        floor, floor_cpu = pinocchio_floor(case, repeats)
         row = {
             "case": case.name,
             "nv": case.plant.nv,
             "status": result.status,
             "simulated_s": s.duration,
             "wall_median_s": wall,
+            "cpu_median_s": cpu,
+            "floor_cpu_s": floor_cpu,
+            "cpu_ratio_to_floor": cpu / floor_cpu,
             "real_time_factor": s.duration / wall,
             "wall_per_simulated_s": wall / s.duration,
             "plant_substeps_s": plant_s,
             "control_steps_s": ctrl_s,
-            "other_s": wall - plant_s - ctrl_s,
+            "other_s": cpu - plant_s - ctrl_s,
             "floor_s": floor,
             "ratio_to_floor": wall / floor,
             "max_abs_q_error_rad": float(np.max(np.abs(result["q_des"] - result["q"]))),
@@ -274,12 +284,14 @@ def bench(
             f"{s.control_steps * s.substeps} RK4 sub-steps), status {row['status']}, "
             f"max |q_des - q| {row['max_abs_q_error_rad']:.2e} rad\n"
             f"  wall (median of {repeats})  {wall:8.3f} s   real-time factor {row['real_time_factor']:6.1f}x"
-            f"   {1e3 * row['wall_per_simulated_s']:.1f} ms per simulated s\n"
-            f"  split: plant sub-steps {plant_s:.3f} s ({100 * plant_s / wall:.0f} %), "
-            f"control steps {ctrl_s:.3f} s ({100 * ctrl_s / wall:.0f} %), "
+            f"   {1e3 * row['wall_per_simulated_s']:.1f} ms per simulated s   "
+            f"(CPU {cpu:.3f} s)\n"
+            f"  split (CPU): plant sub-steps {plant_s:.3f} s ({100 * plant_s / cpu:.0f} %), "
+            f"control steps {ctrl_s:.3f} s ({100 * ctrl_s / cpu:.0f} %), "
             f"logging and the rest {row['other_s']:.3f} s\n"
             f"  floor (Pinocchio calls alone: {4 * s.substeps * s.control_steps} ABA + "
             f"{s.control_steps + 1} RNEA)  {floor:.3f} s   run / floor = {row['ratio_to_floor']:.2f}"
+            f"   (CPU: {floor_cpu:.3f} s, {row['cpu_ratio_to_floor']:.2f})"
         )
     by = {r["case"]: r for r in rows}
     if "paper-notc" in by:

@@ -211,21 +211,27 @@ class RK4Stepper:
     Everything in the state derivative except the accelerations is linear in the state, the held
     voltage V and the external torque: q' = v, L i' = V - R i - K_b n v, and the ABA input torque
     tau = n K_m i - n^2 B_m v + tau_ext (reduced model: i = (V - K_b n v) / R). So the inputs of
-    each RK4 stage (q_j, v_j, tau_j), and the state after the step, are *fixed* linear maps of one
-    work vector
+    every RK4 stage (q_j, v_j, tau_j) of a block of ``block`` sub-steps, and the state after the
+    block, are *fixed* linear maps of one work vector
 
-        z = [x (nx) | V (nv) | tau_ext at the 4 stages (4 nv) | ABA outputs a_1..a_4 (4 nv)].
+        z = [x (nx) | V (nv) | tau_ext at each stage (S nv) | ABA outputs a_1..a_S (S nv)],
 
-    The maps are built once; a stage is one ``np.dot`` into a preallocated buffer, one
-    ``pin.aba`` on views of it, and one slice assignment of the accelerations into z. The result
-    equals :meth:`Plant.rk4_step` up to floating-point rounding (the sums are ordered
-    differently). Unmodelled friction, time-varying torques and model changes are evaluated per
-    stage at the same stage times as :meth:`Plant.rk4_step`.
+    S = 4 ``block`` stages. The maps are built once; a stage is one ``np.dot`` into a
+    preallocated buffer, one ``pin.aba`` on views of it and one slice copy of the accelerations
+    into z; the state is updated once per block. The result equals :meth:`Plant.rk4_step` up to
+    floating-point rounding (sums are ordered differently). Unmodelled friction, time-varying
+    torques and model changes are evaluated per stage at the stage times of
+    :meth:`Plant.rk4_step`.
 
-    Needs nq == nv (revolute and prismatic joints: ``pin.integrate`` is then q + dq).
+    Args:
+        plant: the plant (needs nq == nv: revolute/prismatic joints, where ``pin.integrate`` is
+            q + dq).
+        h: RK4 step [s].
+        block: sub-steps folded into one set of maps (default: 5 for nv <= 3, where the maps are
+            small, else 1). ``advance`` needs a multiple of it.
     """
 
-    def __init__(self, plant: Plant, h: float) -> None:
+    def __init__(self, plant: Plant, h: float, block: int | None = None) -> None:
         if plant.nq != plant.nv:
             raise ConfigError(
                 f"the RK4 stepper needs nq == nv (revolute/prismatic joints); "
@@ -234,25 +240,28 @@ class RK4Stepper:
         self.plant = plant
         self.h = h = check_positive("h (integration step, s)", h)
         nv, nx = plant.nv, plant.nx
-        self.nv, self.nx = nv, nx
-        iV, iE, iA = nx, nx + nv, nx + 5 * nv
-        nz = nx + 9 * nv
+        B = (5 if nv <= 3 else 1) if block is None else int(block)
+        if B < 1:
+            raise ConfigError(f"RK4Stepper.block must be >= 1, got {block}")
+        S = 4 * B
+        self.nv, self.nx, self.block, self.n_stages = nv, nx, B, S
+        iV, iE, iA = nx, nx + nv, nx + nv + S * nv
+        nz = iA + S * nv
         self.z = np.zeros(nz)
-        self._iV, self._iE, self._iA = iV, iE, iA
         # views of z that the simulation writes into
         self.x = self.z[:nx]
         self.voltage = self.z[iV:iE]
-        self.tau_ext = self.z[iE:iA].reshape(4, nv)  # per stage
-        self.accelerations = self.z[iA:].reshape(4, nv)  # a_1 .. a_4 of the last sub-step
+        self.tau_ext = self.z[iE:iA].reshape(S, nv)  # per stage
+        self.accelerations = self.z[iA:].reshape(S, nv)  # a_1 .. a_S of the last block
         I = np.eye(nv)
-        qr, vr, ir = slice(0, nv), slice(nv, 2 * nv), slice(2 * nv, nx)
+        vr, ir = slice(nv, 2 * nv), slice(2 * nv, nx)
         m = plant.motors
         # state derivative without accelerations, K = D x + DV V, and the ABA torque T x + TV V
         D = np.zeros((nx, nx))
         DV = np.zeros((nx, nv))
         T = np.zeros((nv, nx))
         TV = np.zeros((nv, nv))
-        D[qr, vr] = I
+        D[:nv, vr] = I
         if plant.electrical:
             D[ir, vr] = np.diag(-plant._kbn / plant._L)
             D[ir, ir] = np.diag(-plant._R / plant._L)
@@ -269,23 +278,26 @@ class RK4Stepper:
             return P
 
         PV = select(iV, nv)
-        S = [select(0, nx)]  # stage states as maps of z
-        K = []
-        coef = (0.5 * h, 0.5 * h, h)
-        for j in range(4):
-            Kj = D @ S[j] + DV @ PV
-            Kj[vr, iA + j * nv : iA + (j + 1) * nv] += I  # v' = a_j
-            K.append(Kj)
-            if j < 3:
-                S.append(S[0] + coef[j] * Kj)
-        self._final = S[0] + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
+        X = select(0, nx)  # state at the start of the current sub-step, as a map of z
         self._stages = []
-        for j in range(4):
-            U = np.vstack([S[j][: 2 * nv], T @ S[j] + TV @ PV + select(iE + j * nv, nv)])
-            u = np.zeros(3 * nv)
-            a0 = iA + j * nv
-            self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], a0, a0 + nv, j))
-        self._stage_offsets = (0.0, 0.5 * h, 0.5 * h, h)
+        self._stage_times = []  # (sub-step index, offset in it) per stage
+        coef = (0.5 * h, 0.5 * h, h)
+        for b in range(B):
+            Xs, K = X, []
+            for j in range(4):
+                g = 4 * b + j
+                U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(iE + g * nv, nv)])
+                u = np.zeros(3 * nv)
+                a0 = iA + g * nv
+                self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], a0, a0 + nv))
+                self._stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
+                Kj = D @ Xs + DV @ PV
+                Kj[vr, a0 : a0 + nv] += I  # v' = a_j
+                K.append(Kj)
+                if j < 3:
+                    Xs = X + coef[j] * Kj
+            X = X + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
+        self._final = X
         self._xnew = np.zeros(nx)
         self.start_acceleration = np.zeros(nv)
 
@@ -296,33 +308,39 @@ class RK4Stepper:
         """``steps`` RK4 sub-steps of h from time t [s] with ``self.voltage`` held.
 
         The external torque and the true model are taken once when they are constant over the
-        interval (:meth:`Plant.constant_on`), else evaluated at every stage time. Afterwards ``self.x`` is the new state and
-        ``accelerations[0]`` of the *first* sub-step is kept in ``self.start_acceleration``.
+        interval (:meth:`Plant.constant_on`) and there is no joint friction; otherwise they are
+        evaluated at every stage time. Afterwards ``self.x`` is the new state and
+        ``self.start_acceleration`` the acceleration at t (the first stage's ABA output).
         """
         p = self.plant
-        h, z, nx = self.h, self.z, self.nx
-        t_end = t + steps * h
-        per_stage = not p.constant_on(t, t_end + 1e-12)
-        if not per_stage:
-            self.tau_ext[:] = p.disturbance.torque(t)
-        fric = p.friction
-        dist = p.disturbance
+        h, z, nx, B = self.h, self.z, self.nx, self.block
+        if steps % B:
+            raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         model, data = p.model_at(t)
+        fric = p.friction
+        general = fric is not None or not p.constant_on(t, t + steps * h + 1e-12)
+        if not general:
+            self.tau_ext[:] = p.disturbance.torque(t)
         dot, aba = np.dot, pin.aba
-        final, xnew = self._final, self._xnew
-        offsets = self._stage_offsets
-        for s in range(steps):
-            ts = t + s * h
-            for U, u, uq, uv, ut, a0, a1, j in self._stages:
-                if per_stage:
-                    tj = ts + offsets[j]
-                    self.tau_ext[j] = dist.torque(tj)
+        stages, final, xnew = self._stages, self._final, self._xnew
+        for n in range(0, steps, B):
+            if general:
+                dist = p.disturbance
+                for (U, u, uq, uv, ut, a0, a1), (b, c), e in zip(
+                    stages, self._stage_times, self.tau_ext, strict=True
+                ):
+                    tj = (t + (n + b) * h) + c
+                    e[:] = dist.torque(tj)
                     model, data = p.model_at(tj)
-                dot(U, z, out=u)
-                if fric is not None:
-                    ut += fric.torque(uv)
-                z[a0:a1] = aba(model, data, uq, uv, ut)
-            if s == 0:
+                    dot(U, z, out=u)
+                    if fric is not None:
+                        ut += fric.torque(uv)
+                    z[a0:a1] = aba(model, data, uq, uv, ut)
+            else:
+                for U, u, uq, uv, ut, a0, a1 in stages:
+                    dot(U, z, out=u)
+                    z[a0:a1] = aba(model, data, uq, uv, ut)
+            if n == 0:
                 self.start_acceleration[:] = self.accelerations[0]
             dot(final, z, out=xnew)
             z[:nx] = xnew

@@ -52,6 +52,7 @@ import io
 import itertools
 import json
 import math
+import os
 import sys
 import time
 import traceback
@@ -342,6 +343,7 @@ def run_point(point: Mapping) -> dict:
         "spec_hash": point["spec_hash"],
     }
     row.update({f"param.{k}": _cell(v) for k, v in sorted(point["params"].items())})
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         sc = scenario_for(point)
         row["controller_label"] = sc.controller + ("+notc" if sc.notc is not None else "")
@@ -355,6 +357,12 @@ def run_point(point: Mapping) -> dict:
         last = traceback.extract_tb(exc.__traceback__)[-1:]
         where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
         row["error"] = f"{type(exc).__name__}: {exc}{where}"
+    # timings go to the resume log only, not into the table (it must not depend on the engine)
+    row["timing"] = {
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+        "pid": os.getpid(),
+    }
     return row
 
 
@@ -407,7 +415,7 @@ def table(rows: list[dict]) -> tuple[list[str], list[dict]]:
     """(columns, rows sorted by run id): lead columns, parameters, then metrics, sorted."""
     rows = sorted({r["run_id"]: r for r in rows}.values(), key=lambda r: r["run_id"])
     keys = set().union(*(r.keys() for r in rows)) if rows else set()
-    keys.discard("spec_hash")
+    keys -= {"spec_hash", "timing"}
     params = sorted(k for k in keys if k.startswith("param."))
     metrics = sorted(keys - set(LEAD) - set(params))
     return [*LEAD, *params, *metrics], rows
@@ -544,10 +552,14 @@ def run_sweep(
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
+    new_rows = done[len(done) - len(todo) :] if todo else []
+    run_wall = sum(r.get("timing", {}).get("wall_s", 0.0) for r in new_rows)
+    run_cpu = sum(r.get("timing", {}).get("cpu_s", 0.0) for r in new_rows)
     paths = write_table(out, done)
     fig = summary_figure(done, out / "summary.png")
     log(
-        f"ran {len(todo)} runs in {wall:.1f} s ({n_bad} failed or diverged); wrote "
+        f"ran {len(todo)} runs in {wall:.1f} s ({n_bad} failed or diverged); the runs took "
+        f"{run_wall:.1f} s wall, {run_cpu:.1f} s CPU in their workers; wrote "
         + ", ".join(str(p) for p in [*paths, *([fig] if fig else [])])
     )
     return done
