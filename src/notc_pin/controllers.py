@@ -131,11 +131,11 @@ class IndependentJointCT(Controller):
     def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
         """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
         v_ffc = self._n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
-        v_ct = np.zeros_like(v_ffc)
-        if self.computed_torque:
-            for k in range(v_ct.shape[0]):
-                v_ct[k] = self._ct_gain * pin.rnea(self.model, self.data, qd[k], vd[k], ad[k])
-        return v_ffc, v_ct
+        if not self.computed_torque:
+            return v_ffc, np.zeros_like(v_ffc)
+        model, data, rnea = self.model, self.data, pin.rnea
+        tau_ct = np.array([rnea(model, data, *qva) for qva in zip(qd, vd, ad, strict=True)])
+        return v_ffc, self._ct_gain * tau_ct.reshape(v_ffc.shape)
 
     def prepare(self, times):
         """Sample the reference and V_ffc, V_ct (one RNEA per control instant) along ``times``."""
@@ -169,8 +169,8 @@ class IndependentJointCT(Controller):
         np.multiply(self.kp, em, out=v_pd)
         np.multiply(self.kd, dem, out=tmp)
         v_pd += tmp
-        s["v_ffc"][:] = self._v_ffc[k]
-        s["v_ct"][:] = self._v_ct[k]
+        s["v_ffc"][...] = self._v_ffc[k]
+        s["v_ct"][...] = self._v_ct[k]
         return np.add(v_pd, self._v_ff[k], out=out)
 
     def describe(self) -> dict:

@@ -57,6 +57,7 @@ class TwoLayerPerceptron:
         scl = np.ones(n_in) if input_scale is None else input_scale
         self.input_offset = np.array(check_vector("input_offset", off, n_in))
         self.input_scale = np.array(check_vector("input_scale", scl, n_in))
+        self._plain_input = bool(np.all(self.input_offset == 0) and np.all(self.input_scale == 1))
         self.reset()
 
     def reset(self) -> None:
@@ -84,13 +85,19 @@ class TwoLayerPerceptron:
         self._y = np.zeros(n_out)
         self._S1, self._S2, self._g = np.zeros(n_h), np.zeros(n_out), np.zeros(n_h)
         self._G1, self._G2 = np.zeros_like(self._L1), np.zeros_like(self._L2)
+        self._minus_2_alpha = -2.0 * self.learning_rate
+        self._S1col, self._S2col = self._S1[:, None], self._S2[:, None]
+        self._W2T = self.W2.T
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Network output y for input x; caches the activations for :meth:`train`.
 
         The returned array is reused by the next call."""
-        np.subtract(x, self.input_offset, out=self._x)
-        self._x *= self.input_scale
+        if self._plain_input:
+            self._x[...] = x
+        else:
+            np.subtract(x, self.input_offset, out=self._x)
+            self._x *= self.input_scale
         np.dot(self._L1, self._xa, out=self._n1)  # W1 x + b1
         expit(self._n1, out=self._a1)  # 1 / (1 + exp(-n1))
         return np.dot(self._L2, self._a1a, out=self._y)  # W2 a1 + b2
@@ -111,15 +118,20 @@ class TwoLayerPerceptron:
         return np.outer(S1, self._x), S1.copy(), np.outer(S2, self._a1), S2.copy()
 
     def train(self, e: np.ndarray) -> None:
-        """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`."""
-        S1, S2 = self.sensitivities(e)
-        a = self.learning_rate
-        G1, G2 = self._G1, self._G2
-        np.outer(S1, self._xa, out=G1)  # [dW1 | db1]
-        G1 *= a
+        """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`.
+
+        The learning rate is folded into the sensitivities (alpha S2 = -2 alpha e, alpha S1 =
+        F1' W2^T alpha S2), so each layer's update [W | b] -= (alpha S) [a_prev | 1]^T is one outer
+        product and one subtraction."""
+        S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
+        np.multiply(e, self._minus_2_alpha, out=S2)  # alpha S2
+        np.dot(self._W2T, S2, out=self._g)  # before W2 changes
+        np.subtract(1.0, self._a1, out=S1)
+        S1 *= self._a1
+        S1 *= self._g  # alpha S1
+        np.multiply(self._S1col, self._xa, out=G1)  # outer product
         self._L1 -= G1
-        np.outer(S2, self._a1a, out=G2)  # [dW2 | db2]
-        G2 *= a
+        np.multiply(self._S2col, self._a1a, out=G2)
         self._L2 -= G2
 
     def weight_norm(self) -> float:

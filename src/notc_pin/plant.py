@@ -289,7 +289,8 @@ class RK4Stepper:
                 U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(iE + g * nv, nv)])
                 u = np.zeros(3 * nv)
                 a0 = iA + g * nv
-                self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], a0, a0 + nv))
+                av = self.z[a0 : a0 + nv]
+                self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
                 self._stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
                 Kj = D @ Xs + DV @ PV
                 Kj[vr, a0 : a0 + nv] += I  # v' = a_j
@@ -313,7 +314,7 @@ class RK4Stepper:
         ``self.start_acceleration`` the acceleration at t (the first stage's ABA output).
         """
         p = self.plant
-        h, z, nx, B = self.h, self.z, self.nx, self.block
+        h, z, B = self.h, self.z, self.block
         if steps % B:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         model, data = p.model_at(t)
@@ -322,28 +323,29 @@ class RK4Stepper:
         if not general:
             self.tau_ext[:] = p.disturbance.torque(t)
         dot, aba = np.dot, pin.aba
-        stages, final, xnew = self._stages, self._final, self._xnew
+        stages, final, xnew, x = self._stages, self._final, self._xnew, self.x
+        # (``a[...] = b`` is the cheapest way to copy into a small preallocated array)
         for n in range(0, steps, B):
             if general:
                 dist = p.disturbance
-                for (U, u, uq, uv, ut, a0, a1), (b, c), e in zip(
+                for (U, u, uq, uv, ut, av), (b, c), e in zip(
                     stages, self._stage_times, self.tau_ext, strict=True
                 ):
                     tj = (t + (n + b) * h) + c
-                    e[:] = dist.torque(tj)
+                    e[...] = dist.torque(tj)
                     model, data = p.model_at(tj)
                     dot(U, z, out=u)
                     if fric is not None:
                         ut += fric.torque(uv)
-                    z[a0:a1] = aba(model, data, uq, uv, ut)
+                    av[...] = aba(model, data, uq, uv, ut)
             else:
-                for U, u, uq, uv, ut, a0, a1 in stages:
+                for U, u, uq, uv, ut, av in stages:
                     dot(U, z, out=u)
-                    z[a0:a1] = aba(model, data, uq, uv, ut)
+                    av[...] = aba(model, data, uq, uv, ut)
             if n == 0:
-                self.start_acceleration[:] = self.accelerations[0]
+                self.start_acceleration[...] = self.accelerations[0]
             dot(final, z, out=xnew)
-            z[:nx] = xnew
+            x[...] = xnew
 
 
 def check_steps(Ts: float, h: float) -> int:

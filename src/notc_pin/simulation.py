@@ -141,7 +141,7 @@ def simulate(
         for k in range(N + 1):
             t = k * Ts
             row = states[k]
-            row[:] = x_now
+            row[...] = x_now
             q, v = row[:nq], row[nq : nq + nv]
             if q_noise is None:
                 V = step(t, q, v)
@@ -163,7 +163,7 @@ def simulate(
                 checked = k
             if k == N:
                 break
-            V_in[:] = V
+            V_in[...] = V
             stepper.advance(t, m)
             accelerations[k] = stepper.start_acceleration
             if progress is not None and k % every == 0:
