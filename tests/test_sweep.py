@@ -102,8 +102,9 @@ def test_engines_give_identical_tables(spec, tmp_path):
     assert all("mass_scale must be > 0" in r["error"] for r in failed)
     with LocalPool(2) as e:
         run_sweep(spec, tmp_path / "b", e, progress=False, log=_quiet)
-    with DaskEngine(local_workers=2) as e:
-        run_sweep(spec, tmp_path / "c", e, progress=False, log=_quiet)
+    with DaskEngine(local_workers=2) as local:
+        with DaskEngine(address=local.address) as e:  # as with --scheduler ADDRESS
+            run_sweep(spec, tmp_path / "c", e, progress=False, log=_quiet)
     ref = (tmp_path / "a" / "results.csv").read_bytes()
     assert (tmp_path / "b" / "results.csv").read_bytes() == ref
     assert (tmp_path / "c" / "results.csv").read_bytes() == ref

@@ -53,7 +53,9 @@ class Controller(ABC):
 
     @abstractmethod
     def step(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Motor voltages [V] for measured q [rad], v [rad/s] (joint side) at time t [s]."""
+        """Motor voltages [V] for measured q [rad], v [rad/s] (joint side) at time t [s].
+
+        The returned array may be reused by the next call; q and v must not be modified."""
 
     def describe(self) -> dict:
         """JSON-friendly description of the controller and its parameters."""

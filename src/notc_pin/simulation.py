@@ -88,6 +88,11 @@ def simulate(
     the steady value the controller asks for at t = 0. If the state leaves its bounds the run stops
     and the partial result is returned with ``status == "diverged"``.
 
+    The controller's ``prepare(times)`` is called once with the control grid; at each control
+    instant ``step(t, q, v)`` gets views of the logged state row: it must not modify them.
+    The plant is advanced by :class:`~notc_pin.plant.RK4Stepper`. Bounds are checked on blocks of
+    logged rows; the log ends at the first row out of bounds, as if checked at every step.
+
     Args:
         progress: called with the fraction of the run done, about 100 times per run.
         noise: noise on the measured joint angles (the log keeps the true ``q``, and ``q_meas``).

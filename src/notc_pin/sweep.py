@@ -490,6 +490,9 @@ def summary_figure(rows: list[dict], path: Path) -> Path | None:
     for ax, c in zip(axes.flat, cols, strict=False):
         data = [[r[c] for r in ok if r["controller_label"] == lab and c in r] for lab in labels]
         ax.boxplot(data, showfliers=True)
+        flat = [x for d in data for x in d if math.isfinite(x)]
+        if flat and min(flat) > 0 and max(flat) > 100 * min(flat):
+            ax.set_yscale("log")  # e.g. errors with and without the compensator
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=8)
         metric, joint = c.rsplit("_", 1)
         ax.set_title(f"{metric}, joint {joint}", fontsize=9)
