@@ -5,7 +5,7 @@ import pytest
 
 from notc_pin.disturbances import SineTorque, StepTorque, SumTorque
 from notc_pin.nn import TwoLayerPerceptron
-from notc_pin.plant import JointFriction, Plant
+from notc_pin.plant import JointFriction, Plant, RK4Stepper
 from notc_pin.robots import Payload, attach_payload
 from notc_pin.scenarios import PAPER_SCENARIOS, NOTCConfig, build, run
 from notc_pin.simulation import SimulationSettings, simulate
@@ -31,7 +31,7 @@ def test_stepper_equals_plain_rk4(name):
     plant = _plants()[name]
     rng = np.random.default_rng(1)
     x = plant.make_state(rng.normal(size=2), rng.normal(size=2), rng.normal(size=2))
-    stepper = plant.stepper(H)
+    stepper = plant.stepper(H, 5)
     stepper.set_state(x)
     for k in range(200):  # 0.1 s to 0.12 s in control periods of 5 sub-steps: crosses the events
         V = 3.0 * rng.normal(size=2)
@@ -145,9 +145,22 @@ def test_stepper_block_sizes_agree():
     x = plant.make_state(np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.5, -0.2]))
     out = []
     for block in (1, 5):
-        st = plant.stepper(H) if block == 5 else type(plant.stepper(H))(plant, H, block=1)
+        st = RK4Stepper(plant, H, block=block)
         st.set_state(x)
         st.voltage[:] = (2.0, -1.0)
         st.advance(0.0995, 10)  # crosses the step at 0.1 s
         out.append(st.x.copy())
     np.testing.assert_allclose(out[0], out[1], rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("h", [1e-3, 5e-4, 1e-4])
+def test_other_substep_counts_run(h):
+    from notc_pin.metrics import Windows
+
+    w = Windows((0.0, 0.25), (0.0, 0.25), (0.25, 0.5))
+    sc = PAPER_SCENARIOS["notc-disturbed"].with_(duration=0.5, windows=w, h=h)
+    res = run(sc)
+    assert res.status == "ok"
+    ref = run(sc.with_(h=2e-4))
+    # h = 1 ms is coarse for the 0.69 ms electrical time constant (DESIGN.md s.1), still close
+    np.testing.assert_allclose(res["q"], ref["q"], atol=1e-5)

@@ -215,7 +215,7 @@ def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
         [result["q"], result["dq"]] + ([result["current"]] if case.plant.electrical else [])
     )
     V = result["voltage"]
-    stepper = case.plant.stepper(s.h)
+    stepper = case.plant.stepper(s.h, m)  # as in simulate
 
     def plant_part() -> None:
         for k in range(N):

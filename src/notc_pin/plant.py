@@ -193,9 +193,10 @@ class Plant:
             tau -= self.friction.torque(v)
         return tau
 
-    def stepper(self, h: float) -> RK4Stepper:
-        """The fast RK4 integrator of this plant with step h [s] (see :class:`RK4Stepper`)."""
-        return RK4Stepper(self, h)
+    def stepper(self, h: float, substeps: int = 1) -> RK4Stepper:
+        """The fast RK4 integrator of this plant with step h [s], for ``substeps`` sub-steps per
+        control period (see :class:`RK4Stepper`, :func:`block_for`)."""
+        return RK4Stepper(self, h, block_for(self.nv, substeps))
 
     def energy(self, x: np.ndarray) -> float:
         """Mechanical energy [J]: arm kinetic + potential + rotor kinetic (armature) energy."""
@@ -227,8 +228,9 @@ class RK4Stepper:
         plant: the plant (needs nq == nv: revolute/prismatic joints, where ``pin.integrate`` is
             q + dq).
         h: RK4 step [s].
-        block: sub-steps folded into one set of maps (default: 5 for nv <= 3, where the maps are
-            small, else 1). ``advance`` needs a multiple of it.
+        block: sub-steps folded into one set of maps (default 1); ``advance`` needs a multiple
+            of it. Folding a control period's sub-steps saves one product per sub-step, worth it
+            where the maps stay small (:func:`block_for`).
     """
 
     def __init__(self, plant: Plant, h: float, block: int | None = None) -> None:
@@ -240,7 +242,7 @@ class RK4Stepper:
         self.plant = plant
         self.h = h = check_positive("h (integration step, s)", h)
         nv, nx = plant.nv, plant.nx
-        B = (5 if nv <= 3 else 1) if block is None else int(block)
+        B = 1 if block is None else int(block)
         if B < 1:
             raise ConfigError(f"RK4Stepper.block must be >= 1, got {block}")
         S = 4 * B
@@ -346,6 +348,12 @@ class RK4Stepper:
                 self.start_acceleration[...] = self.accelerations[0]
             dot(final, z, out=xnew)
             x[...] = xnew
+
+
+def block_for(nv: int, substeps: int) -> int:
+    """Sub-steps the RK4 stepper folds into one set of maps: the whole control period for small
+    arms (nv <= 3, where the maps stay small), else 1 (the maps would grow as 4 substeps nv)."""
+    return substeps if nv <= 3 and substeps <= 10 else 1
 
 
 def check_steps(Ts: float, h: float) -> int:

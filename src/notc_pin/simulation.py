@@ -116,7 +116,7 @@ def simulate(
     V0 = np.array(controller.step(0.0, x[:nq].copy(), v0.copy()))
     controller.reset()
     x = plant.make_state(q_start, np.zeros(nv), V0 / plant.motors.R)
-    stepper = plant.stepper(h)
+    stepper = plant.stepper(h, m)
     stepper.set_state(x)
 
     # Logs are preallocated; the loop only copies rows. Signals that are functions of logged
