@@ -241,7 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every point of SWEEP.toml (a grid and/or seeded random draws over "
         "scenario fields, perturbations, learning rate, gains, seeds), one row of metrics per run, "
         "into OUT/results.csv (and results.parquet if pyarrow is installed) and a summary "
-        "figure OUT/summary.png. Runs already in OUT/results.csv are skipped (resume). Failed "
+        "figure OUT/summary.png. Runs already logged in OUT/rows.jsonl are skipped (resume after an "
+        "interruption: run the same command again). Failed "
         "runs are recorded with their error and the sweep goes on.",
     )
     w.add_argument("spec", type=Path, help="sweep description (TOML), see examples/")
