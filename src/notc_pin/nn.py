@@ -98,9 +98,9 @@ class TwoLayerPerceptron:
         else:
             np.subtract(x, self.input_offset, out=self._x)
             self._x *= self.input_scale
-        np.dot(self._L1, self._xa, out=self._n1)  # W1 x + b1
+        self._L1.dot(self._xa, self._n1)  # W1 x + b1
         expit(self._n1, out=self._a1)  # 1 / (1 + exp(-n1))
-        return np.dot(self._L2, self._a1a, out=self._y)  # W2 a1 + b2
+        return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
@@ -125,7 +125,7 @@ class TwoLayerPerceptron:
         product and one subtraction."""
         S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
         np.multiply(e, self._minus_2_alpha, out=S2)  # alpha S2
-        np.dot(self._W2T, S2, out=self._g)  # before W2 changes
+        self._W2T.dot(S2, self._g)  # before W2 changes
         np.subtract(1.0, self._a1, out=S1)
         S1 *= self._a1
         S1 *= self._g  # alpha S1
@@ -136,7 +136,7 @@ class TwoLayerPerceptron:
 
     def weight_norm(self) -> float:
         """Frobenius norm of all weights and biases [-]."""
-        return math.sqrt(np.dot(self._theta, self._theta))
+        return math.sqrt(self._theta.dot(self._theta))
 
     def parameters(self) -> np.ndarray:
         """All weights and biases as one flat vector (W1, b1, W2, b2)."""

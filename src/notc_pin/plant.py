@@ -292,7 +292,8 @@ class RK4Stepper:
                 u = np.zeros(3 * nv)
                 a0 = iA + g * nv
                 av = self.z[a0 : a0 + nv]
-                self._stages.append((U, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
+                # the bound ``U.dot`` is the cheapest call of the product into u
+                self._stages.append((U.dot, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
                 self._stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
                 Kj = D @ Xs + DV @ PV
                 Kj[vr, a0 : a0 + nv] += I  # v' = a_j
@@ -324,29 +325,29 @@ class RK4Stepper:
         general = fric is not None or not p.constant_on(t, t + steps * h + 1e-12)
         if not general:
             self.tau_ext[:] = p.disturbance.torque(t)
-        dot, aba = np.dot, pin.aba
-        stages, final, xnew, x = self._stages, self._final, self._xnew, self.x
+        aba = pin.aba
+        stages, final_dot, xnew, x = self._stages, self._final.dot, self._xnew, self.x
         # (``a[...] = b`` is the cheapest way to copy into a small preallocated array)
         for n in range(0, steps, B):
             if general:
                 dist = p.disturbance
-                for (U, u, uq, uv, ut, av), (b, c), e in zip(
+                for (Udot, u, uq, uv, ut, av), (b, c), e in zip(
                     stages, self._stage_times, self.tau_ext, strict=True
                 ):
                     tj = (t + (n + b) * h) + c
                     e[...] = dist.torque(tj)
                     model, data = p.model_at(tj)
-                    dot(U, z, out=u)
+                    Udot(z, u)
                     if fric is not None:
                         ut += fric.torque(uv)
                     av[...] = aba(model, data, uq, uv, ut)
             else:
-                for U, u, uq, uv, ut, av in stages:
-                    dot(U, z, out=u)
+                for Udot, u, uq, uv, ut, av in stages:
+                    Udot(z, u)  # u = U z: this stage's (q, v, tau)
                     av[...] = aba(model, data, uq, uv, ut)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[0]
-            dot(final, z, out=xnew)
+            final_dot(z, xnew)
             x[...] = xnew
 
 
