@@ -164,16 +164,16 @@ class IndependentJointCT(Controller):
             s["v_ct"][:] = v_ct[0]
             return s["v_pd"] + s["v_ffc"] + s["v_ct"]
         em, dem, v_pd, tmp, out = s["em"], s["dem"], s["v_pd"], self._tmp, self._out
-        np.subtract(self._qd[k], q, out=em)
+        np.subtract(self._qd[k], q, em)
         em *= n
-        np.subtract(self._vd[k], v, out=dem)
+        np.subtract(self._vd[k], v, dem)
         dem *= n
-        np.multiply(self.kp, em, out=v_pd)
-        np.multiply(self.kd, dem, out=tmp)
+        np.multiply(self.kp, em, v_pd)
+        np.multiply(self.kd, dem, tmp)
         v_pd += tmp
         s["v_ffc"][...] = self._v_ffc[k]
         s["v_ct"][...] = self._v_ct[k]
-        return np.add(v_pd, self._v_ff[k], out=out)
+        return np.add(v_pd, self._v_ff[k], out)
 
     def describe(self) -> dict:
         return {

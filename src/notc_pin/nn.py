@@ -96,18 +96,18 @@ class TwoLayerPerceptron:
         if self._plain_input:
             self._x[...] = x
         else:
-            np.subtract(x, self.input_offset, out=self._x)
+            np.subtract(x, self.input_offset, self._x)
             self._x *= self.input_scale
         self._L1.dot(self._xa, self._n1)  # W1 x + b1
-        expit(self._n1, out=self._a1)  # 1 / (1 + exp(-n1))
+        expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
         return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
         S1, S2 = self._S1, self._S2
-        np.multiply(e, -2.0, out=S2)
+        np.multiply(e, -2.0, S2)
         np.dot(self.W2.T, S2, out=self._g)
-        np.subtract(1.0, self._a1, out=S1)
+        np.subtract(1.0, self._a1, S1)
         S1 *= self._a1
         S1 *= self._g  # a1 (1 - a1) W2^T S2
         return S1, S2
@@ -124,14 +124,14 @@ class TwoLayerPerceptron:
         F1' W2^T alpha S2), so each layer's update [W | b] -= (alpha S) [a_prev | 1]^T is one outer
         product and one subtraction."""
         S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
-        np.multiply(e, self._minus_2_alpha, out=S2)  # alpha S2
+        np.multiply(e, self._minus_2_alpha, S2)  # alpha S2
         self._W2T.dot(S2, self._g)  # before W2 changes
-        np.subtract(1.0, self._a1, out=S1)
+        np.subtract(1.0, self._a1, S1)
         S1 *= self._a1
         S1 *= self._g  # alpha S1
-        np.multiply(self._S1col, self._xa, out=G1)  # outer product
+        np.multiply(self._S1col, self._xa, G1)  # outer product
         self._L1 -= G1
-        np.multiply(self._S2col, self._a1a, out=G2)
+        np.multiply(self._S2col, self._a1a, G2)
         self._L2 -= G2
 
     def weight_norm(self) -> float:
