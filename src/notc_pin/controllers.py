@@ -144,7 +144,7 @@ class IndependentJointCT(Controller):
         times = np.asarray(times, dtype=float)
         qd, vd, ad, jd = self.reference.sample_grid(times)
         v_ffc, v_ct = self._feedforward(qd, vd, ad, jd)
-        self._grid = {float(t): k for k, t in enumerate(times)}
+        self._grid = {t: k for k, t in enumerate(times.tolist())}  # t [s] -> index
         self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
         self._v_ff = v_ffc + v_ct
         self._out = np.zeros(self.nv)
