@@ -63,12 +63,15 @@ class LocalPool(Engine):
 
     name = "process pool"
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, preload: tuple[str, ...] = ()) -> None:
         self.workers = cpu_count() if workers is None else int(workers)
         if self.workers < 1:
             raise ConfigError(f"workers must be >= 1, got {workers}")
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if preload and ctx.get_start_method() == "forkserver":
+            # import once in the fork server: workers start with the modules (Pinocchio) loaded
+            ctx.set_forkserver_preload(list(preload))
         self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
 
     def map_unordered(self, fn, tasks):
@@ -139,7 +142,10 @@ class DaskEngine(Engine):
 
 
 def make_engine(
-    workers: int | None = None, scheduler: str | None = None, dask_local: int | None = None
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dask_local: int | None = None,
+    preload: tuple[str, ...] = (),
 ) -> Engine:
     """The engine the options ask for: Dask if a scheduler or local cluster size is given, else
     in-process for ``workers == 1``, else a local pool (all cores by default)."""
@@ -149,4 +155,4 @@ def make_engine(
         return DaskEngine(scheduler, dask_local)
     if workers == 1:
         return InProcess()
-    return LocalPool(workers)
+    return LocalPool(workers, preload=preload)

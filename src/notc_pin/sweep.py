@@ -570,7 +570,9 @@ def run_sweep(
 
 def sweep_command(args) -> int:
     spec = SweepSpec.load(args.spec)
-    with make_engine(args.workers, args.scheduler, args.dask_local) as engine:
+    with make_engine(
+        args.workers, args.scheduler, args.dask_local, preload=("notc_pin.sweep",)
+    ) as engine:
         run_sweep(
             spec,
             args.out,
