@@ -42,13 +42,20 @@ class Controller(ABC):
         self.signals = {name: np.zeros(self.nv) for name in self.signal_names}
         self.signals.update({name: np.zeros(1) for name in self.scalar_signal_names})
 
+    def prepare(self, times: np.ndarray) -> None:  # noqa: B027 (optional hook)
+        """Optional: precompute what depends only on time along the control grid ``times`` [s]
+        (e.g. the reference and feedforward terms), called once by the simulation before the run.
+        ``step`` must still accept any t; the default does nothing."""
+
     @abstractmethod
     def reset(self) -> None:
         """Return to the initial internal state (integrators, network weights)."""
 
     @abstractmethod
     def step(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Motor voltages [V] for measured q [rad], v [rad/s] (joint side) at time t [s]."""
+        """Motor voltages [V] for measured q [rad], v [rad/s] (joint side) at time t [s].
+
+        The returned array may be reused by the next call; q and v must not be modified."""
 
     def describe(self) -> dict:
         """JSON-friendly description of the controller and its parameters."""
@@ -125,29 +132,65 @@ class IndependentJointCT(Controller):
             self._ff3 = m.L * m.J_m / m.K_m  # on th'''
         else:
             self._ff3 = np.zeros(self.nv)
+        self._out = np.zeros(self.nv)
+        self._tmp = np.zeros(self.nv)
         self._init_signals()
 
     def reset(self) -> None:
         for arr in self.signals.values():
             arr[:] = 0.0
 
+    def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
+        """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
+        v_ffc = self._n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
+        if not self.computed_torque:
+            return v_ffc, np.zeros_like(v_ffc)
+        model, data, rnea = self.model, self.data, pin.rnea
+        tau_ct = np.array([rnea(model, data, *qva) for qva in zip(qd, vd, ad, strict=True)])
+        v_ct = self._ct_gain * tau_ct.reshape(v_ffc.shape)
+        if self.ct_inductance:
+            for k, (q_, v_, a_, j_) in enumerate(zip(qd, vd, ad, jd, strict=True)):
+                dq, dv, M = pin.computeRNEADerivatives(model, data, q_, v_, a_)
+                v_ct[k] += self._ct_l_gain * (dq @ v_ + dv @ a_ + M @ j_)
+        return v_ffc, v_ct
+
+    def prepare(self, times):
+        """Sample the reference and V_ffc, V_ct (one RNEA per control instant) along ``times``."""
+        times = np.asarray(times, dtype=float)
+        qd, vd, ad, jd = self.reference.sample_grid(times)
+        v_ffc, v_ct = self._feedforward(qd, vd, ad, jd)
+        self._grid = {t: k for k, t in enumerate(times.tolist())}  # t [s] -> index
+        self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
+        self._v_ff = v_ffc + v_ct
+        self._out = np.zeros(self.nv)
+        self._tmp = np.zeros(self.nv)
+
     def step(self, t, q, v):
-        qd, vd, ad, jd = self.reference.sample(t)
         s = self.signals
         n = self._n
-        if self._same_size:
-            s["em"][:] = n * (qd - q)
+        k = self._grid.get(t) if hasattr(self, "_grid") else None
+        if k is None:  # off the prepared grid: sample the reference now
+            qd, vd, ad, jd = self.reference.sample(t)
+            v_ffc, v_ct = self._feedforward(qd[None], vd[None], ad[None], jd[None])
+            s["v_ffc"][:] = v_ffc[0]
+            s["v_ct"][:] = v_ct[0]
+            v_ff = s["v_ffc"] + s["v_ct"]
         else:
-            s["em"][:] = n * pin.difference(self.model, q, qd)
-        s["dem"][:] = n * (vd - v)
-        s["v_pd"][:] = self.kp * s["em"] + self.kd * s["dem"]
-        s["v_ffc"][:] = n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
-        if self.computed_torque:
-            s["v_ct"][:] = self._ct_gain * pin.rnea(self.model, self.data, qd, vd, ad)
-            if self.ct_inductance:
-                dq, dv, M = pin.computeRNEADerivatives(self.model, self.data, qd, vd, ad)
-                s["v_ct"] += self._ct_l_gain * (dq @ vd + dv @ ad + M @ jd)
-        return s["v_pd"] + s["v_ffc"] + s["v_ct"]
+            qd, vd, v_ff = self._qd[k], self._vd[k], self._v_ff[k]
+            s["v_ffc"][...] = self._v_ffc[k]
+            s["v_ct"][...] = self._v_ct[k]
+        em, dem, v_pd, tmp, out = s["em"], s["dem"], s["v_pd"], self._tmp, self._out
+        if self._same_size:
+            np.subtract(qd, q, em)
+        else:  # continuous joints: the error in the tangent space
+            em[...] = pin.difference(self.model, q, qd)
+        em *= n
+        np.subtract(vd, v, dem)
+        dem *= n
+        np.multiply(self.kp, em, v_pd)
+        np.multiply(self.kd, dem, tmp)
+        v_pd += tmp
+        return np.add(v_pd, v_ff, out)
 
     def describe(self) -> dict:
         return {
@@ -241,6 +284,9 @@ class NOTC(Controller):
         self._x = np.zeros(n_in)
         self._init_signals()
         self.signals.update(base.signals)  # share the base's arrays: no copy per step
+
+    def prepare(self, times) -> None:
+        self.base.prepare(times)
 
     def reset(self) -> None:
         self.base.reset()
