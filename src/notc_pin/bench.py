@@ -22,12 +22,10 @@ links). PD on motor position: Kp = 2 V/rad, Kd = 0.05 V s/rad on every joint.
 
 from __future__ import annotations
 
-import importlib.metadata
 import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -36,7 +34,7 @@ from .actuators import DCMotor, MotorBank
 from .controllers import Controller, IndependentJointCT
 from .errors import ConfigError
 from .plant import Plant
-from .robots import LinkPerturbation, Perturbation, apply_perturbation, load_urdf
+from .robots import LinkPerturbation, Perturbation, apply_perturbation, load_robot
 from .scenarios import PAPER_SCENARIOS, build
 from .simulation import SimulationSettings, simulate
 from .trajectories import Reference
@@ -73,37 +71,11 @@ class CosineReference(Reference):
         return q, qd, qdd, qddd
 
 
-def robot_data_share() -> Path:
-    """The ``share`` folder of the installed example-robot-data (holds ``example-robot-data/``)."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise ConfigError("example-robot-data is not installed") from None
-    for f in dist.files or ():
-        parts = Path(str(f)).parts
-        if "example-robot-data" in parts and "share" in parts:
-            path = Path(dist.locate_file(f))
-            while path.name != "share":
-                path = path.parent
-            return path
-    raise ConfigError("example-robot-data has no share/example-robot-data folder")
-
-
 def load_robot_data_arm(name: str) -> pin.Model:
     """The UR5 ("ur5") or the Panda with its fingers locked ("panda") as a Pinocchio model."""
-    share = robot_data_share()
-    robots = share / "example-robot-data" / "robots"
-    if name == "ur5":
-        return load_urdf(
-            robots / "ur_description/urdf/ur5_robot.urdf", [share], with_visuals=False
-        ).model
-    if name == "panda":
-        model = load_urdf(
-            robots / "panda_description/urdf/panda.urdf", [share], with_visuals=False
-        ).model
-        lock = [model.getJointId(n) for n in model.names[1:] if "finger" in n]
-        return pin.buildReducedModel(model, lock, pin.neutral(model))
-    raise ConfigError(f"unknown benchmark robot {name!r}; choose 'ur5' or 'panda'")
+    if name not in ("ur5", "panda"):
+        raise ConfigError(f"unknown benchmark robot {name!r}; choose 'ur5' or 'panda'")
+    return load_robot(name, with_visuals=False).model
 
 
 @dataclass(eq=False)
@@ -132,15 +104,7 @@ def paper_case(duration: float = 10.0) -> BenchCase:
 def arm_case(name: str, duration: float = 10.0) -> BenchCase:
     """CT on the UR5 or Panda: controller on the URDF model, true links 10 % heavier."""
     nominal = load_robot_data_arm(name)
-    links = {
-        f.name: LinkPerturbation(mass_scale=1.1)
-        for f in nominal.frames
-        if f.type == pin.FrameType.BODY
-        and f.parentJoint > 0
-        and f.placement.isIdentity()
-        and f.name == _child_body(nominal, f.parentJoint)
-    }
-    true = apply_perturbation(nominal, Perturbation(links))
+    true = apply_perturbation(nominal, Perturbation(default=LinkPerturbation(mass_scale=1.1)))
     nv = nominal.nv
     motors = [BENCH_MOTOR] * nv
     q0 = 0.5 * (nominal.lowerPositionLimit + nominal.upperPositionLimit)
@@ -151,13 +115,6 @@ def arm_case(name: str, duration: float = 10.0) -> BenchCase:
     ctrl = IndependentJointCT(nominal, MotorBank(motors), [2.0] * nv, [0.05] * nv, ref)
     settings = SimulationSettings(duration=duration, Ts=1e-3, h=2e-4)
     return BenchCase(f"{name}-ct", plant, ctrl, ref, settings, nominal)
-
-
-def _child_body(model: pin.Model, j: int) -> str:
-    for f in model.frames:
-        if f.type == pin.FrameType.BODY and f.parentJoint == j:
-            return f.name
-    return ""
 
 
 CASES: dict[str, Callable[[float], BenchCase]] = {
