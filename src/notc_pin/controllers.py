@@ -134,6 +134,7 @@ class IndependentJointCT(Controller):
             self._ff3 = np.zeros(self.nv)
         self._out = np.zeros(self.nv)
         self._tmp = np.zeros(self.nv)
+        self._grid: dict[float, int] = {}  # control instant [s] -> row of the prepared arrays
         self._init_signals()
 
     def reset(self) -> None:
@@ -162,13 +163,11 @@ class IndependentJointCT(Controller):
         self._grid = {t: k for k, t in enumerate(times.tolist())}  # t [s] -> index
         self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
         self._v_ff = v_ffc + v_ct
-        self._out = np.zeros(self.nv)
-        self._tmp = np.zeros(self.nv)
 
     def step(self, t, q, v):
         s = self.signals
         n = self._n
-        k = self._grid.get(t) if hasattr(self, "_grid") else None
+        k = self._grid.get(t)
         if k is None:  # off the prepared grid: sample the reference now
             qd, vd, ad, jd = self.reference.sample(t)
             v_ffc, v_ct = self._feedforward(qd[None], vd[None], ad[None], jd[None])
