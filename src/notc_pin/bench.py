@@ -5,7 +5,7 @@
 * ``paper-notc``: the paper's NOTC scenario on the 2-DOF arm (``notc-disturbed``);
 * ``ur5-ct`` and ``panda-ct``: the UR5 and the Panda (example-robot-data URDFs, the Panda's fingers
   locked) under the paper's PD + FFC + computed-torque law, true links 10 % heavier than the
-  controller's model, following a smooth (1 - cos) reference on every joint.
+  controller's model, following a smooth sinusoid (trajectories.SumOfSines) on every joint.
 
 For each it prints the median wall time of ``simulate`` over several runs, the real-time factor
 (simulated / wall time), the cost split between plant sub-steps and control steps (replayed
@@ -37,38 +37,9 @@ from .plant import Plant
 from .robots import LinkPerturbation, Perturbation, apply_perturbation, load_robot
 from .scenarios import PAPER_SCENARIOS, build
 from .simulation import SimulationSettings, simulate
-from .trajectories import Reference
+from .trajectories import Reference, SumOfSines
 
 BENCH_MOTOR = DCMotor(R=1.0, L=1.0e-3, K_b=0.1, K_m=0.1, J_m=1.0e-5, B_m=1.0e-4, n=100.0)
-
-
-class CosineReference(Reference):
-    """q_d(t) = q0 + A (1 - cos(2 pi f t)) / 2 per joint: starts at rest, smooth to any order.
-
-    Args:
-        q0: start configuration [rad]; amplitude: A per joint [rad]; frequency: f [Hz].
-    """
-
-    def __init__(self, q0: Sequence[float], amplitude: Sequence[float], frequency: float) -> None:
-        self.q0 = np.asarray(q0, dtype=float)
-        self.amplitude = np.asarray(amplitude, dtype=float)
-        if self.q0.shape != self.amplitude.shape or self.q0.ndim != 1:
-            raise ConfigError("CosineReference: q0 and amplitude must be vectors of one size")
-        self.nq = self.q0.size
-        self.w = 2.0 * np.pi * float(frequency)
-
-    def sample(self, t):
-        t_arr = np.asarray(t, dtype=float)
-        wt = self.w * t_arr.reshape(-1, 1)
-        c, s = np.cos(wt), np.sin(wt)
-        half = 0.5 * self.amplitude
-        q = self.q0 + half * (1.0 - c)
-        qd = half * self.w * s
-        qdd = half * self.w**2 * c
-        qddd = -half * self.w**3 * s
-        if t_arr.ndim == 0:
-            return q[0], qd[0], qdd[0], qddd[0]
-        return q, qd, qdd, qddd
 
 
 def load_robot_data_arm(name: str) -> pin.Model:
@@ -110,7 +81,8 @@ def arm_case(name: str, duration: float = 10.0) -> BenchCase:
     q0 = 0.5 * (nominal.lowerPositionLimit + nominal.upperPositionLimit)
     q0 = np.where(np.isfinite(q0), q0, 0.0)
     q0 = np.clip(q0, -1.0, 1.0) + 0.3  # away from the straight (singular) configurations
-    ref = CosineReference(q0, np.full(nv, 0.4), 0.25)
+    # 0.2 rad at 0.25 Hz on every joint around q0, faded in over 1 s (starts at rest)
+    ref = SumOfSines(q0, np.full((nv, 1), 0.2), [0.25], ramp=1.0)
     plant = Plant(true, MotorBank(motors))
     ctrl = IndependentJointCT(nominal, MotorBank(motors), [2.0] * nv, [0.05] * nv, ref)
     settings = SimulationSettings(duration=duration, Ts=1e-3, h=2e-4)
