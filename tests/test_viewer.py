@@ -563,6 +563,9 @@ def _get(url: str) -> int:
 def test_serve_plays_on_localhost_and_says_when_a_port_is_taken(paper_run, monkeypatch):
     result, _, _ = paper_run
     blocker = socket.socket()
+    # SO_REUSEADDR: bind even while an earlier run's connection on 7000 lingers in TIME_WAIT
+    # (without it the bind fails, nothing listens, and meshcat takes 7000 after all)
+    blocker.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         try:  # make sure meshcat's first web port is busy
             blocker.bind(("127.0.0.1", 7000))
