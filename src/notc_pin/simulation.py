@@ -260,25 +260,15 @@ def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: Simul
     if not (math.isfinite(float(x.sum())) and math.isfinite(float(V.sum()))):
         bad = [plant.model.names[j + 1] for j in range(plant.nv) if not np.isfinite(v[j])]
         raise SimulationDiverged(f"non-finite state or voltage at t={t:.4f} s (joints {bad})")
-    big = np.flatnonzero(np.abs(v) > s.max_speed)
-    if big.size:
-        j = int(big[0])
-        raise SimulationDiverged(
-            f"joint '{plant.model.names[j + 1]}' speed {v[j]:.3g} rad/s exceeds "
-            f"max_speed={s.max_speed} rad/s at t={t:.4f} s"
-        )
-    big = np.flatnonzero(np.abs(V) > s.max_voltage)
-    if big.size:
-        j = int(big[0])
-        raise SimulationDiverged(
-            f"motor of joint '{plant.model.names[j + 1]}' voltage {V[j]:.3g} V exceeds "
-            f"max_voltage={s.max_voltage} V at t={t:.4f} s"
-        )
+    checks = [(v, s.max_speed, "joint '{}' speed", "rad/s", "max_speed")]
+    checks.append((V, s.max_voltage, "motor of joint '{}' voltage", "V", "max_voltage"))
     if i is not None:
-        big = np.flatnonzero(np.abs(i) > s.max_current)
+        checks.append((i, s.max_current, "motor of joint '{}' current", "A", "max_current"))
+    for values, bound, what, unit, field in checks:
+        big = np.flatnonzero(np.abs(values) > bound)
         if big.size:
             j = int(big[0])
             raise SimulationDiverged(
-                f"motor of joint '{plant.model.names[j + 1]}' current {i[j]:.3g} A exceeds "
-                f"max_current={s.max_current} A at t={t:.4f} s"
+                f"{what.format(plant.model.names[j + 1])} {values[j]:.3g} {unit} exceeds "
+                f"{field}={bound} {unit} at t={t:.4f} s"
             )
