@@ -5,7 +5,7 @@ Usage: python experiments/fig06.py [--out DIR]   (writes DIR/fig06.png, default 
 
 import sys
 
-from notc_pin.paper import figure_main
+from notc_pin.apps.reproduce import figure_main
 
 if __name__ == "__main__":
     sys.exit(figure_main(6))

@@ -6,8 +6,8 @@ Usage: python experiments/ndof_panda.py [--out DIR] [--learning-rate A] [--hidde
 
 import sys
 
-from notc_pin.ndof import RICH_INPUTS, main
-from notc_pin.scenarios import NOTCConfig
+from notc_pin.apps.ndof import RICH_INPUTS, main
+from notc_pin.scenarios.scenario import NOTCConfig
 
 NOTC = NOTCConfig(hidden=20, learning_rate=0.004, inputs=RICH_INPUTS, normalise="reference")
 

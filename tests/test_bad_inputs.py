@@ -8,12 +8,11 @@ import sys
 import numpy as np
 import pytest
 
-from notc_pin.actuators import paper_motors
+from notc_pin.analysis.metrics import Windows
+from notc_pin.apps.runner import run
 from notc_pin.errors import ConfigError, RobotModelError
-from notc_pin.metrics import Windows
-from notc_pin.plant import JointFriction, Plant
-from notc_pin.results import Result
-from notc_pin.robots import (
+from notc_pin.models.motors import paper_motors
+from notc_pin.models.robots import (
     LinkPerturbation,
     Payload,
     Perturbation,
@@ -22,7 +21,9 @@ from notc_pin.robots import (
     load_robot,
     paper_arm,
 )
-from notc_pin.scenarios import FrictionSpec, NOTCConfig, Scenario, build, paper_scenario, run
+from notc_pin.scenarios.scenario import FrictionSpec, NOTCConfig, Scenario, build, paper_scenario
+from notc_pin.sim.plant import JointFriction, Plant
+from notc_pin.sim.results import Result
 
 ARM = paper_arm(with_visuals=False).model
 
@@ -102,7 +103,7 @@ def test_binary_garbage_result_file_is_refused(tmp_path):
 
 
 def test_cli_debug_shows_the_traceback():
-    base = [sys.executable, "-m", "notc_pin.cli"]
+    base = [sys.executable, "-m", "notc_pin.apps.cli"]
     plain = subprocess.run([*base, "run", "nope", "--out", "x"], capture_output=True, text=True)
     debug = subprocess.run(
         [*base, "--debug", "run", "nope", "--out", "x"], capture_output=True, text=True

@@ -8,13 +8,13 @@ from dataclasses import asdict
 
 import pytest
 
-from notc_pin.actuators import DCMotor, MotorBank, paper_motor, paper_motors
-from notc_pin.controllers import NOTC, IndependentJointCT
+from notc_pin.analysis.metrics import Windows
+from notc_pin.control.network import TwoLayerPerceptron
+from notc_pin.control.notc import NOTC
+from notc_pin.control.paper_law import IndependentJointCT
 from notc_pin.errors import ConfigError, RobotModelError
-from notc_pin.metrics import Windows
-from notc_pin.nn import TwoLayerPerceptron
-from notc_pin.plant import Plant
-from notc_pin.robots import (
+from notc_pin.models.motors import DCMotor, MotorBank, paper_motor, paper_motors
+from notc_pin.models.robots import (
     PAPER_URDF,
     LinkPerturbation,
     Perturbation,
@@ -22,9 +22,10 @@ from notc_pin.robots import (
     load_urdf,
     paper_arm,
 )
-from notc_pin.scenarios import NOTCConfig, Scenario, paper_scenario
-from notc_pin.simulation import SimulationSettings
-from notc_pin.trajectories import Move, paper_reference
+from notc_pin.models.trajectories import Move, paper_reference
+from notc_pin.scenarios.scenario import NOTCConfig, Scenario, paper_scenario
+from notc_pin.sim.loop import SimulationSettings
+from notc_pin.sim.plant import Plant
 
 URDF_TEXT = PAPER_URDF.read_text(encoding="utf-8")
 GOOD_MOTOR = asdict(paper_motor(True, 88.0))

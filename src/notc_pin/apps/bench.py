@@ -1,0 +1,235 @@
+"""Benchmark of single runs: wall time, real-time factor, plant/control split and the Pinocchio floor.
+
+``notc-pin bench`` times three runs (10 s simulated, Ts = 1 ms, h = 0.2 ms, full electrical model):
+
+* ``paper-notc``: the paper's NOTC scenario on the 2-DOF arm (``notc-disturbed``);
+* ``ur5-ct`` and ``panda-ct``: the UR5 and the Panda (example-robot-data URDFs, the Panda's fingers
+  locked) under the paper's PD + FFC + computed-torque law, true links 10 % heavier than the
+  controller's model, following a smooth sinusoid (trajectories.SumOfSines) on every joint.
+
+For each it prints the median wall time of ``simulate`` over several runs, the real-time factor
+(simulated / wall time), the cost split between plant sub-steps and control steps (replayed
+separately on the logged trajectory, so the timed run itself carries no instrumentation), and the
+*floor*: the time of the Pinocchio calls alone that the run needs (4 ABA per RK4 sub-step, one RNEA
+per control step, each called from a Python loop on the run's own models), measured in the same
+process. The ratio run / floor says how much the loop adds to Pinocchio.
+
+Motors of the n-DOF arms (per joint, documented choice, not a catalogue part): R = 1.0 ohm,
+L = 1.0 mH, K_b = K_m = 0.1 V s/rad, J_m = 1e-5 kg m^2, B_m = 1e-4 N m s/rad, gear n = 100
+(stall torque at 24 V: 240 N m joint side), in plant and controller alike (the mismatch is in the
+links). PD on motor position: Kp = 2 V/rad, Kd = 0.05 V s/rad on every joint.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from notc_pin.control.base import Controller
+from notc_pin.control.paper_law import IndependentJointCT
+from notc_pin.errors import ConfigError
+from notc_pin.models.motors import DCMotor, MotorBank
+from notc_pin.models.robots import LinkPerturbation, Perturbation, apply_perturbation, load_robot
+from notc_pin.models.trajectories import Reference, SumOfSines
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS, build
+from notc_pin.sim.loop import SimulationSettings, simulate
+from notc_pin.sim.plant import Plant
+
+BENCH_MOTOR = DCMotor(R=1.0, L=1.0e-3, K_b=0.1, K_m=0.1, J_m=1.0e-5, B_m=1.0e-4, n=100.0)
+
+
+def load_robot_data_arm(name: str) -> pin.Model:
+    """The UR5 ("ur5") or the Panda with its fingers locked ("panda") as a Pinocchio model."""
+    if name not in ("ur5", "panda"):
+        raise ConfigError(f"unknown benchmark robot {name!r}; choose 'ur5' or 'panda'")
+    return load_robot(name, with_visuals=False).model
+
+
+@dataclass(eq=False)
+class BenchCase:
+    """What one benchmark run needs."""
+
+    name: str
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    settings: SimulationSettings
+    controller_model: pin.Model
+
+
+def paper_case(duration: float = 10.0) -> BenchCase:
+    sc = PAPER_SCENARIOS["notc-disturbed"]
+    if duration != sc.duration:
+        from notc_pin.analysis.metrics import Windows
+
+        half = (0.0, duration / 2)
+        sc = sc.with_(duration=duration, windows=Windows(half, half, (duration / 2, duration)))
+    b = build(sc)
+    return BenchCase("paper-notc", b.plant, b.controller, b.reference, b.settings, b.robot.model)
+
+
+def arm_case(name: str, duration: float = 10.0) -> BenchCase:
+    """CT on the UR5 or Panda: controller on the URDF model, true links 10 % heavier."""
+    nominal = load_robot_data_arm(name)
+    true = apply_perturbation(nominal, Perturbation(default=LinkPerturbation(mass_scale=1.1)))
+    nv = nominal.nv
+    motors = [BENCH_MOTOR] * nv
+    q0 = 0.5 * (nominal.lowerPositionLimit + nominal.upperPositionLimit)
+    q0 = np.where(np.isfinite(q0), q0, 0.0)
+    q0 = np.clip(q0, -1.0, 1.0) + 0.3  # away from the straight (singular) configurations
+    # 0.2 rad at 0.25 Hz on every joint around q0, faded in over 1 s (starts at rest)
+    ref = SumOfSines(q0, np.full((nv, 1), 0.2), [0.25], ramp=1.0)
+    plant = Plant(true, MotorBank(motors))
+    ctrl = IndependentJointCT(nominal, MotorBank(motors), [2.0] * nv, [0.05] * nv, ref)
+    settings = SimulationSettings(duration=duration, Ts=1e-3, h=2e-4)
+    return BenchCase(f"{name}-ct", plant, ctrl, ref, settings, nominal)
+
+
+CASES: dict[str, Callable[[float], BenchCase]] = {
+    "paper": paper_case,
+    "ur5": lambda d: arm_case("ur5", d),
+    "panda": lambda d: arm_case("panda", d),
+}
+
+
+def _median_times(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median (wall, CPU) seconds of ``fn()``; CPU time is this process's (less sensitive to
+    other processes on a shared machine)."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    return _median_times(fn, repeats)[0]
+
+
+def pinocchio_floor(case: BenchCase, repeats: int = 3) -> tuple[float, float]:
+    """Seconds of the Pinocchio calls the run needs, called from a bare Python loop:
+    4 ABA per RK4 sub-step on the true model, one RNEA per control step on the controller's."""
+    s = case.settings
+    n_aba = 4 * s.substeps * s.control_steps
+    n_rnea = s.control_steps + 1
+    p = case.plant
+    model, data = p.model, p.model.createData()
+    rng = np.random.default_rng(0)
+    q, v, tau = (rng.uniform(-0.5, 0.5, p.nv) for _ in range(3))
+    cm = case.controller_model
+    cd = cm.createData()
+    aba, rnea = pin.aba, pin.rnea
+
+    def calls() -> None:
+        for _ in range(n_aba):
+            aba(model, data, q, v, tau)
+        for _ in range(n_rnea):
+            rnea(cm, cd, q, v, tau)
+
+    return _median_times(calls, repeats)
+
+
+def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
+    """(plant sub-steps, control steps) CPU seconds, replayed on the logged run."""
+    s = case.settings
+    N, m, Ts = s.control_steps, s.substeps, s.Ts
+    nq, nv = case.plant.nq, case.plant.nv
+    X = np.hstack(
+        [result["q"], result["dq"]] + ([result["current"]] if case.plant.electrical else [])
+    )
+    V = result["voltage"]
+    stepper = case.plant.stepper(s.h, m)  # as in simulate
+
+    def plant_part() -> None:
+        for k in range(N):
+            stepper.set_state(X[k])
+            stepper.voltage[:] = V[k]
+            stepper.advance(k * Ts, m)
+
+    ctrl = case.controller
+    times = np.arange(N + 1) * Ts
+    Q, DQ = result["q"], result["dq"]
+
+    def control_part() -> None:
+        ctrl.prepare(times)
+        ctrl.reset()
+        for k in range(N + 1):
+            ctrl.step(k * Ts, Q[k][:nq], DQ[k][:nv])
+
+    return _median_times(plant_part, repeats)[1], _median_times(control_part, repeats)[1]
+
+
+def bench(
+    names: Sequence[str] = ("paper", "ur5", "panda"),
+    repeats: int = 5,
+    duration: float = 10.0,
+    log: Callable[[str], None] = print,
+) -> list[dict]:
+    """Run the benchmark; print one block per case and return the figures."""
+    rows = []
+    for name in names:
+        if name not in CASES:
+            raise ConfigError(f"unknown benchmark case {name!r}; choose from {sorted(CASES)}")
+        case = CASES[name](duration)
+        s = case.settings
+        result = None
+
+        def one_run(case=case):
+            nonlocal result
+            result = simulate(case.plant, case.controller, case.reference, case.settings)
+
+        one_run()  # warm-up (imports, caches)
+        wall, cpu = _median_times(one_run, repeats)
+        plant_s, ctrl_s = split(case, result, max(1, repeats // 2))
+        floor, floor_cpu = pinocchio_floor(case, repeats)
+        row = {
+            "case": case.name,
+            "nv": case.plant.nv,
+            "status": result.status,
+            "simulated_s": s.duration,
+            "wall_median_s": wall,
+            "cpu_median_s": cpu,
+            "floor_cpu_s": floor_cpu,
+            "cpu_ratio_to_floor": cpu / floor_cpu,
+            "real_time_factor": s.duration / wall,
+            "wall_per_simulated_s": wall / s.duration,
+            "plant_substeps_s": plant_s,
+            "control_steps_s": ctrl_s,
+            "other_s": cpu - plant_s - ctrl_s,
+            "floor_s": floor,
+            "ratio_to_floor": wall / floor,
+            "max_abs_q_error_rad": float(np.max(np.abs(result["q_des"] - result["q"]))),
+        }
+        rows.append(row)
+        log(
+            f"{row['case']:11s} nv={row['nv']}  {s.duration:g} s simulated "
+            f"(Ts={s.Ts * 1e3:g} ms, h={s.h * 1e3:g} ms, {s.control_steps} control steps, "
+            f"{s.control_steps * s.substeps} RK4 sub-steps), status {row['status']}, "
+            f"max |q_des - q| {row['max_abs_q_error_rad']:.2e} rad\n"
+            f"  wall (median of {repeats})  {wall:8.3f} s   real-time factor {row['real_time_factor']:6.1f}x"
+            f"   {1e3 * row['wall_per_simulated_s']:.1f} ms per simulated s   "
+            f"(CPU {cpu:.3f} s)\n"
+            f"  split (CPU): plant sub-steps {plant_s:.3f} s ({100 * plant_s / cpu:.0f} %), "
+            f"control steps {ctrl_s:.3f} s ({100 * ctrl_s / cpu:.0f} %), "
+            f"logging and the rest {row['other_s']:.3f} s\n"
+            f"  floor (Pinocchio calls alone: {4 * s.substeps * s.control_steps} ABA + "
+            f"{s.control_steps + 1} RNEA)  {floor:.3f} s   run / floor = {row['ratio_to_floor']:.2f}"
+            f"   (CPU: {floor_cpu:.3f} s, {row['cpu_ratio_to_floor']:.2f})"
+        )
+    by = {r["case"]: r for r in rows}
+    if "paper-notc" in by:
+        base = by["paper-notc"]["wall_per_simulated_s"]
+        for r in rows:
+            if r["case"] != "paper-notc":
+                log(
+                    f"{r['case']}: cost per simulated second = "
+                    f"{r['wall_per_simulated_s'] / base:.2f} x the 2-DOF paper run's"
+                )
+    return rows

@@ -1,0 +1,390 @@
+"""Command line: ``notc-pin reproduce | run | view | compare | scenarios | bench | sweep``.
+
+Errors in the input are printed on one line and exit with status 2; ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from notc_pin.errors import ConfigError, SimulationDiverged
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _progress_printer(name: str):
+    state = {"last": -1, "t0": time.perf_counter()}
+
+    def progress(frac: float) -> None:
+        pct = int(frac * 100)
+        if pct // 10 != state["last"] // 10 or pct == 100:
+            state["last"] = pct
+            el = time.perf_counter() - state["t0"]
+            eta = el * (1 - frac) / frac if frac > 0 else float("nan")
+            _log(f"  {name}: {pct:3d} % ({el:.1f} s elapsed, ~{eta:.1f} s left)")
+
+    return progress
+
+
+def cmd_reproduce(args) -> int:
+    from notc_pin.apps.reproduce import reproduce
+
+    text, results = reproduce(args.out, log=_log)
+    if not args.no_html:
+        try:
+            from notc_pin import viewer
+        except ImportError:  # viewer not available
+            viewer = None
+        if viewer is not None:
+            for name in ("ct-disturbed", "notc-disturbed"):
+                path = viewer.export_html(results[name], Path(args.out) / f"{name}.html")
+                _log(f"  playback: {path}")
+    print(text)
+    _log(f"wrote results, fig04.png ... fig10.png and report.md to {args.out}")
+    return 0
+
+
+def _base_scenario(args):
+    """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
+    or (with --robot) the default n-DOF set-up of :func:`notc_pin.scenarios.config.ndof_scenario`."""
+    from notc_pin.scenarios.scenario import NOTCConfig, paper_scenario
+
+    name = args.scenario
+    robot = getattr(args, "robot", None)
+    if name is not None and name.endswith(".toml"):
+        from notc_pin.scenarios.config import load_scenario_toml
+
+        return load_scenario_toml(name, robot=robot, log=_log).scenario
+    if robot is not None:
+        from notc_pin.scenarios.config import ndof_scenario
+
+        notc = NOTCConfig(hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference")
+        use_notc = name is not None and name.startswith("notc")
+        return ndof_scenario(robot, notc=notc if use_notc else None, log=_log).scenario
+    if name is None:
+        raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    return paper_scenario(name)
+
+
+NDOF_INPUTS = "q,dq,q_des,dq_des,ddq_des"
+
+
+def _scenario_from_args(args):
+    from dataclasses import replace
+
+    from notc_pin.scenarios.scenario import NOTCConfig, StepDisturbance
+
+    sc = _base_scenario(args)
+    changes = {}
+    for field_name, attr in (("duration", "duration"), ("Ts", "Ts"), ("h", "h")):
+        val = getattr(args, attr)
+        if val is not None:
+            changes[field_name] = val
+    if args.reduced:
+        changes["electrical"] = False
+    if args.no_disturbance:
+        changes["disturbance"] = None
+    elif args.step_time is not None or args.step_torque is not None:
+        base = sc.disturbance or StepDisturbance()
+        changes["disturbance"] = StepDisturbance(
+            base.time if args.step_time is None else args.step_time,
+            base.torque if args.step_torque is None else tuple(args.step_torque),
+        )
+    if args.kp is not None:
+        changes["kp"] = tuple(args.kp)
+    if args.kd is not None:
+        changes["kd"] = tuple(args.kd)
+    notc_changes = {
+        k: v
+        for k, v in (
+            ("learning_rate", args.learning_rate),
+            ("seed", args.seed),
+            ("hidden", args.hidden),
+        )
+        if v is not None
+    }
+    if args.notc or (notc_changes and sc.notc is not None):
+        default = NOTCConfig()
+        if sc.notc is None and len(sc.kp) != 2:  # n-DOF default (see README)
+            default = NOTCConfig(
+                hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference"
+            )
+        changes["notc"] = replace(sc.notc or default, **notc_changes)
+    elif notc_changes:
+        raise ConfigError(
+            f"--learning-rate/--seed/--hidden apply to NOTC, but scenario '{sc.name}' has none; "
+            "add --notc"
+        )
+    if "duration" in changes:
+        d = changes["duration"]
+        w = sc.windows
+        if w.dwell_after[1] > d:
+            from notc_pin.analysis.metrics import Windows
+
+            changes["windows"] = Windows(
+                dwell_before=_clip(w.dwell_before, d),
+                ramp=_clip(w.ramp, d),
+                dwell_after=(max(0.0, d - 0.5), d),
+            )
+    return replace(sc, **changes)
+
+
+def _clip(w, d):
+    return w if w[1] <= d else (max(0.0, d - 0.5), d)
+
+
+def cmd_run(args) -> int:
+    from notc_pin.apps.runner import run
+
+    sc = _scenario_from_args(args)
+    if args.scenario is None and args.robot is None:
+        raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    t0 = time.perf_counter()
+    res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
+    wall = time.perf_counter() - t0
+    res.config["wall_time_s"] = wall
+    csv_path, json_path = res.save(args.out, args.name or sc.name)
+    print(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
+    if res.status != "ok":
+        print(f"  {res.message}")
+    for key, val in res.metrics.items():
+        print(f"  {key}: {val}")
+    return 0 if res.status == "ok" else 1
+
+
+def cmd_view(args) -> int:
+    from notc_pin.viewer import view_command
+
+    return view_command(args.result, args.html, args.speed, args.fps)
+
+
+def cmd_scenarios(args) -> int:
+    from notc_pin.scenarios.scenario import PAPER_SCENARIOS
+
+    for name, sc in PAPER_SCENARIOS.items():
+        print(f"{name:16s} {sc.description}")
+    from notc_pin.models.robots import ERD_ROBOTS, erd_robot_names
+
+    try:
+        names = erd_robot_names()
+    except ConfigError as exc:
+        print(f"robots: {exc}")
+        return 0
+    print("robots for --robot (example-robot-data):")
+    for name in names:
+        print(f"  {name:28s} {ERD_ROBOTS[name].description}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from notc_pin.apps.compare import compare
+
+    if args.adaptation_gain is not None:
+        from notc_pin.control.baselines import register_slotine_li
+
+        register_slotine_li("slotine-li", args.adaptation_gain)
+    t0 = time.perf_counter()
+    rows = compare(
+        robot=args.robot,
+        scenarios=args.scenarios,
+        controllers=args.controllers,
+        out=args.out,
+        duration=args.duration,
+        jobs=args.jobs,
+        log=None if args.quiet else _log,
+        plots=not args.no_plots,
+    )
+    print((Path(args.out) / "compare.md").read_text())
+    _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
+    return 0 if all(r["status"] == "ok" for r in rows) else 1
+
+
+def cmd_bench(args) -> int:
+    from notc_pin.apps.bench import bench
+
+    bench(args.cases, repeats=args.repeats, duration=args.duration)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from notc_pin.apps.sweep import sweep_command
+
+    return sweep_command(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="notc-pin",
+        description="Trajectory-tracking control of a geared-DC-motor arm with model mismatch: "
+        "computed torque and the Neural Online Torque Compensator (NOTC), on Pinocchio.",
+    )
+    p.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser(
+        "reproduce",
+        help="run the paper's scenarios; write Figs. 4-10, CSV/JSON results and report.md",
+        description="Run the paper's three scenarios (ct-structured, ct-disturbed, "
+        "notc-disturbed), write their results (CSV + JSON), Figs. 4-10 as PNG, an HTML "
+        "playback of the CT and NOTC runs, and report.md comparing our numbers with the paper's; "
+        "print the comparison table.",
+    )
+    r.add_argument("--out", required=True, type=Path, help="output folder (created if missing)")
+    r.add_argument("--no-html", action="store_true", help="skip the HTML 3D playbacks")
+    r.set_defaults(func=cmd_reproduce)
+
+    u = sub.add_parser(
+        "run",
+        help="run one scenario and write its CSV + JSON result",
+        description="Run one scenario (see `notc-pin scenarios`) and write OUT/NAME.csv and "
+        "OUT/NAME.json; print its metrics.",
+    )
+    u.add_argument(
+        "scenario",
+        nargs="?",
+        help="scenario name (ct-structured, ct-disturbed, notc-disturbed), or a scenario TOML "
+        "file (examples/ur5_notc.toml); with --robot and no TOML, 'ct' or 'notc' picks the "
+        "controller of the default n-DOF set-up",
+    )
+    u.add_argument(
+        "--robot",
+        metavar="NAME|PATH",
+        help="robot: an example-robot-data name (ur5, panda, double_pendulum, ...) or a URDF "
+        "path; alone it runs the default n-DOF set-up (20 %% mass error, 1 kg payload at 5 s, "
+        "joint friction), with a TOML it replaces the file's robot",
+    )
+    u.add_argument("--out", required=True, type=Path, help="output folder")
+    u.add_argument("--name", help="file stem of the result (default: the scenario name)")
+    u.add_argument("--duration", type=float, help="simulated time [s] (default 10)")
+    u.add_argument("--Ts", type=float, help="control period [s] (default 0.001)")
+    u.add_argument("--h", type=float, help="RK4 integration step [s]; Ts/h integer (default 2e-4)")
+    u.add_argument(
+        "--reduced", action="store_true", help="reduced motor model (L -> 0) in plant and FFC"
+    )
+    u.add_argument("--no-disturbance", action="store_true", help="remove the torque step")
+    u.add_argument("--step-time", type=float, help="time of the joint torque step [s] (default 5)")
+    u.add_argument(
+        "--step-torque",
+        type=float,
+        nargs="+",
+        metavar="TAU",
+        help="joint torque step per joint [N m] (default -2 -2, a load acting with gravity)",
+    )
+    u.add_argument("--kp", type=float, nargs="+", help="PD gains per joint [V/rad, motor side]")
+    u.add_argument("--kd", type=float, nargs="+", help="PD gains per joint [V s/rad, motor side]")
+    u.add_argument("--notc", action="store_true", help="add the NOTC compensator")
+    u.add_argument("--learning-rate", type=float, help="NOTC learning rate alpha (default 0.045)")
+    u.add_argument("--seed", type=int, help="NOTC initial-weight seed (default 0)")
+    u.add_argument("--hidden", type=int, help="NOTC hidden neurons (default 3)")
+    u.add_argument("--quiet", action="store_true", help="no progress lines")
+    u.set_defaults(func=cmd_run)
+
+    v = sub.add_parser(
+        "view",
+        help="3D playback of a result in the browser (meshcat)",
+        description="Play a saved result (its CSV; the JSON beside it names the robot). Without "
+        "--html, start a meshcat server on localhost, print its URL and play until Ctrl-C; "
+        "nothing opens a browser by itself. With --html, write one self-contained HTML file.",
+    )
+    v.add_argument("result", help="result CSV written by `notc-pin run` or `reproduce`")
+    v.add_argument("--html", help="write a self-contained HTML playback to this file and exit")
+    v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
+    v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
+    v.set_defaults(func=cmd_view)
+
+    c = sub.add_parser(
+        "compare",
+        help="run every controller on every scenario; write a metrics table and plots",
+        description="Run the baselines and NOTC variants on the comparison scenarios and write "
+        "OUT/compare.csv, OUT/compare.md and one overlay plot OUT/<scenario>.png per scenario. "
+        "Scenarios: paper (5 s step load), payload (attached at 5 s), friction (unmodelled), "
+        "fast (sum of sines), noise (on q). Controllers: ct, notc, notc-qv, notc-noct, pid, ctc, "
+        "slotine-li. Lists may be comma or space separated; 'all' selects every one.",
+    )
+    c.add_argument(
+        "--robot",
+        default="paper",
+        help="'paper' (default), an example-robot-data name (ur5, panda, ...; listed by `notc-pin "
+        "scenarios`), or a fixed-base URDF path",
+    )
+    c.add_argument("--scenarios", nargs="+", help="scenario names (default: all)")
+    c.add_argument("--controllers", nargs="+", help="controller names (default: all)")
+    c.add_argument("--out", required=True, type=Path, help="output folder")
+    c.add_argument("--duration", type=float, help="simulated time per run [s] (default 10)")
+    c.add_argument("--jobs", type=int, default=1, help="parallel runs (processes, default 1)")
+    c.add_argument(
+        "--adaptation-gain",
+        type=float,
+        metavar="GAMMA",
+        help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
+    )
+    c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
+    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.set_defaults(func=cmd_compare)
+    b = sub.add_parser(
+        "bench",
+        help="time single runs: wall time, real-time factor, plant/control split, Pinocchio floor",
+        description="Time the paper's NOTC run and CT runs of the UR5 and the Panda (10 s "
+        "simulated, Ts = 1 ms, h = 0.2 ms, full electrical model). Prints the median wall time, "
+        "the real-time factor, the split between plant sub-steps and control steps, the floor "
+        "(the Pinocchio calls alone: 4 ABA per RK4 sub-step, 1 RNEA per control step) and the "
+        "ratio run / floor. Figures only, no pass/fail.",
+    )
+    b.add_argument(
+        "cases", nargs="*", default=["paper", "ur5", "panda"], help="paper, ur5, panda (all)"
+    )
+    b.add_argument("--repeats", type=int, default=7, help="runs per case; the median is shown")
+    b.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
+    b.set_defaults(func=cmd_bench)
+
+    w = sub.add_parser(
+        "sweep",
+        help="run a grid or Monte Carlo sweep from a TOML file into a tidy table",
+        description="Run every point of SWEEP.toml (a grid and/or seeded random draws over "
+        "scenario fields, perturbations, learning rate, gains, seeds), one row of metrics per run, "
+        "into OUT/results.csv (and results.parquet if pyarrow is installed) and a summary "
+        "figure OUT/summary.png. Runs already logged in OUT/rows.jsonl are skipped (resume after an "
+        "interruption: run the same command again). Failed "
+        "runs are recorded with their error and the sweep goes on.",
+    )
+    w.add_argument("spec", type=Path, help="sweep description (TOML), see examples/")
+    w.add_argument("--out", required=True, type=Path, help="output folder")
+    w.add_argument(
+        "--workers", type=int, help="local processes (default: all cores; 1 runs in-process)"
+    )
+    w.add_argument("--scheduler", help="address of a dask.distributed scheduler (tcp://host:port)")
+    w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
+    w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("scenarios", help="list the scenarios")
+    s.set_defaults(func=cmd_scenarios)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, SimulationDiverged, FileNotFoundError) as exc:
+        if args.debug:
+            raise
+        print(f"notc-pin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("notc-pin: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into e.g. `head`, which closed early
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

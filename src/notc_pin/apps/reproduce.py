@@ -1,0 +1,66 @@
+"""Reproduce the paper: run its scenarios, write the results, Figs. 4-10 and report.md."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from notc_pin.analysis.paper import FIGURES, report_markdown, write_figure
+from notc_pin.apps.runner import run
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS, Scenario
+from notc_pin.sim.results import Result
+
+
+def run_scenarios(
+    names: Iterable[str],
+    scenarios: dict[str, Scenario] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict[str, Result], dict[str, float]]:
+    """Run the named scenarios; returns results and wall seconds per run."""
+    scenarios = PAPER_SCENARIOS if scenarios is None else scenarios
+    results, seconds = {}, {}
+    for name in names:
+        t0 = time.perf_counter()
+        if log:
+            log(f"running {name} ...")
+        results[name] = run(scenarios[name])
+        seconds[name] = time.perf_counter() - t0
+        if log:
+            log(f"  {name}: {results[name].status}, {seconds[name]:.1f} s")
+    return results, seconds
+
+
+def reproduce(
+    out_dir: str | Path,
+    scenarios: dict[str, Scenario] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[str, dict[str, Result]]:
+    """Run every paper scenario, write CSV/JSON results, Figs. 4-10 and report.md in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scenarios = PAPER_SCENARIOS if scenarios is None else scenarios
+    results, seconds = run_scenarios(scenarios, scenarios, log)
+    for name, res in results.items():
+        res.save(out, name)
+    for number in FIGURES:
+        write_figure(number, results, out)
+    text = report_markdown(results, seconds)
+    (out / "report.md").write_text(text, encoding="utf-8")
+    return text, results
+
+
+def figure_main(number: int, argv: list[str] | None = None) -> int:
+    """Entry point of ``experiments/figNN.py``: run the scenario Fig. ``number`` needs, save PNG."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=f"Regenerate Fig. {number} of the NOTC paper.")
+    parser.add_argument("--out", default="out/figures", help="output folder (default out/figures)")
+    args = parser.parse_args(argv)
+    scenario = FIGURES[number][0]
+    results, _ = run_scenarios([scenario], log=lambda s: print(s, file=sys.stderr))
+    results[scenario].save(args.out, scenario)
+    path = write_figure(number, results, args.out)
+    print(path)
+    return 0

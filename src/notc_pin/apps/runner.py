@@ -1,0 +1,35 @@
+"""Run a scenario: build it, simulate it, and compute its metrics."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from notc_pin.analysis.metrics import payload_metrics, standard_metrics
+from notc_pin.scenarios.scenario import Scenario, build
+from notc_pin.sim.loop import simulate
+from notc_pin.sim.results import Result
+
+
+def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:
+    """Build and simulate a scenario; the result carries its configuration and metrics."""
+    b = build(scenario)
+    result = simulate(
+        b.plant,
+        b.controller,
+        b.reference,
+        b.settings,
+        config={"scenario": scenario.describe()},
+        progress=progress,
+        noise=scenario.noise,
+    )
+    step = scenario.disturbance
+    result.metrics = standard_metrics(
+        result,
+        scenario.windows,
+        step_time=None if step is None else step.time,
+        step_torque=None if step is None else step.torque,
+        gear_ratios=[m.n for m in scenario.true_motors],
+    )
+    if scenario.payload is not None and 0.0 < scenario.payload.time < result.time[-1]:
+        result.metrics.update(payload_metrics(result, scenario.payload.time))
+    return result

@@ -1,0 +1,584 @@
+"""Sweeps: a grid and/or seeded random draws over scenario parameters, one table row per run.
+
+A sweep file (TOML) names a base scenario, fixed changes, a grid (every combination is run) and
+random draws (``draws`` Monte Carlo samples, each run at every grid point: common random numbers,
+so controllers are compared on the same perturbed robots)::
+
+    [sweep]
+    scenario = "notc-disturbed"   # base: a name from `notc-pin scenarios`
+    seed = 1                      # master seed of the random draws
+    draws = 200                   # Monte Carlo samples (default 1: the grid alone)
+
+    [set]                         # fixed changes, same keys as [grid] / [random]
+    duration = 10.0
+
+    [grid]                        # lists of values; the sweep runs their cartesian product
+    "notc.learning_rate" = [0.02, 0.045]
+
+    [random]                      # one distribution per key, drawn per sample
+    "perturbation.link1.mass_scale" = { uniform = [1.0, 1.4] }
+    "notc.seed" = { integers = [0, 1000] }
+
+Keys (a value always *sets* the field):
+
+* a :class:`~notc_pin.scenarios.scenario.Scenario` field: ``duration``, ``Ts``, ``h``, ``electrical``,
+  ``controller``, ``kp``, ``kd`` (lists, V/rad and V s/rad per joint) or ``kp.<j>`` (joint j from 1);
+* ``scenario``: the base scenario itself (only in ``[grid]``);
+* ``notc``: ``true`` / ``false`` (add the compensator with defaults / remove it); ``notc.<field>``
+  of :class:`~notc_pin.scenarios.scenario.NOTCConfig` (``learning_rate``, ``seed``, ``hidden``, ...);
+* ``perturbation.<link>.<field>`` of :class:`~notc_pin.models.robots.LinkPerturbation` (``mass_scale``,
+  ``length_scale``, ``inertia_scale``, ``com_offset``); other links keep the base's values;
+* ``disturbance.time`` [s], ``disturbance.torque`` [N m per joint], ``disturbance = false``;
+* ``windows.<name>`` = [t0, t1] [s] for the metric windows dwell_before, ramp, dwell_after
+  (a shorter ``duration`` moves windows past its end as ``notc-pin run --duration`` does).
+
+Distributions: ``uniform = [lo, hi]``, ``loguniform = [lo, hi]``, ``normal = [mean, std]``,
+``integers = [lo, hi]`` (hi excluded), ``choice = [a, b, ...]``. Draw d uses the generator
+``numpy.random.default_rng([seed, d])`` and the keys in sorted order, so a run's parameters depend
+only on the file and its run id, never on the engine or the order runs finish in.
+
+Output in ``--out``: ``rows.jsonl`` (one line per finished run, appended as runs finish: the
+resume log), ``results.csv`` (tidy: one row per run, sorted by run id; per-joint metrics as
+``<metric>_<joint>`` with joints from 1), ``results.parquet`` if pyarrow is installed, and
+``summary.png`` (metric distributions per controller).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable, Mapping
+from dataclasses import fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from notc_pin.analysis.metrics import Windows
+from notc_pin.apps.engines import Engine, make_engine
+from notc_pin.errors import ConfigError
+from notc_pin.models.robots import LinkPerturbation, Perturbation
+from notc_pin.scenarios.scenario import NOTCConfig, Scenario, StepDisturbance, paper_scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
+_WINDOWS = ("dwell_before", "ramp", "dwell_after")
+_SCENARIO_FIELDS = {"duration", "Ts", "h", "electrical", "controller", "kp", "kd"}
+
+
+# --- the sweep description ------------------------------------------------------------------
+class SweepSpec:
+    """A parsed, checked sweep file.
+
+    Attributes:
+        scenario: base scenario name; seed: master seed; draws: Monte Carlo samples.
+        fixed: key -> value; grid: key -> list of values; random: key -> (distribution, args).
+        text_hash: hash of the normalised description (a resumed sweep must have the same).
+    """
+
+    def __init__(self, data: Mapping) -> None:
+        unknown = set(data) - {"sweep", "set", "grid", "random"}
+        if unknown:
+            raise ConfigError(f"sweep file: unknown tables {sorted(unknown)}")
+        head = dict(data.get("sweep", {}))
+        bad = set(head) - {"scenario", "seed", "draws", "name"}
+        if bad:
+            raise ConfigError(f"sweep file: unknown keys in [sweep]: {sorted(bad)}")
+        self.name = str(head.get("name", "sweep"))
+        self.scenario = str(head.get("scenario", "notc-disturbed"))
+        self.seed = head.get("seed", 0)
+        self.draws = head.get("draws", 1)
+        for key, val in (("seed", self.seed), ("draws", self.draws)):
+            if (
+                not isinstance(val, int)
+                or isinstance(val, bool)
+                or val < (0 if key == "seed" else 1)
+            ):
+                raise ConfigError(
+                    f"sweep file: [sweep] {key} must be an integer >= "
+                    f"{0 if key == 'seed' else 1}, got {val!r}"
+                )
+        self.fixed = dict(data.get("set", {}))
+        self.grid = {
+            k: list(v) if isinstance(v, list) else [v] for k, v in data.get("grid", {}).items()
+        }
+        for key, vals in self.grid.items():
+            if not vals:
+                raise ConfigError(f"sweep file: [grid] {key!r} has no values")
+        self.random = {}
+        for key, dist in data.get("random", {}).items():
+            if not isinstance(dist, Mapping) or len(dist) != 1:
+                raise ConfigError(
+                    f"sweep file: [random] {key!r} must be one distribution, e.g. "
+                    f"{{ uniform = [0.9, 1.1] }}; got {dist!r}"
+                )
+            ((kind, args),) = dist.items()
+            if kind not in DISTRIBUTIONS:
+                raise ConfigError(
+                    f"sweep file: [random] {key!r}: unknown distribution {kind!r}; "
+                    f"choose from {list(DISTRIBUTIONS)}"
+                )
+            if kind != "choice" and (not isinstance(args, list) or len(args) != 2):
+                raise ConfigError(
+                    f"sweep file: [random] {key!r}: {kind} needs [a, b], got {args!r}"
+                )
+            self.random[key] = (kind, args)
+        both = (set(self.fixed) & set(self.grid)) | (set(self.fixed) & set(self.random))
+        both |= set(self.grid) & set(self.random)
+        if both:
+            raise ConfigError(f"sweep file: keys set in more than one table: {sorted(both)}")
+        if "scenario" in self.fixed or "scenario" in self.random:
+            raise ConfigError("sweep file: 'scenario' goes in [sweep] or [grid]")
+        norm = json.dumps(
+            {
+                "scenario": self.scenario,
+                "seed": self.seed,
+                "draws": self.draws,
+                "set": self.fixed,
+                "grid": self.grid,
+                "random": self.random,
+            },
+            sort_keys=True,
+        )
+        self.text_hash = hashlib.sha256(norm.encode()).hexdigest()[:16]
+        # fixed and grid values must build (a random draw may fail: that run is a failed row)
+        for key in self.random:
+            check_key(key)
+        for g, point in enumerate(self.points(with_random=False)):
+            if g >= 64:
+                break
+            scenario_for(point)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SweepSpec:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"sweep file not found: {path}")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"sweep file {path} is not valid TOML: {exc}") from None
+        return cls(data)
+
+    @property
+    def grid_size(self) -> int:
+        return math.prod(len(v) for v in self.grid.values())
+
+    def __len__(self) -> int:
+        return self.grid_size * self.draws
+
+    def points(self, with_random: bool = True):
+        """Every run: dicts with run_id, grid and draw indices, base scenario and parameters."""
+        keys = sorted(self.grid)
+        combos = list(itertools.product(*(self.grid[k] for k in keys)))
+        for d in range(self.draws if with_random else 1):
+            drawn = self.draw(d) if with_random else {}
+            for g, combo in enumerate(combos):
+                params = dict(self.fixed)
+                params.update(zip(keys, combo, strict=True))
+                params.update(drawn)
+                yield {
+                    "run_id": f"g{g:04d}-d{d:05d}",
+                    "grid": g,
+                    "draw": d,
+                    "scenario": params.pop("scenario", self.scenario),
+                    "params": params,
+                    "spec_hash": self.text_hash,
+                }
+
+    def draw(self, d: int) -> dict:
+        """The random parameters of draw ``d`` (seeded by (seed, d))."""
+        rng = np.random.default_rng([self.seed, d])
+        out = {}
+        for key in sorted(self.random):
+            kind, args = self.random[key]
+            if kind == "uniform":
+                val = float(rng.uniform(args[0], args[1]))
+            elif kind == "loguniform":
+                val = float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
+            elif kind == "normal":
+                val = float(rng.normal(args[0], args[1]))
+            elif kind == "integers":
+                val = int(rng.integers(args[0], args[1]))
+            else:
+                val = args[int(rng.integers(0, len(args)))]
+            out[key] = val
+        return out
+
+
+# --- parameters -> scenario -----------------------------------------------------------------
+def scenario_for(point: Mapping) -> Scenario:
+    """The scenario of one sweep point: base scenario with the point's parameters applied."""
+    sc = paper_scenario(point["scenario"])
+    return apply_params(sc, point["params"])
+
+
+def apply_params(sc: Scenario, params: Mapping) -> Scenario:
+    """``sc`` with sweep parameters (keys as in the module docstring) applied; ConfigError names
+    a key that does not map onto the scenario."""
+    changes: dict = {}
+    notc = sc.notc
+    links = copy.copy(sc.perturbation.as_dict())
+    dist = sc.disturbance
+    kp, kd = list(sc.kp), list(sc.kd)
+    windows = dict(sc.windows.items())
+    windows_changed = False
+    link_fields = {f.name for f in fields(LinkPerturbation)}
+    notc_fields = {f.name for f in fields(NOTCConfig)}
+    for key in sorted(params):
+        val = params[key]
+        parts = key.split(".")
+        head = parts[0]
+        if key in _SCENARIO_FIELDS - {"kp", "kd"}:
+            changes[key] = val
+        elif head in ("kp", "kd") and len(parts) <= 2:
+            gains = kp if head == "kp" else kd
+            if len(parts) == 1:
+                gains[:] = list(val) if isinstance(val, list) else [val] * len(gains)
+            else:
+                j = _joint_index(key, parts[1], len(gains))
+                gains[j] = val
+        elif key == "notc":
+            if not isinstance(val, bool):
+                raise ConfigError(f"sweep key 'notc' must be true or false, got {val!r}")
+            notc = (notc or NOTCConfig()) if val else None
+        elif head == "notc" and len(parts) == 2 and parts[1] in notc_fields:
+            if params.get("notc", True) is not False:  # notc = false wins over notc.* keys
+                notc = replace(notc or NOTCConfig(), **{parts[1]: val})
+        elif head == "perturbation" and len(parts) == 3 and parts[2] in link_fields:
+            lp = links.get(parts[1], LinkPerturbation())
+            v = tuple(val) if parts[2] == "com_offset" else val
+            links[parts[1]] = replace(lp, **{parts[2]: v})
+        elif head == "windows" and len(parts) == 2 and parts[1] in _WINDOWS:
+            windows[parts[1]] = tuple(val)
+            windows_changed = True
+        elif key == "disturbance":
+            if val is not False:
+                raise ConfigError("sweep key 'disturbance' can only be false (no step)")
+            dist = None
+        elif head == "disturbance" and len(parts) == 2 and parts[1] in ("time", "torque"):
+            base = dist or StepDisturbance()
+            v = tuple(val) if parts[1] == "torque" else val
+            dist = replace(base, **{parts[1]: v})
+        else:
+            raise ConfigError(
+                f"sweep key {key!r} does not map onto a scenario field (see notc_pin.apps.sweep)"
+            )
+    if "duration" in changes and not windows_changed:
+        d = float(changes["duration"])
+        w = sc.windows
+
+        def clip(win):
+            return win if win[1] <= d else (max(0.0, d - 0.5), d)
+
+        if any(win[1] > d for _, win in w.items()):  # as `notc-pin run --duration`
+            changes["windows"] = Windows(clip(w.dwell_before), clip(w.ramp), (max(0.0, d - 0.5), d))
+    if windows_changed:
+        changes["windows"] = Windows(**windows)
+    changes.update(
+        notc=notc,
+        perturbation=Perturbation(links),
+        disturbance=dist,
+        kp=tuple(kp),
+        kd=tuple(kd),
+    )
+    return sc.with_(**changes)
+
+
+def check_key(key: str) -> None:
+    """ConfigError unless ``key`` is a sweep key (see the module docstring)."""
+    parts = key.split(".")
+    head = parts[0]
+    ok = (
+        key in _SCENARIO_FIELDS
+        or key in ("notc", "disturbance")
+        or (head in ("kp", "kd") and len(parts) == 2)
+        or (head == "notc" and len(parts) == 2 and parts[1] in {f.name for f in fields(NOTCConfig)})
+        or (
+            head == "perturbation"
+            and len(parts) == 3
+            and parts[2] in {f.name for f in fields(LinkPerturbation)}
+        )
+        or (head == "disturbance" and len(parts) == 2 and parts[1] in ("time", "torque"))
+        or (head == "windows" and len(parts) == 2 and parts[1] in _WINDOWS)
+    )
+    if not ok:
+        raise ConfigError(
+            f"sweep key {key!r} does not map onto a scenario field (see notc_pin.apps.sweep)"
+        )
+
+
+def _joint_index(key: str, text: str, n: int) -> int:
+    try:
+        j = int(text) - 1
+    except ValueError:
+        j = -1
+    if not 0 <= j < n:
+        raise ConfigError(f"sweep key {key!r}: joint must be 1..{n}")
+    return j
+
+
+# --- one run (the worker) -------------------------------------------------------------------
+def run_point(point: Mapping) -> dict:
+    """Run one sweep point and return its table row; never raises (a failure is a row)."""
+    from notc_pin.apps.runner import run
+
+    row = {
+        "run_id": point["run_id"],
+        "grid": point["grid"],
+        "draw": point["draw"],
+        "scenario": point["scenario"],
+        "spec_hash": point["spec_hash"],
+    }
+    row.update({f"param.{k}": _cell(v) for k, v in sorted(point["params"].items())})
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        sc = scenario_for(point)
+        row["controller_label"] = sc.controller + ("+notc" if sc.notc is not None else "")
+        with np.errstate(all="ignore"):
+            result = run(sc)
+        row["status"] = result.status
+        row["error"] = result.message
+        row.update(flatten_metrics(result.metrics))
+    except Exception as exc:  # a bad draw or a bug: recorded, the sweep goes on
+        row["status"] = "failed"
+        last = traceback.extract_tb(exc.__traceback__)[-1:]
+        where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+        row["error"] = f"{type(exc).__name__}: {exc}{where}"
+    # timings go to the resume log only, not into the table (it must not depend on the engine)
+    row["timing"] = {
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+        "pid": os.getpid(),
+    }
+    return row
+
+
+def flatten_metrics(metrics: Mapping) -> dict:
+    """Metrics as flat columns: per-joint lists -> ``<metric>_<joint>`` (joints from 1)."""
+    out = {}
+    for key, val in metrics.items():
+        if key == "status":
+            continue
+        if isinstance(val, (list, tuple)):
+            for j, x in enumerate(val):
+                out[f"{key}_{j + 1}"] = float(x)
+        else:
+            out[key] = float(val)
+    return out
+
+
+def _cell(v):
+    return json.dumps(v) if isinstance(v, (list, tuple, dict)) else v
+
+
+# --- the table ------------------------------------------------------------------------------
+LEAD = ("run_id", "grid", "draw", "scenario", "controller_label", "status", "error")
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of a ``rows.jsonl`` log; a torn last line (interrupted write) is ignored."""
+    rows = []
+    if not path.is_file():
+        return rows
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line left incomplete by an interrupted write, so appends start on a new line."""
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def table(rows: list[dict]) -> tuple[list[str], list[dict]]:
+    """(columns, rows sorted by run id): lead columns, parameters, then metrics, sorted."""
+    rows = sorted({r["run_id"]: r for r in rows}.values(), key=lambda r: r["run_id"])
+    keys = set().union(*(r.keys() for r in rows)) if rows else set()
+    keys -= {"spec_hash", "timing"}
+    params = sorted(k for k in keys if k.startswith("param."))
+    metrics = sorted(keys - set(LEAD) - set(params))
+    return [*LEAD, *params, *metrics], rows
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return str(v)
+
+
+def write_table(out: Path, rows: list[dict]) -> list[Path]:
+    """Write results.csv (and results.parquet if pyarrow is available); return the paths."""
+    cols, rows = table(rows)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_fmt(r.get(c)) for c in cols])
+    csv_path = out / "results.csv"
+    tmp = csv_path.with_suffix(".csv.tmp")
+    tmp.write_text(buf.getvalue(), encoding="utf-8")
+    tmp.replace(csv_path)
+    paths = [csv_path]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return paths
+    data = {}
+    for c in cols:
+        vals = [r.get(c) for r in rows]
+        if all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            data[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
+        else:
+            data[c] = pa.array([None if v is None else _fmt(v) for v in vals], pa.string())
+    pq.write_table(pa.table(data), out / "results.parquet")
+    paths.append(out / "results.parquet")
+    return paths
+
+
+SUMMARY_METRICS = (
+    "rms_em_rad",
+    "em_maxabs_run_rad",
+    "rms_q_error_rad",
+    "peak_voltage_V",
+    "peak_current_A",
+    "elimination_time_s",
+)
+
+
+def summary_figure(rows: list[dict], path: Path) -> Path | None:
+    """Box plots of the main metrics per controller (one panel per metric and joint)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r.get("status") == "ok"]
+    if not ok:
+        return None
+    cols = [c for m in SUMMARY_METRICS for c in sorted(ok[0]) if c.startswith(m + "_")]
+    cols = [c for c in cols if c[len(c.rsplit("_", 1)[0]) + 1 :].isdigit()][:8]
+    labels = sorted({r["controller_label"] for r in ok})
+    ncol = min(4, len(cols)) or 1
+    nrow = max(1, math.ceil(len(cols) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    for ax, c in zip(axes.flat, cols, strict=False):
+        data = [[r[c] for r in ok if r["controller_label"] == lab and c in r] for lab in labels]
+        ax.boxplot(data, showfliers=True)
+        flat = [x for d in data for x in d if math.isfinite(x)]
+        if flat and min(flat) > 0 and max(flat) > 100 * min(flat):
+            ax.set_yscale("log")  # e.g. errors with and without the compensator
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=8)
+        metric, joint = c.rsplit("_", 1)
+        ax.set_title(f"{metric}, joint {joint}", fontsize=9)
+        ax.tick_params(axis="y", labelsize=8)
+    for ax in list(axes.flat)[len(cols) :]:
+        ax.axis("off")
+    n_fail = sum(1 for r in rows if r.get("status") != "ok")
+    fig.suptitle(f"{len(ok)} ok runs, {n_fail} failed or diverged", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --- running a sweep ------------------------------------------------------------------------
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    engine: Engine,
+    limit: int | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> list[dict]:
+    """Run the points of ``spec`` not yet in ``out``; write table and figure; return all rows."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "rows.jsonl"
+    done = read_rows(log_path)
+    other = {r.get("spec_hash") for r in done} - {spec.text_hash}
+    if other:
+        raise ConfigError(
+            f"{out} holds runs of a different sweep description (hash {sorted(other)[0]}, "
+            f"this file {spec.text_hash}); use another --out folder"
+        )
+    _drop_torn_tail(log_path)
+    finished = {r["run_id"] for r in done}
+    todo = [p for p in spec.points() if p["run_id"] not in finished]
+    if limit is not None:
+        todo = todo[: max(0, limit)]
+    log(
+        f"sweep '{spec.name}': {len(spec)} runs, {len(finished)} already done, "
+        f"{len(todo)} to run on {engine.describe()}"
+    )
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", smoothing=0.1, file=sys.stderr)
+    t0 = time.perf_counter()
+    n_bad = 0
+    with open(log_path, "a", encoding="utf-8") as f:
+        for row in engine.map_unordered(run_point, todo):
+            f.write(json.dumps(row, sort_keys=True) + "\n")
+            f.flush()
+            done.append(row)
+            n_bad += row["status"] != "ok"
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=n_bad, refresh=False)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - t0
+    new_rows = done[len(done) - len(todo) :] if todo else []
+    run_wall = sum(r.get("timing", {}).get("wall_s", 0.0) for r in new_rows)
+    run_cpu = sum(r.get("timing", {}).get("cpu_s", 0.0) for r in new_rows)
+    paths = write_table(out, done)
+    fig = summary_figure(done, out / "summary.png")
+    log(
+        f"ran {len(todo)} runs in {wall:.1f} s ({n_bad} failed or diverged); the runs took "
+        f"{run_wall:.1f} s wall, {run_cpu:.1f} s CPU in their workers; wrote "
+        + ", ".join(str(p) for p in [*paths, *([fig] if fig else [])])
+    )
+    return done
+
+
+def sweep_command(args) -> int:
+    spec = SweepSpec.load(args.spec)
+    with make_engine(
+        args.workers, args.scheduler, args.dask_local, preload=("notc_pin.apps.sweep",)
+    ) as engine:
+        run_sweep(
+            spec,
+            args.out,
+            engine,
+            limit=args.limit,
+            progress=not args.no_progress,
+            log=lambda m: print(m, file=sys.stderr, flush=True),
+        )
+    return 0

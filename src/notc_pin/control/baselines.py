@@ -1,0 +1,599 @@
+"""Baseline controllers to compare NOTC against, behind the same :class:`Controller` interface.
+
+* :class:`MotorPID`: the paper's PD + FFC + CT law plus an integrator of the PD output (the
+  obvious rival: NOTC's network integrates the PD output, as an integrator would), with
+  clamping anti-windup.
+* :class:`ClassicCT`: classic computed torque, inverse dynamics of the controller's model at the
+  *measured* state with a PD outer loop, mapped to volts by the estimated motor model.
+* :class:`SlotineLi`: Slotine-Li adaptive control with the regressor of
+  ``pinocchio.computeJointTorqueRegressor`` (any n-DOF arm), adaptation gain and projection.
+
+Every model-based law maps a desired joint torque tau [N m] to volts through the estimated motor
+model (reduced, L -> 0; DESIGN.md s.2):
+    V = R^ / (K_m^ n) (tau + n^2 B^ q') + K_b^ n q'
+with the estimated rotor inertia n^2 J^ carried in the controller model's ``armature``, so RNEA,
+CRBA and the regressor include it consistently.
+
+Gains follow one documented rule (:func:`pd_bandwidth`): the closed loop of every model-based
+baseline has a double pole at -omega_n per joint, where omega_n is the natural frequency of the
+scenario's motor-side PD loop, sqrt(n^2 K^ Kp / (R^ D^_jj)), D^ = M^(q0) + n^2 J^. Equal omega_n
+means equal static stiffness against a constant load, M^ omega_n^2 = n^2 K^ Kp / R^ (N m/rad),
+so the baselines are neither stiffer nor softer than the paper's PD.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from notc_pin.control.base import Controller
+from notc_pin.control.paper_law import IndependentJointCT
+from notc_pin.control.registry import BuildContext, register_controller
+from notc_pin.errors import ConfigError, check_nonnegative, check_positive, check_vector
+from notc_pin.models.motors import MotorBank
+from notc_pin.models.trajectories import Reference
+
+# ---------------------------------------------------------------------------------------------
+# shared pieces
+
+
+def model_with_armature(model: pin.Model, motors: MotorBank) -> pin.Model:
+    """A copy of ``model`` whose ``armature`` is the motors' reflected rotor inertia n^2 J_m."""
+    motors.check_size(model.nv, "controller model")
+    m = pin.Model(model)
+    m.armature = np.array(motors.armature, dtype=float)
+    return m
+
+
+def pd_bandwidth(
+    model_hat: pin.Model, motors_hat: MotorBank, kp: Sequence[float], q0: Sequence[float]
+) -> np.ndarray:
+    """Natural frequency omega_n [rad/s] per joint of the motor-side PD loop, controller's view.
+
+    omega_n^2 = n^2 K_m^ Kp / (R^ D^_jj), D^ = M^(q0) + diag(n^2 J^) (joint side, kg m^2):
+    the PD's static stiffness n^2 K^ Kp / R^ [N m/rad] divided by the joint's inertia.
+    """
+    kp = np.array(check_vector("kp [V/rad]", kp, model_hat.nv))
+    m = model_with_armature(model_hat, motors_hat)
+    D = pin.crba(m, m.createData(), np.asarray(q0, dtype=float))
+    stiff = motors_hat.n**2 * motors_hat.K_m * kp / motors_hat.R
+    return np.sqrt(stiff / np.diag(D))
+
+
+class MotorMap:
+    """Estimated motor model: joint torque [N m] and joint speed [rad/s] -> voltage [V]."""
+
+    def __init__(self, motors_hat: MotorBank, include_friction: bool = True) -> None:
+        m = motors_hat
+        self.torque_gain = m.R / (m.K_m * m.n)  # V per N m (joint side)
+        speed = m.K_b * m.n
+        if include_friction:
+            speed = speed + self.torque_gain * m.n**2 * m.B_m
+        self.speed_gain = speed  # V per rad/s (joint side)
+
+    def volts(self, tau: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(torque part, speed part) of the voltage [V]."""
+        return self.torque_gain * tau, self.speed_gain * v
+
+
+def _check_common(model_hat: pin.Model, motors_hat: MotorBank, reference: Reference, who: str):
+    motors_hat.check_size(model_hat.nv, "controller model")
+    if model_hat.nq != model_hat.nv:
+        raise ConfigError(f"{who} needs nq == nv (revolute/prismatic joints)")
+    if reference.nq != model_hat.nq:
+        raise ConfigError(
+            f"reference has {reference.nq} joints, the controller model has {model_hat.nq}"
+        )
+
+
+def _gain_vector(name: str, value, nv: int) -> np.ndarray:
+    arr = np.array(check_vector(name, value, nv))
+    if np.any(arr < 0):
+        raise ConfigError(f"{name} must be >= 0, got {value!r}")
+    return arr
+
+
+# ---------------------------------------------------------------------------------------------
+# PID
+
+
+class MotorPID(IndependentJointCT):
+    """Per-joint PID on motor position: the paper's PD + FFC (+ CT) plus V_i = omega_i * int V_pd.
+
+    Integrating the PD output at rate ``omega_i`` [1/s] is a PID in standard form with
+    Kp' = Kp + omega_i Kd [V/rad], Ki = omega_i Kp [V/(rad s)], Kd [V s/rad] (motor side): the
+    integrator NOTC's output bias implements (eqs. 1-2: b2 += 2 alpha e per step, i.e.
+    omega_i = 2 alpha / Ts). Gain rule: omega_i = 2 alpha / Ts with the paper's alpha = 0.045 at
+    Ts = 1 ms, i.e. 90 1/s.
+
+    Anti-windup (clamping): V_i stays within +-``vi_max`` [V]; with ``v_max`` [V] the total output is
+    saturated and the integrator holds while the output is saturated in the error's direction.
+
+    Args: as :class:`IndependentJointCT`, plus ``omega_i`` [1/s], ``vi_max`` [V], ``v_max`` [V] or
+    None (no output saturation, the plant has none).
+    """
+
+    signal_names = ("v_pd", "v_ffc", "v_ct", "v_i", "em", "dem")
+    compensation_signals = ("v_ct", "v_i")
+
+    def __init__(
+        self,
+        model_hat: pin.Model,
+        motors_hat: MotorBank,
+        kp: Sequence[float],
+        kd: Sequence[float],
+        reference: Reference,
+        omega_i: float = 90.0,
+        vi_max: float = 12.0,
+        v_max: float | None = None,
+        inductance_feedforward: bool = True,
+        computed_torque: bool = True,
+    ) -> None:
+        super().__init__(
+            model_hat, motors_hat, kp, kd, reference, inductance_feedforward, computed_torque
+        )
+        self.omega_i = check_positive("MotorPID.omega_i [1/s]", omega_i)
+        self.vi_max = check_positive("MotorPID.vi_max [V]", vi_max)
+        self.v_max = None if v_max is None else check_positive("MotorPID.v_max [V]", v_max)
+        self._t_prev: float | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self._t_prev = None
+
+    def step(self, t, q, v):
+        V = super().step(t, q, v)  # V_pd + V_ffc + V_ct; signals filled
+        s = self.signals
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        vi = s["v_i"]
+        if dt > 0.0:
+            inc = self.omega_i * dt * s["v_pd"]
+            if self.v_max is not None:  # hold where the output is saturated in that direction
+                out = V + vi
+                sat = (np.abs(out) >= self.v_max) & (np.sign(inc) == np.sign(out))
+                inc = np.where(sat, 0.0, inc)
+            np.clip(vi + inc, -self.vi_max, self.vi_max, out=vi)
+        V = V + vi
+        if self.v_max is not None:
+            V = np.clip(V, -self.v_max, self.v_max)
+        return V
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d.update(
+            type=type(self).__name__,
+            omega_i_per_s=self.omega_i,
+            ki_V_per_rad_s=(self.omega_i * self.kp).tolist(),
+            kp_effective_V_per_rad=(self.kp + self.omega_i * self.kd).tolist(),
+            vi_max_V=self.vi_max,
+            v_max_V=self.v_max,
+        )
+        return d
+
+
+# ---------------------------------------------------------------------------------------------
+# classic computed torque
+
+
+class ClassicCT(Controller):
+    """Classic computed torque with the measured state and the controller's model:
+        tau = M^(q) (q_d'' + Kd (q_d' - q') + Kp (q_d - q)) + h^(q, q')   (RNEA, with armature)
+        V   = R^/(K^ n) (tau + n^2 B^ q') + K_b^ n q'
+    Without integral action, a model error or load Delta tau [N m] leaves a steady-state error
+    e = (M^ Kp)^-1 Delta tau (exactly: see :func:`ctc_static_error`).
+
+    Args:
+        model_hat: the controller's Pinocchio model; its armature is replaced by n^2 J^.
+        motors_hat: the controller's motor estimates.
+        kp [1/s^2], kd [1/s]: outer-loop gains per joint (joint side, acceleration units).
+        reference: desired joint motion.
+    """
+
+    signal_names = ("v_id", "v_emf", "em", "dem")
+    compensation_signals = ("v_id",)
+
+    def __init__(
+        self,
+        model_hat: pin.Model,
+        motors_hat: MotorBank,
+        kp: Sequence[float],
+        kd: Sequence[float],
+        reference: Reference,
+    ) -> None:
+        super().__init__()
+        _check_common(model_hat, motors_hat, reference, "ClassicCT")
+        self.nv = model_hat.nv
+        self.model = model_with_armature(model_hat, motors_hat)
+        self.data = self.model.createData()
+        self.motors = motors_hat
+        self.kp = _gain_vector("ClassicCT.kp [1/s^2]", kp, self.nv)
+        self.kd = _gain_vector("ClassicCT.kd [1/s]", kd, self.nv)
+        self.reference = reference
+        self.map = MotorMap(motors_hat)
+        self._n = np.array(motors_hat.n)
+        self._init_signals()
+
+    def reset(self) -> None:
+        for arr in self.signals.values():
+            arr[:] = 0.0
+
+    def step(self, t, q, v):
+        qd, vd, ad, _ = self.reference.sample(t)
+        s = self.signals
+        e, de = qd - q, vd - v
+        s["em"][:] = self._n * e
+        s["dem"][:] = self._n * de
+        tau = pin.rnea(self.model, self.data, q, v, ad + self.kd * de + self.kp * e)
+        s["v_id"][:], s["v_emf"][:] = self.map.volts(tau, v)
+        return s["v_id"] + s["v_emf"]
+
+    def describe(self) -> dict:
+        return {
+            "type": type(self).__name__,
+            "kp_per_s2": self.kp.tolist(),
+            "kd_per_s": self.kd.tolist(),
+            "motors_hat": [vars(m) for m in self.motors.motors],
+        }
+
+
+def ctc_static_error(
+    model_hat: pin.Model,
+    motors_hat: MotorBank,
+    true_model: pin.Model,
+    true_motors: MotorBank,
+    kp: Sequence[float],
+    q_des: Sequence[float],
+    tau_ext: Sequence[float] | None = None,
+    iterations: int = 50,
+) -> np.ndarray:
+    """Steady-state joint error q_d - q [rad] of :class:`ClassicCT` at rest at ``q_des``.
+
+    At rest the current is V / R, so the true motor delivers rho tau_cmd (rho = n K_m R^ /(R K^ n)
+    per joint) against the true gravity and ``tau_ext``; tau_cmd = M^(q) Kp e + g^(q). Solved for e
+    by fixed-point iteration (q = q_d - e), with Pinocchio on both models.
+    """
+    qd = np.asarray(q_des, dtype=float)
+    kp = np.asarray(kp, dtype=float)
+    mh = model_with_armature(model_hat, motors_hat)
+    dh, dt = mh.createData(), true_model.createData()
+    rho = true_motors.K_m * motors_hat.R / (true_motors.R * motors_hat.K_m)
+    ext = np.zeros(mh.nv) if tau_ext is None else np.asarray(tau_ext, dtype=float)
+    e = np.zeros(mh.nv)
+    for _ in range(iterations):
+        q = qd - e
+        g_true = pin.computeGeneralizedGravity(true_model, dt, q)
+        g_hat = pin.computeGeneralizedGravity(mh, dh, q)
+        M = pin.crba(mh, dh, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        e = np.linalg.solve(M * kp[None, :], (g_true - ext) / rho - g_hat)
+    return e
+
+
+# ---------------------------------------------------------------------------------------------
+# Slotine-Li adaptive control
+
+
+def dynamic_parameters(model: pin.Model) -> np.ndarray:
+    """Pinocchio's dynamic parameters of every body, 10 per joint
+    (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz about the joint frame origin)."""
+    return np.concatenate(
+        [model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)]
+    )
+
+
+class SlotineLiRegressor:
+    """Y(q, v, v_r, a_r) with Y theta = M(q) a_r + C(q, v) v_r + g(q) + A a_r + B v.
+
+    theta = (10 body parameters per joint, Pinocchio's order; armature A_j = n^2 J_m [kg m^2] per
+    joint; viscous B_j = n^2 B_m [N m s/rad] per joint). C is the Christoffel-symbol Coriolis
+    matrix (M' - 2C skew), whose bilinear form b(x, y) = C(q, x) y is symmetric; b(x, x) is the
+    velocity part of RNEA. Polarisation gives it exactly from Pinocchio's regressor Y(q, v, a):
+        Y_C(q, v, v_r) = [Y(q, v + v_r, 0) - Y(q, v - v_r, 0)] / 4,
+    and Y(q, 0, a_r) supplies M a_r + g. Three regressor calls per step, no hand-rolled dynamics.
+
+    The viscous columns use the measured speed v, not v_r: with the true theta, Y theta is still
+    the torque that gives M s' + (C + K_D) s = 0, and v carries no angle noise. With v_r (which
+    contains Lambda times the angle noise, as s does) the update theta^' = -Gamma Y^T s has a
+    bias +Gamma Lambda^2 sigma^2 that drives the viscous estimates up until the loop goes
+    unstable (seen with 1e-4 rad of noise on the paper arm).
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        if model.nq != model.nv:
+            raise ConfigError("SlotineLiRegressor needs nq == nv (revolute/prismatic joints)")
+        self.model = pin.Model(model)
+        self.model.armature = np.zeros(model.nv)
+        self.data = self.model.createData()
+        self.nv = model.nv
+        self.n_body = 10 * (model.njoints - 1)
+        self.n_params = self.n_body + 2 * self.nv
+        self._Y = np.zeros((self.nv, self.n_params))
+        self._zero = np.zeros(self.nv)
+
+    def __call__(self, q, v, vr, ar) -> np.ndarray:
+        m, d, z = self.model, self.data, self._zero
+        Y = self._Y
+        body = Y[:, : self.n_body]
+        body[:] = pin.computeJointTorqueRegressor(m, d, q, z, ar)
+        body += 0.25 * pin.computeJointTorqueRegressor(m, d, q, v + vr, z)
+        body -= 0.25 * pin.computeJointTorqueRegressor(m, d, q, v - vr, z)
+        nb, nv = self.n_body, self.nv
+        Y[:, nb : nb + nv] = np.diag(ar)
+        Y[:, nb + nv :] = np.diag(v)
+        return Y
+
+    def parameters(self, model: pin.Model, motors: MotorBank) -> np.ndarray:
+        """theta of a model and its motors (armature n^2 J_m, viscous n^2 B_m)."""
+        return np.concatenate([dynamic_parameters(model), motors.armature, motors.viscous])
+
+    def parameter_names(self) -> list[str]:
+        names = []
+        short = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+        for j in range(1, self.model.njoints):
+            names += [f"{self.model.names[j]}.{p}" for p in short]
+        names += [f"{self.model.names[j]}.armature" for j in range(1, self.model.njoints)]
+        names += [f"{self.model.names[j]}.viscous" for j in range(1, self.model.njoints)]
+        return names
+
+
+class SlotineLi(Controller):
+    """Slotine-Li adaptive control (passivity based), for any n-DOF arm:
+        e = q_d - q,  v_r = q_d' + Lambda e,  a_r = q_d'' + Lambda e',  s = q' - v_r
+        tau = Y(q, q', v_r, a_r) theta^ - K_D s
+        theta^' = -Gamma Y^T s   (then projected)
+        V = R^/(K^ n) tau + K_b^ n q'
+    theta^ starts from the controller's (inaccurate) model and motors; see
+    :class:`SlotineLiRegressor` for theta and the exact C(q, q') v_r.
+
+    With V = (1/2) s^T M s + (1/2) theta~^T Gamma^-1 theta~, V' = -s^T K_D s <= 0 when the
+    uncertainty is purely parametric (M' - 2C skew), so s -> 0 and e -> 0.
+
+    Args:
+        model_hat, motors_hat, reference: as :class:`ClassicCT`.
+        lam [1/s]: Lambda per joint.
+        kd [N m s/rad]: K_D per joint.
+        gamma [1/(N m rad)]: adaptation gain; Gamma = gamma diag(scale^2), scale = magnitude of
+            each parameter class of each body in the initial estimate (mass, first moments,
+            inertias; armature and viscous of each joint), so gamma sets a relative rate.
+        projection: keep masses >= ``min_mass`` [kg] and armature, viscous >= 0 (not the full
+            physical consistency of the inertias, which would need an LMI projection).
+        theta_true: the true theta, used only to log ``theta_error_norm`` (the scaled distance
+            |(theta^ - theta) / scale|); never used by the control law.
+    """
+
+    signal_names = ("v_id", "v_emf", "em", "dem", "s")
+    scalar_signal_names = ("theta_error_norm",)
+    compensation_signals = ("v_id",)
+
+    def __init__(
+        self,
+        model_hat: pin.Model,
+        motors_hat: MotorBank,
+        lam: Sequence[float],
+        kd: Sequence[float],
+        reference: Reference,
+        gamma: float = 1.0,
+        projection: bool = True,
+        min_mass: float = 1e-3,
+        theta_true: np.ndarray | None = None,
+    ) -> None:
+        super().__init__()
+        _check_common(model_hat, motors_hat, reference, "SlotineLi")
+        self.nv = model_hat.nv
+        self.motors = motors_hat
+        self.reference = reference
+        self.lam = _gain_vector("SlotineLi.lam [1/s]", lam, self.nv)
+        self.kd = _gain_vector("SlotineLi.kd [N m s/rad]", kd, self.nv)
+        self.gamma = check_nonnegative("SlotineLi.gamma [1/(N m rad)]", gamma)
+        self.projection = bool(projection)
+        self.min_mass = check_positive("SlotineLi.min_mass [kg]", min_mass)
+        self.regressor = SlotineLiRegressor(model_hat)
+        self.theta0 = self.regressor.parameters(model_hat, motors_hat)
+        self.scale = self._scales(self.theta0)
+        self.Gamma = self.gamma * self.scale**2
+        self.theta_true = None if theta_true is None else np.asarray(theta_true, dtype=float)
+        if self.theta_true is not None and self.theta_true.shape != self.theta0.shape:
+            raise ConfigError(
+                f"SlotineLi.theta_true must have {self.theta0.size} entries, "
+                f"got {self.theta_true.shape}"
+            )
+        self.map = MotorMap(motors_hat, include_friction=False)  # viscous is in theta
+        self._n = np.array(motors_hat.n)
+        self._mass_idx = np.arange(0, self.regressor.n_body, 10)
+        self.theta_hat = self.theta0.copy()
+        self._t_prev: float | None = None
+        self._init_signals()
+
+    def _scales(self, theta: np.ndarray) -> np.ndarray:
+        sc = np.empty_like(theta)
+        nb = self.regressor.n_body
+        for b in range(nb // 10):
+            p = theta[10 * b : 10 * b + 10]
+            sc[10 * b] = max(abs(p[0]), 1e-3)
+            sc[10 * b + 1 : 10 * b + 4] = max(np.abs(p[1:4]).max(), 1e-3 * sc[10 * b])
+            sc[10 * b + 4 : 10 * b + 10] = max(np.abs(p[4:]).max(), 1e-6)
+        sc[nb:] = np.maximum(np.abs(theta[nb:]), 1e-6)
+        return sc
+
+    def reset(self) -> None:
+        for arr in self.signals.values():
+            arr[:] = 0.0
+        self.theta_hat = self.theta0.copy()
+        self._t_prev = None
+        self._log_theta()
+
+    def _log_theta(self) -> None:
+        if self.theta_true is not None:
+            err = (self.theta_hat - self.theta_true) / self.scale
+            self.signals["theta_error_norm"][0] = float(np.linalg.norm(err))
+
+    def step(self, t, q, v):
+        qd, vd, ad, _ = self.reference.sample(t)
+        sig = self.signals
+        e, de = qd - q, vd - v
+        sig["em"][:] = self._n * e
+        sig["dem"][:] = self._n * de
+        vr = vd + self.lam * e
+        ar = ad + self.lam * de
+        s = v - vr
+        sig["s"][:] = s
+        Y = self.regressor(q, v, vr, ar)
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        if dt > 0.0 and self.gamma > 0.0:
+            self.theta_hat -= dt * self.Gamma * (Y.T @ s)
+            if self.projection:
+                th = self.theta_hat
+                th[self._mass_idx] = np.maximum(th[self._mass_idx], self.min_mass)
+                nb = self.regressor.n_body
+                np.maximum(th[nb:], 0.0, out=th[nb:])
+            self._log_theta()
+        tau = Y @ self.theta_hat - self.kd * s
+        sig["v_id"][:], sig["v_emf"][:] = self.map.volts(tau, v)
+        return sig["v_id"] + sig["v_emf"]
+
+    def describe(self) -> dict:
+        return {
+            "type": type(self).__name__,
+            "lambda_per_s": self.lam.tolist(),
+            "kd_Nms_per_rad": self.kd.tolist(),
+            "gamma_per_Nm_rad": self.gamma,
+            "projection": self.projection,
+            "min_mass_kg": self.min_mass,
+            "theta0": self.theta0.tolist(),
+            "parameter_names": self.regressor.parameter_names(),
+            "motors_hat": [vars(m) for m in self.motors.motors],
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# registration: Scenario(controller="pid" | "pid-noct" | "ctc" | "slotine-li" | ...)
+
+PAPER_ALPHA = 0.045  # NOTC learning rate of the paper at Ts = 1 ms (DESIGN.md s.1)
+
+
+def baseline_gains(ctx: BuildContext) -> dict:
+    """The documented gain rule, from the scenario's PD gains and the controller's model only.
+
+    omega_n [rad/s] = :func:`pd_bandwidth` at q_d(0); classic CT: Kp = omega_n^2, Kd = 2 omega_n
+    (double pole at -omega_n); Slotine-Li: Lambda = omega_n, K_D = D^_jj omega_n (double pole at
+    -omega_n with the exact model); PID: omega_i = 2 alpha / Ts (NOTC's output-bias rate).
+    """
+    sc = ctx.scenario
+    q0 = ctx.reference.sample(0.0)[0]
+    wn = pd_bandwidth(ctx.robot.model, ctx.model_motors, sc.kp, q0)
+    m = model_with_armature(ctx.robot.model, ctx.model_motors)
+    D = np.diag(pin.crba(m, m.createData(), q0))
+    return {
+        "omega_n": wn,
+        "ctc_kp": wn**2,
+        "ctc_kd": 2.0 * wn,
+        "sl_lambda": wn,
+        "sl_kd": D * wn,
+        "omega_i": 2.0 * PAPER_ALPHA / sc.Ts,
+    }
+
+
+def _pid(ctx: BuildContext, computed_torque: bool) -> Controller:
+    sc = ctx.scenario
+    g = baseline_gains(ctx)
+    return MotorPID(
+        ctx.robot.model,
+        ctx.model_motors,
+        sc.kp,
+        sc.kd,
+        ctx.reference,
+        omega_i=g["omega_i"],
+        inductance_feedforward=sc.electrical,
+        computed_torque=computed_torque,
+    )
+
+
+@register_controller("pid")
+def _pid_ct(ctx: BuildContext) -> Controller:
+    """PID (integrator of the PD output) + FFC + CT: NOTC's network replaced by an integrator."""
+    return _pid(ctx, True)
+
+
+@register_controller("pid-noct")
+def _pid_noct(ctx: BuildContext) -> Controller:
+    """PID + FFC, no computed-torque term."""
+    return _pid(ctx, False)
+
+
+@register_controller("ctc")
+def _ctc(ctx: BuildContext) -> Controller:
+    g = baseline_gains(ctx)
+    return ClassicCT(ctx.robot.model, ctx.model_motors, g["ctc_kp"], g["ctc_kd"], ctx.reference)
+
+
+def true_parameters(ctx: BuildContext) -> np.ndarray:
+    """theta of the true arm (at t = 0) and true motors, for logging the estimate's error only."""
+    from notc_pin.models.robots import apply_perturbation
+
+    sc = ctx.scenario
+    true_model = apply_perturbation(ctx.robot.model, sc.perturbation)
+    return SlotineLiRegressor(true_model).parameters(true_model, MotorBank(sc.true_motors))
+
+
+def slotine_li_gamma_rule(ctx: BuildContext) -> float:
+    """Adaptation gain [1/(N m rad)] that makes Slotine-Li integrate like the PID's integrator.
+
+    At rest, s = -Lambda e and the update theta^' = -Gamma Y^T s changes the torque at the rate
+    Y Gamma Y^T Lambda e: an integral gain [N m/(rad s)]. The PID's integral gain, joint side, is
+    omega_i n^2 K^ Kp / R^ = omega_i D^_jj omega_n^2. With Gamma = gamma diag(scale^2) and Y the
+    gravity regressor at q_d(0), gamma is the largest value for which no joint's adaptive
+    integral gain exceeds the PID's: gamma = min_j omega_i D^_jj omega_n_j / (Y Gamma_1 Y^T)_jj
+    (joints without gravity load are skipped). One gain per robot, independent of the scenario.
+
+    Known limit: the rule looks at gravity at rest only. Along fast motions the inertial and
+    viscous columns raise the adaptation rate; on the UR5's fast trajectory the rule's 88
+    diverges at 1.5 s, soon after the sines' 1 s fade-in ends (checked by hand: 40 diverges at
+    2.2 s, 20 stays stable over 4 s), while on the paper arm it is stable in every scenario. A
+    trajectory-aware rule (the same bound along the reference) gave 0.5-1.2 on the earlier
+    (1 - cos) fast trajectory, far below what is stable.
+    """
+    g = baseline_gains(ctx)
+    reg = SlotineLiRegressor(ctx.robot.model)
+    theta0 = reg.parameters(ctx.robot.model, ctx.model_motors)
+    probe = SlotineLi(
+        ctx.robot.model, ctx.model_motors, g["sl_lambda"], g["sl_kd"], ctx.reference, gamma=0.0
+    )
+    q0 = ctx.reference.sample(0.0)[0]
+    z = np.zeros(reg.nv)
+    Y = reg(q0, z, z, z)
+    ygy = np.einsum("ip,p,ip->i", Y, probe._scales(theta0) ** 2, Y)
+    m = model_with_armature(ctx.robot.model, ctx.model_motors)
+    D = np.diag(pin.crba(m, m.createData(), q0))
+    loaded = ygy > 1e-9 * ygy.max()
+    if not np.any(loaded):
+        raise ConfigError("Slotine-Li gain rule: no joint carries gravity load at q_d(0)")
+    return float(np.min(g["omega_i"] * D[loaded] * g["omega_n"][loaded] / ygy[loaded]))
+
+
+def register_slotine_li(name: str, gamma: float | None = None, projection: bool = True) -> None:
+    """Register a Slotine-Li variant as ``name``: adaptation gain ``gamma`` [1/(N m rad)], or
+    None for :func:`slotine_li_gamma_rule`."""
+    if gamma is not None:
+        check_nonnegative("gamma", gamma)
+
+    @register_controller(name)
+    def _factory(ctx: BuildContext) -> Controller:
+        g = baseline_gains(ctx)
+        return SlotineLi(
+            ctx.robot.model,
+            ctx.model_motors,
+            g["sl_lambda"],
+            g["sl_kd"],
+            ctx.reference,
+            gamma=slotine_li_gamma_rule(ctx) if gamma is None else gamma,
+            projection=projection,
+            theta_true=true_parameters(ctx),
+        )
+
+
+register_slotine_li("slotine-li")
+register_slotine_li("slotine-li-fixed", 0.0)  # gamma = 0: passivity-based law, no adaptation

@@ -1,0 +1,160 @@
+"""Two-layer perceptron trained online by steepest-descent back-propagation (paper eqs. 1-4).
+
+Layer 1: a1 = logsig(W1 x + b1) (log-sigmoid); layer 2: y = W2 a1 + b2 (linear).
+Given the error e(k) (the teaching signal; the paper uses the PD outputs, volts), the
+sensitivities and updates are
+    S2 = -2 F2'(n2) e = -2 e                            (3), linear output: F2' = I
+    S1 = F1'(n1) W2^T S2,  F1' = diag(a1 (1 - a1))       (4)
+    W^m <- W^m - alpha S^m (a^{m-1})^T                   (1)
+    b^m <- b^m - alpha S^m                               (2)
+which is gradient descent on |t - y|^2 with t = y + e (Hagan, Demuth & Beale).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.special import expit
+
+from notc_pin.errors import ConfigError, check_positive, check_vector
+
+
+class TwoLayerPerceptron:
+    """Log-sigmoid hidden layer, linear output layer, any sizes.
+
+    Args:
+        n_in, n_hidden, n_out: layer sizes.
+        learning_rate: alpha of eqs. (1)-(2) [-] (> 0).
+        seed: seed of the generator drawing the initial W1, b1 (uniform in +-init_range);
+            W2 and b2 start at zero, so the initial output is zero.
+        init_range: half-width of the initial uniform draw of W1, b1.
+        input_offset, input_scale: the network sees (x - input_offset) * input_scale.
+    """
+
+    def __init__(
+        self,
+        n_in: int,
+        n_hidden: int,
+        n_out: int,
+        learning_rate: float,
+        seed: int = 0,
+        init_range: float = 0.5,
+        input_offset: Sequence[float] | None = None,
+        input_scale: Sequence[float] | None = None,
+    ) -> None:
+        for name, val in (("n_in", n_in), ("n_hidden", n_hidden), ("n_out", n_out)):
+            if not isinstance(val, int | np.integer) or val < 1:
+                raise ConfigError(f"TwoLayerPerceptron.{name} must be an integer >= 1, got {val!r}")
+        self.sizes = (int(n_in), int(n_hidden), int(n_out))
+        self.learning_rate = check_positive("TwoLayerPerceptron.learning_rate", learning_rate)
+        self.init_range = check_positive("TwoLayerPerceptron.init_range", init_range)
+        if not isinstance(seed, int | np.integer):
+            raise ConfigError(f"TwoLayerPerceptron.seed must be an integer, got {seed!r}")
+        self.seed = int(seed)
+        off = np.zeros(n_in) if input_offset is None else input_offset
+        scl = np.ones(n_in) if input_scale is None else input_scale
+        self.input_offset = np.array(check_vector("input_offset", off, n_in))
+        self.input_scale = np.array(check_vector("input_scale", scl, n_in))
+        self._plain_input = bool(np.all(self.input_offset == 0) and np.all(self.input_scale == 1))
+        self.reset()
+
+    def reset(self) -> None:
+        """Redraw the initial weights from the seed; clear the cached activations.
+
+        All weights and biases live in one flat vector (W1 | b1 row by row, then W2 | b2), so a
+        layer is one matrix [W b] applied to the input with a 1 appended, and the weight norm is
+        one dot product; ``W1``, ``b1``, ``W2``, ``b2`` are views into it.
+        """
+        n_in, n_h, n_out = self.sizes
+        rng = np.random.default_rng(self.seed)
+        r = self.init_range
+        self._theta = np.zeros(n_h * (n_in + 1) + n_out * (n_h + 1))
+        self._L1 = self._theta[: n_h * (n_in + 1)].reshape(n_h, n_in + 1)  # [W1 | b1]
+        self._L2 = self._theta[n_h * (n_in + 1) :].reshape(n_out, n_h + 1)  # [W2 | b2]
+        self._W1, self._b1 = self._L1[:, :n_in], self._L1[:, n_in]
+        self._W2, self._b2 = self._L2[:, :n_h], self._L2[:, n_h]
+        self.W1[:] = rng.uniform(-r, r, size=(n_h, n_in))
+        self.b1[:] = rng.uniform(-r, r, size=n_h)
+        self._xa = np.ones(n_in + 1)  # (x - offset) * scale, then 1
+        self._x = self._xa[:n_in]
+        self._a1a = np.ones(n_h + 1)  # hidden activations, then 1
+        self._a1 = self._a1a[:n_h]
+        self._n1 = np.zeros(n_h)
+        self._y = np.zeros(n_out)
+        self._S1, self._S2, self._g = np.zeros(n_h), np.zeros(n_out), np.zeros(n_h)
+        self._G1, self._G2 = np.zeros_like(self._L1), np.zeros_like(self._L2)
+        self._minus_2_alpha = -2.0 * self.learning_rate
+        self._S1col, self._S2col = self._S1[:, None], self._S2[:, None]
+        self._W2T = self.W2.T
+
+    # The layers are views into one flat vector; assigning a layer writes into it.
+    def _setter(name: str):
+        def set_(self, value) -> None:
+            view = getattr(self, name)
+            value = np.asarray(value, dtype=float)
+            if value.shape != view.shape:
+                raise ConfigError(f"{name[1:]} must have shape {view.shape}, got {value.shape}")
+            view[...] = value
+
+        return set_
+
+    W1 = property(lambda self: self._W1, _setter("_W1"), doc="hidden weights (n_hidden, n_in)")
+    b1 = property(lambda self: self._b1, _setter("_b1"), doc="hidden biases (n_hidden,)")
+    W2 = property(lambda self: self._W2, _setter("_W2"), doc="output weights (n_out, n_hidden)")
+    b2 = property(lambda self: self._b2, _setter("_b2"), doc="output biases (n_out,)")
+    del _setter
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Network output y for input x; caches the activations for :meth:`train`.
+
+        The returned array is reused by the next call."""
+        if self._plain_input:
+            self._x[...] = x
+        else:
+            np.subtract(x, self.input_offset, self._x)
+            self._x *= self.input_scale
+        self._L1.dot(self._xa, self._n1)  # W1 x + b1
+        expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
+        return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
+
+    def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
+        S1, S2 = self._S1, self._S2
+        np.multiply(e, -2.0, S2)
+        np.dot(self.W2.T, S2, out=self._g)
+        np.subtract(1.0, self._a1, S1)
+        S1 *= self._a1
+        S1 *= self._g  # a1 (1 - a1) W2^T S2
+        return S1, S2
+
+    def gradients(self, e: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(dW1, db1, dW2, db2): gradient of |t - y|^2, t = y + e, at the last forward pass."""
+        S1, S2 = self.sensitivities(e)
+        return np.outer(S1, self._x), S1.copy(), np.outer(S2, self._a1), S2.copy()
+
+    def train(self, e: np.ndarray) -> None:
+        """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`.
+
+        The learning rate is folded into the sensitivities (alpha S2 = -2 alpha e, alpha S1 =
+        F1' W2^T alpha S2), so each layer's update [W | b] -= (alpha S) [a_prev | 1]^T is one outer
+        product and one subtraction."""
+        S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
+        np.multiply(e, self._minus_2_alpha, S2)  # alpha S2
+        self._W2T.dot(S2, self._g)  # before W2 changes
+        np.subtract(1.0, self._a1, S1)
+        S1 *= self._a1
+        S1 *= self._g  # alpha S1
+        np.multiply(self._S1col, self._xa, G1)  # outer product
+        self._L1 -= G1
+        np.multiply(self._S2col, self._a1a, G2)
+        self._L2 -= G2
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of all weights and biases [-]."""
+        return math.sqrt(self._theta.dot(self._theta))
+
+    def parameters(self) -> np.ndarray:
+        """All weights and biases as one flat vector (W1, b1, W2, b2)."""
+        return np.concatenate([self.W1.ravel(), self.b1, self.W2.ravel(), self.b2])

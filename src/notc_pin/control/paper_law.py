@@ -1,0 +1,211 @@
+"""Controllers: one small interface, the paper's PD + FFC + computed-torque law, and NOTC.
+
+A controller is called once per control period with the measured joint state and returns the
+motor voltages [V], held constant (zero-order hold) until the next call. It reports named
+signals (per joint arrays, SI) in ``self.signals`` for the result log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from notc_pin.control.base import Controller
+from notc_pin.control.registry import BuildContext, register_controller
+from notc_pin.errors import ConfigError, check_vector
+from notc_pin.models.motors import MotorBank
+from notc_pin.models.trajectories import Reference
+
+
+class IndependentJointCT(Controller):
+    """The paper's per-joint PD + feedforward + computed-torque disturbance rejection law.
+
+    V = V_pd + V_ffc + V_ct (DESIGN.md s.2), all from the controller's (estimated) model:
+        V_pd  = Kp e_m + Kd e_m',  e_m = n q_d - n q       (motor side, rad)
+    (for continuous joints, nq != nv: e_m = n pin.difference(q, q_d), per velocity dimension)
+        V_ffc = (R^ (J^ th'' + B^ th') + L^ (J^ th''' + B^ th'')) / K_m^ + K_b^ th',  th = n q_d
+        V_ct  = (R^ / K_m^) (1/n) tau_ct,  tau_ct = D^(q_d) q_d'' + H^(q_d, q_d')   (RNEA)
+
+    Args:
+        model_hat: the controller's Pinocchio model (its armature is ignored; rotor inertia is in
+            the feedforward).
+        motors_hat: the controller's motor estimates.
+        kp: PD proportional gains per joint [V/rad], on motor position.
+        kd: PD derivative gains per joint [V s/rad], on motor speed.
+        reference: desired joint motion.
+        inductance_feedforward: include the L^ terms (False for the reduced motor model).
+        computed_torque: include V_ct (False gives PD + FFC only).
+        ct_inductance: also feed forward the inductance term of the computed torque,
+            (L^ / K_m^) (1/n) d tau_ct/dt, with d tau_ct/dt = dtau/dq qd_dot + dtau/dv qd_ddot
+            + M qd_dddot (pin.computeRNEADerivatives). Not in the paper (default False); with it
+            and a matched model, CT tracking is exact up to the hold and integration error.
+    """
+
+    signal_names = ("v_pd", "v_ffc", "v_ct", "em", "dem")
+    compensation_signals = ("v_ct",)
+
+    def __init__(
+        self,
+        model_hat: pin.Model,
+        motors_hat: MotorBank,
+        kp: Sequence[float],
+        kd: Sequence[float],
+        reference: Reference,
+        inductance_feedforward: bool = True,
+        computed_torque: bool = True,
+        ct_inductance: bool = False,
+    ) -> None:
+        super().__init__()
+        motors_hat.check_size(model_hat.nv, "controller model")
+        if reference.nq != model_hat.nq:
+            raise ConfigError(
+                f"reference has {reference.nq} joints, the controller model has {model_hat.nq}"
+            )
+        self.nv = model_hat.nv
+        # continuous joints (nq != nv): position errors through pin.difference(q, q_d)
+        self._same_size = model_hat.nq == model_hat.nv
+        self.model = pin.Model(model_hat)
+        self.model.armature = np.zeros(self.nv)
+        self.data = self.model.createData()
+        self.motors = motors_hat
+        self.kp = np.array(check_vector("kp [V/rad]", kp, self.nv))
+        self.kd = np.array(check_vector("kd [V s/rad]", kd, self.nv))
+        if np.any(self.kp < 0) or np.any(self.kd < 0):
+            raise ConfigError(f"kp and kd must be >= 0, got kp={kp!r}, kd={kd!r}")
+        self.reference = reference
+        self.inductance_feedforward = bool(inductance_feedforward)
+        self.computed_torque = bool(computed_torque)
+        self.ct_inductance = bool(ct_inductance)
+        m = motors_hat
+        self._ct_l_gain = m.L / m.K_m / m.n
+        self._n = np.array(m.n)
+        self._ct_gain = m.R / m.K_m / m.n  # volts per joint-side N m
+        self._ff1 = m.R * m.B_m / m.K_m + m.K_b  # on th'
+        self._ff2 = m.R * m.J_m / m.K_m  # on th''
+        if self.inductance_feedforward:
+            self._ff2 = self._ff2 + m.L * m.B_m / m.K_m
+            self._ff3 = m.L * m.J_m / m.K_m  # on th'''
+        else:
+            self._ff3 = np.zeros(self.nv)
+        self._out = np.zeros(self.nv)
+        self._tmp = np.zeros(self.nv)
+        self._grid: dict[float, int] = {}  # control instant [s] -> row of the prepared arrays
+        self._init_signals()
+
+    def reset(self) -> None:
+        for arr in self.signals.values():
+            arr[:] = 0.0
+
+    def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
+        """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
+        v_ffc = self._n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
+        if not self.computed_torque:
+            return v_ffc, np.zeros_like(v_ffc)
+        model, data, rnea = self.model, self.data, pin.rnea
+        tau_ct = np.array([rnea(model, data, *qva) for qva in zip(qd, vd, ad, strict=True)])
+        v_ct = self._ct_gain * tau_ct.reshape(v_ffc.shape)
+        if self.ct_inductance:
+            for k, (q_, v_, a_, j_) in enumerate(zip(qd, vd, ad, jd, strict=True)):
+                dq, dv, M = pin.computeRNEADerivatives(model, data, q_, v_, a_)
+                v_ct[k] += self._ct_l_gain * (dq @ v_ + dv @ a_ + M @ j_)
+        return v_ffc, v_ct
+
+    def prepare(self, times):
+        """Sample the reference and V_ffc, V_ct (one RNEA per control instant) along ``times``."""
+        times = np.asarray(times, dtype=float)
+        qd, vd, ad, jd = self.reference.sample_grid(times)
+        v_ffc, v_ct = self._feedforward(qd, vd, ad, jd)
+        self._grid = {t: k for k, t in enumerate(times.tolist())}  # t [s] -> index
+        self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
+        self._v_ff = v_ffc + v_ct
+
+    def step(self, t, q, v):
+        s = self.signals
+        n = self._n
+        k = self._grid.get(t)
+        if k is None:  # off the prepared grid: sample the reference now
+            qd, vd, ad, jd = self.reference.sample(t)
+            v_ffc, v_ct = self._feedforward(qd[None], vd[None], ad[None], jd[None])
+            s["v_ffc"][:] = v_ffc[0]
+            s["v_ct"][:] = v_ct[0]
+            v_ff = s["v_ffc"] + s["v_ct"]
+        else:
+            qd, vd, v_ff = self._qd[k], self._vd[k], self._v_ff[k]
+            s["v_ffc"][...] = self._v_ffc[k]
+            s["v_ct"][...] = self._v_ct[k]
+        em, dem, v_pd, tmp, out = s["em"], s["dem"], s["v_pd"], self._tmp, self._out
+        if self._same_size:
+            np.subtract(qd, q, em)
+        else:  # continuous joints: the error in the tangent space
+            em[...] = pin.difference(self.model, q, qd)
+        em *= n
+        np.subtract(vd, v, dem)
+        dem *= n
+        np.multiply(self.kp, em, v_pd)
+        np.multiply(self.kd, dem, tmp)
+        v_pd += tmp
+        return np.add(v_pd, v_ff, out)
+
+    def describe(self) -> dict:
+        return {
+            "type": type(self).__name__,
+            "kp_V_per_rad": self.kp.tolist(),
+            "kd_Vs_per_rad": self.kd.tolist(),
+            "inductance_feedforward": self.inductance_feedforward,
+            "computed_torque": self.computed_torque,
+            "ct_inductance": self.ct_inductance,
+            "motors_hat": [vars(m) for m in self.motors.motors],
+        }
+
+
+def pd_gains_for_bandwidth(
+    model_hat: pin.Model,
+    motors_hat: MotorBank,
+    q: np.ndarray,
+    bandwidth: float,
+    damping: float = 1.0,
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Default PD gains (Kp [V/rad], Kd [V s/rad], on motor position) that give every joint,
+    seen alone with the controller's model, a second-order error response of natural frequency
+    ``bandwidth`` [rad/s] and damping ratio ``damping``.
+
+    Joint j: inertia I = M^(q)[j, j] + n^2 J_m^ (CRBA at ``q``), stiffness n^2 K_m^ Kp / R^,
+    damping n^2 (K_m^ (Kd + K_b^) / R^ + B_m^) (back-EMF and rotor friction included), so
+    Kp = w^2 I R^ / (n^2 K_m^) and Kd = max(0, 2 zeta w I R^ / (n^2 K_m^) - K_b^ - R^ B_m^ / K_m^).
+    """
+    from notc_pin.errors import check_positive
+
+    w = check_positive("bandwidth [rad/s]", bandwidth)
+    z = check_positive("damping ratio", damping)
+    M = pin.crba(model_hat, model_hat.createData(), np.asarray(q, dtype=float))
+    m = motors_hat
+    inertia = np.diag(M) + m.n**2 * m.J_m
+    per = m.n**2 * m.K_m / m.R  # joint torque per volt of V_pd per (rad / n)
+    kp = w**2 * inertia / per
+    kd = np.maximum(0.0, 2 * z * w * inertia / per - m.K_b - m.R * m.B_m / m.K_m)
+    return tuple(float(x) for x in kp), tuple(float(x) for x in kd)
+
+
+@register_controller("ct")
+def _ct(ctx: BuildContext) -> Controller:
+    sc = ctx.scenario
+    return IndependentJointCT(
+        ctx.robot.model,
+        ctx.model_motors,
+        sc.kp,
+        sc.kd,
+        ctx.reference,
+        sc.electrical,
+        True,
+        ct_inductance=sc.ct_inductance and sc.electrical,
+    )
+
+
+@register_controller("pd-ffc")
+def _pd_ffc(ctx: BuildContext) -> Controller:
+    sc = ctx.scenario
+    return IndependentJointCT(
+        ctx.robot.model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, False
+    )

@@ -1,0 +1,475 @@
+"""n-DOF scenarios: a default set-up for any robot, and the scenario TOML file format.
+
+:func:`ndof_scenario` turns a robot (example-robot-data name or URDF path) into a concrete
+:class:`~notc_pin.scenarios.scenario.Scenario`: reference inside the joint limits, motors with gears sized
+from the reference's peak torque (:func:`~notc_pin.models.motors.size_gears`), PD gains from a
+bandwidth rule (:func:`~notc_pin.control.paper_law.pd_gains_for_bandwidth`), metric windows that fit
+the reference. :func:`load_scenario_toml` reads the same choices from a TOML file
+(``examples/ur5_notc.toml``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import tomllib
+
+from notc_pin.analysis.metrics import Windows
+from notc_pin.control.paper_law import pd_gains_for_bandwidth
+from notc_pin.errors import ConfigError
+from notc_pin.models.motors import GearSizing, MotorBank, MotorSpec, paper_motor_spec, size_gears
+from notc_pin.models.robots import (
+    LinkPerturbation,
+    Payload,
+    Perturbation,
+    PerturbationDistribution,
+    attach_payload,
+    load_robot,
+)
+from notc_pin.models.trajectories import QuinticPointToPoint, ReferenceSpec
+from notc_pin.scenarios.scenario import (
+    FrictionSpec,
+    NOTCConfig,
+    PayloadEvent,
+    Scenario,
+    SineDisturbance,
+    StepDisturbance,
+)
+
+DEFAULT_MASS_ERROR = Perturbation(default=LinkPerturbation(mass_scale=1.2))
+"""The issue's structured uncertainty: every link of the true arm 20 % heavier than modelled."""
+
+
+@dataclass(eq=False)
+class Resolved:
+    """A concrete scenario and the choices made on the way (for the log)."""
+
+    scenario: Scenario
+    sizing: GearSizing
+    notes: str
+
+
+def reference_peak_torque(model: pin.Model, reference, duration: float, dt: float = 0.01):
+    """Peak |tau| per joint [N m] of RNEA along the reference on ``model`` over [0, duration]."""
+    data = model.createData()
+    t = np.arange(0.0, duration + 1e-9, dt)
+    q, v, a, _ = reference.sample_grid(t)
+    peak = np.zeros(model.nv)
+    for k in range(t.size):
+        peak = np.maximum(peak, np.abs(pin.rnea(model, data, q[k], v[k], a[k])))
+    return peak
+
+
+def _windows_for(reference, t_split: float, duration: float) -> Windows:
+    """dwell_before: last 0.5 s of the last dwell ending by t_split; ramp: middle half of the
+    first move; dwell_after: the run's last 0.5 s (for a quintic reference); fixed 0.5 s windows
+    before t_split and at the end otherwise."""
+    angles = getattr(reference, "angles", reference)
+    t_split = min(t_split, duration)
+    end = (max(0.0, duration - 0.5), duration)
+    if isinstance(angles, QuinticPointToPoint) and angles.move_time.size:
+        segs = angles.segments()
+        dwells = [(a, b) for k, a, b in segs if k == "dwell" and b <= t_split + 1e-9 and b > a]
+        moves = [(a, b) for k, a, b in segs if k == "move"]
+        before = dwells[-1] if dwells else (0.0, min(0.5, t_split))
+        before = (max(before[0], before[1] - 0.5), before[1])
+        m0, m1 = moves[0]
+        ramp = (m0 + 0.25 * (m1 - m0), m0 + 0.75 * (m1 - m0))
+        return Windows(dwell_before=before, ramp=ramp, dwell_after=end)
+    return Windows(
+        dwell_before=(max(0.0, t_split - 0.5), t_split),
+        ramp=(max(0.0, t_split - 1.5), max(0.5, t_split - 1.0)),
+        dwell_after=end,
+    )
+
+
+def _per_joint(name: str, value, nv: int) -> tuple[float, ...]:
+    """One number for every joint, or one per joint; ConfigError naming ``name`` otherwise."""
+    items = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(x, bool) or not isinstance(x, int | float | np.floating) for x in items):
+        raise ConfigError(f"{name} must be a number or an array of {nv} numbers, got {value!r}")
+    arr = np.atleast_1d(np.asarray(items, dtype=float))
+    if arr.size == 1:
+        arr = np.full(nv, arr[0])
+    if arr.size != nv:
+        raise ConfigError(f"{name} has {arr.size} entries, the robot has {nv} joints (or give one)")
+    return tuple(float(x) for x in arr)
+
+
+def ndof_scenario(
+    robot: str,
+    name: str | None = None,
+    *,
+    description: str = "",
+    notc: NOTCConfig | None = None,
+    perturbation: Perturbation | None = DEFAULT_MASS_ERROR,
+    payload_mass: float | None = 1.0,
+    payload_time: float = 5.0,
+    payload_frame: str | None = None,
+    payload: Payload | None = None,
+    friction: tuple[float, float] | FrictionSpec | None = (1.0, 1.0),
+    reference: ReferenceSpec | None = None,
+    motors: MotorSpec | None = None,
+    bandwidth: float = 20.0,
+    damping: float = 2.0,
+    kp=None,
+    kd=None,
+    torques: tuple = (),
+    duration: float = 10.0,
+    Ts: float = 1e-3,
+    h: float = 2e-4,
+    electrical: bool = True,
+    controller: str = "ct",
+    windows: Windows | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Resolved:
+    """A concrete n-DOF scenario for ``robot`` with the issue's defaults: every link 20 % heavier
+    than modelled, a 1 kg payload on the end effector from ``payload_time`` [s], joint friction
+    (viscous [N m s/rad], Coulomb [N m]) on the true arm, a quintic point-to-point reference
+    with dwells inside the joint limits, the paper's motors (true: accurate, controller:
+    inaccurate values) geared by :func:`size_gears` for the reference's peak torque with the
+    payload (at 50 % of stall at 24 V, n >= 50), and PD gains from ``bandwidth`` [rad/s] /
+    ``damping`` (default 20 rad/s, damping ratio 2: with damping 1, NOTC on the UR5 drives the
+    elbow into a ~90 Hz voltage oscillation of +-130 V; see README).
+    """
+    rob = load_robot(robot, with_visuals=False)
+    model, nv = rob.model, rob.nv
+    ref_spec = reference or ReferenceSpec()
+    ref = ref_spec.build(model)
+    if payload is None and payload_mass is not None:
+        payload = Payload(payload_frame or rob.end_effector_frame, payload_mass)
+    event = None if payload is None else PayloadEvent(payload, payload_time)
+    sized_model = model if payload is None else attach_payload(model, payload)
+    peak = reference_peak_torque(sized_model, ref, duration)
+    spec = motors or paper_motor_spec()
+    true_tables, _ = spec.tables(rob.joint_names)
+    for k, t in enumerate(true_tables):
+        if "K_m" not in t or "R" not in t:
+            raise ConfigError(f"motor of joint '{rob.joint_names[k]}' needs K_m and R")
+    sizing = size_gears(
+        true_tables,
+        peak,
+        spec.supply_voltage,
+        spec.torque_fraction,
+        spec.min_gear,
+        rob.joint_names,
+        spec.given_gears(rob.joint_names),
+    )
+    true_m, model_m = spec.motors(rob.joint_names, sizing.gear_ratios)
+    q_home = ref.sample(0.0)[0]
+    if kp is None or kd is None:
+        kp_r, kd_r = pd_gains_for_bandwidth(model, MotorBank(model_m), q_home, bandwidth, damping)
+        kp = kp_r if kp is None else kp
+        kd = kd_r if kd is None else kd
+    kp, kd = _per_joint("kp [V/rad]", kp, nv), _per_joint("kd [V s/rad]", kd, nv)
+    if isinstance(friction, tuple):
+        friction = FrictionSpec((float(friction[0]),) * nv, (float(friction[1]),) * nv)
+    win = windows or _windows_for(ref, payload_time if event else duration / 2, duration)
+    sc = Scenario(
+        name or f"{rob.name}-{'notc' if notc else controller}",
+        description
+        or f"{rob.name}: {controller}{' + NOTC' if notc else ''}, perturbed model"
+        + (f", {payload.mass:g} kg payload at {payload_time:g} s" if event else "")
+        + (", friction" if friction else ""),
+        urdf=str(robot),
+        perturbation=perturbation or Perturbation(),
+        true_motors=true_m,
+        model_motors=model_m,
+        kp=kp,
+        kd=kd,
+        controller=controller,
+        notc=notc,
+        torques=tuple(torques),
+        friction=friction,
+        payload=event,
+        electrical=electrical,
+        duration=duration,
+        Ts=Ts,
+        h=h,
+        windows=win,
+        reference_spec=ref_spec,
+    )
+    notes = (
+        f"gear sizing (peak torque of the reference on the nominal model"
+        f"{' with the payload' if payload else ''}):\n{sizing.explanation}\n"
+        f"PD gains for {bandwidth:g} rad/s, damping {damping:g}: kp = "
+        f"{[round(x, 3) for x in kp]} V/rad, kd = {[round(x, 4) for x in kd]} V s/rad"
+    )
+    if log is not None:
+        log(notes)
+    return Resolved(sc, sizing, notes)
+
+
+# --- TOML -------------------------------------------------------------------------------------
+
+_TOP = {
+    "name",
+    "description",
+    "robot",
+    "duration",
+    "Ts",
+    "h",
+    "electrical",
+    "controller",
+    "perturbation",
+    "perturbation_random",
+    "reference",
+    "motors",
+    "motors_file",
+    "gains",
+    "notc",
+    "torques",
+    "friction",
+    "payload",
+    "windows",
+}
+
+
+def _only(where: str, table: dict, allowed) -> dict:
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{where}] must be a table, got {table!r}")
+    unknown = set(table) - set(allowed)
+    if unknown:
+        raise ConfigError(
+            f"[{where}] has unknown keys {sorted(unknown)}; allowed {sorted(allowed)}"
+        )
+    return table
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a TOML file; ConfigError (naming the file and line) when it is malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"TOML file not found: {path}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_motor_toml(path: str | Path) -> MotorSpec:
+    """A motor file (layout: :class:`notc_pin.models.motors.MotorSpec`)."""
+    return MotorSpec.from_dict(read_toml(path))
+
+
+_NUMBER = (int, float)
+# type of each top-level key of a scenario TOML, and how to name it in an error
+_TOP_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "name": ((str,), "a string"),
+    "description": ((str,), "a string"),
+    "robot": ((str,), "a robot name or URDF path"),
+    "duration": (_NUMBER, "a number of seconds"),
+    "Ts": (_NUMBER, "a number of seconds"),
+    "h": (_NUMBER, "a number of seconds"),
+    "electrical": ((bool,), "true or false"),
+    "controller": ((str,), "a controller name"),
+    "perturbation": ((dict,), "a table"),
+    "perturbation_random": ((dict,), "a table"),
+    "reference": ((dict,), "a table"),
+    "motors": ((dict,), "a table"),
+    "motors_file": ((str,), "a file path"),
+    "gains": ((dict,), "a table"),
+    "notc": ((dict,), "a table"),
+    "torques": ((list,), "an array of tables [[torques]]"),
+    "friction": ((dict, bool), "a table (or false)"),
+    "payload": ((dict,), "a table"),
+    "windows": ((dict,), "a table"),
+}
+
+
+def _array_of(where: str, value) -> list:
+    if not isinstance(value, list):
+        raise ConfigError(f"scenario TOML: {where} must be an array, got {value!r}")
+    return value
+
+
+def _array(where: str, value) -> tuple:
+    """A TOML array of numbers as a tuple; ConfigError naming ``where`` otherwise."""
+    _array_of(where, value)
+    for x in value:
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            raise ConfigError(f"scenario TOML: {where} must be an array of numbers, got {value!r}")
+    return tuple(value)
+
+
+def _check_top_types(data: dict) -> None:
+    for key, value in data.items():
+        types, what = _TOP_TYPES.get(key, ((object,), ""))
+        bad_bool = isinstance(value, bool) and bool not in types and types != (object,)
+        if not isinstance(value, types) or bad_bool:
+            raise ConfigError(f"scenario TOML: {key} must be {what}, got {value!r}")
+    for k, tab in enumerate(data.get("torques", [])):
+        if not isinstance(tab, dict):
+            raise ConfigError(f"scenario TOML: torques[{k}] must be a table, got {tab!r}")
+
+
+def scenario_from_dict(
+    data: dict, base_dir: Path = Path("."), robot: str | None = None, log=None
+) -> Resolved:
+    """A concrete scenario from a parsed scenario TOML (see ``examples/ur5_notc.toml``).
+
+    Raises:
+        ConfigError: naming the key and the value, for any invalid entry.
+    """
+    _only("scenario", data, _TOP)
+    _check_top_types(data)
+    try:
+        return _scenario_from_dict(data, base_dir, robot, log)
+    except (TypeError, ValueError, KeyError, AttributeError, IndexError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        # a value of the wrong shape deep inside a table: name it rather than crash
+        raise ConfigError(f"scenario TOML: invalid entry ({type(exc).__name__}: {exc})") from None
+
+
+def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> Resolved:
+    robot = robot or data.get("robot")
+    if not robot:
+        raise ConfigError("scenario TOML needs robot = NAME or PATH (or pass --robot)")
+    if str(robot).endswith(".urdf") and not Path(robot).is_absolute():
+        cand = base_dir / robot
+        robot = str(cand) if cand.exists() else robot
+    nv = load_robot(robot, with_visuals=False).nv
+    kw: dict = {}
+    for key in ("duration", "Ts", "h", "electrical", "controller", "description"):
+        if key in data:
+            kw[key] = data[key]
+    if "perturbation" in data and "perturbation_random" in data:
+        raise ConfigError("give either [perturbation] or [perturbation_random], not both")
+    if "perturbation" in data:
+        kw["perturbation"] = Perturbation.from_dict(data["perturbation"])
+    elif "perturbation_random" in data:
+        tab = dict(
+            _only(
+                "perturbation_random",
+                data["perturbation_random"],
+                {f.name for f in fields(PerturbationDistribution)} | {"seed"},
+            )
+        )
+        if "seed" not in tab:
+            raise ConfigError("[perturbation_random] needs an integer seed")
+        seed = tab.pop("seed")
+        dist = PerturbationDistribution(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in tab.items()}
+        )
+        kw["perturbation"] = dist.sample(load_robot(robot, with_visuals=False).model, seed)
+    else:
+        kw["perturbation"] = Perturbation()
+    if "reference" in data:
+        tab = _only("reference", data["reference"], {f.name for f in fields(ReferenceSpec)})
+        tab = {
+            k: (
+                tuple(
+                    _array(f"reference.waypoints[{i}] [rad]", w)
+                    for i, w in enumerate(_array_of("reference.waypoints", v))
+                )
+                if k == "waypoints"
+                else tuple(v)
+                if isinstance(v, list)
+                else v
+            )
+            for k, v in tab.items()
+        }
+        if "amplitude" in tab and not isinstance(tab["amplitude"], tuple):
+            tab["amplitude"] = (tab["amplitude"],)
+        kw["reference"] = ReferenceSpec(**tab)
+    if "motors" in data and "motors_file" in data:
+        raise ConfigError("give either [motors] or motors_file, not both")
+    if "motors_file" in data:
+        kw["motors"] = load_motor_toml(base_dir / data["motors_file"])
+    elif "motors" in data:
+        kw["motors"] = MotorSpec.from_dict(data["motors"])
+    gains = _only("gains", data.get("gains", {}), {"bandwidth", "damping", "kp", "kd"})
+    for key in ("bandwidth", "damping", "kp", "kd"):
+        if key in gains:
+            kw[key] = gains[key]
+    if "notc" in data:
+        tab = _only("notc", data["notc"], {f.name for f in fields(NOTCConfig)})
+        kw["notc"] = NOTCConfig(**tab)
+    torques = []
+    for k, tab in enumerate(data.get("torques", [])):
+        kind = tab.get("type") if isinstance(tab, dict) else None
+        if kind == "step":
+            t = _only(f"torques[{k}]", tab, {"type", "time", "torque"})
+            torques.append(
+                StepDisturbance(
+                    t.get("time", 0.0), _per_joint(f"torques[{k}].torque", t.get("torque", 0.0), nv)
+                )
+            )
+        elif kind == "sine":
+            t = _only(f"torques[{k}]", tab, {"type", "amplitude", "frequency", "phase", "start"})
+            torques.append(
+                SineDisturbance(
+                    _per_joint(f"torques[{k}].amplitude", t.get("amplitude", 0.0), nv),
+                    t.get("frequency", 1.0),
+                    t.get("phase", 0.0),
+                    t.get("start", 0.0),
+                )
+            )
+        else:
+            raise ConfigError(f"[[torques]] entry {k} needs type = 'step' or 'sine', got {tab!r}")
+    kw["torques"] = tuple(torques)
+    if "friction" in data:
+        tab = data["friction"]
+        if tab is False or tab == {}:
+            kw["friction"] = None
+        else:
+            t = _only("friction", tab, {"viscous", "coulomb", "smoothing"})
+            kw["friction"] = FrictionSpec(
+                _per_joint("friction.viscous [N m s/rad]", t.get("viscous", 0.0), nv),
+                _per_joint("friction.coulomb [N m]", t.get("coulomb", 0.0), nv),
+                t.get("smoothing", 0.01),
+            )
+    else:
+        kw["friction"] = None
+    if "payload" in data:
+        t = dict(_only("payload", data["payload"], {"frame", "mass", "com", "inertia", "time"}))
+        kw["payload_time"] = t.pop("time", 5.0)
+        if "frame" not in t:
+            t["frame"] = load_robot(robot, with_visuals=False).end_effector_frame
+        kw["payload"] = Payload.from_dict(t)
+        kw["payload_mass"] = None
+    else:
+        kw["payload_mass"] = None
+    if "windows" in data:
+        t = _only("windows", data["windows"], {"dwell_before", "ramp", "dwell_after"})
+        kw["windows"] = Windows(**{k: _array(f"windows.{k} [s]", v) for k, v in t.items()})
+    return ndof_scenario(robot, data.get("name"), log=log, **kw)
+
+
+def load_scenario_toml(path: str | Path, robot: str | None = None, log=None) -> Resolved:
+    """A scenario TOML file -> concrete scenario; ``robot`` overrides the file's ``robot``."""
+    path = Path(path)
+    return scenario_from_dict(read_toml(path), path.resolve().parent, robot, log)
+
+
+def load_perturbation_toml(path: str | Path, model: pin.Model | None = None) -> Perturbation:
+    """A perturbation file: link tables, ``[default]``, ``[payload]`` (as ``[perturbation]`` of a
+    scenario TOML, at top level or under ``[perturbation]``), or ``[random]`` with a seed (drawn
+    from :class:`~notc_pin.models.robots.PerturbationDistribution` for ``model``). With ``model`` the
+    result is validated against it (link names, masses, inertias)."""
+    from notc_pin.models.robots import apply_perturbation
+
+    data = read_toml(path)
+    data = data.get("perturbation", data)
+    if "random" in data:
+        if model is None:
+            raise ConfigError(f"{path}: [random] needs the robot model to draw for")
+        tab = dict(data["random"])
+        if "seed" not in tab:
+            raise ConfigError(f"{path}: [random] needs an integer seed")
+        seed = tab.pop("seed")
+        allowed = {f.name for f in fields(PerturbationDistribution)}
+        _only("random", tab, allowed)
+        dist = PerturbationDistribution(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in tab.items()}
+        )
+        return dist.sample(model, seed)
+    pert = Perturbation.from_dict(data)
+    if model is not None:
+        apply_perturbation(model, pert)
+    return pert

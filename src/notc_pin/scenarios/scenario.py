@@ -1,0 +1,439 @@
+"""Scenarios: a frozen, validated description of one run, and the builder that turns it into
+plant, controller and reference (config -> models -> plant/controller -> simulation).
+
+The paper's three runs (DESIGN.md s.1) are in :data:`PAPER_SCENARIOS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+
+from notc_pin.analysis.metrics import Windows
+from notc_pin.control.base import Controller
+from notc_pin.control.network import TwoLayerPerceptron
+from notc_pin.control.notc import NOTC, input_size, parse_inputs
+from notc_pin.control.registry import BuildContext, controller_names, get_factory
+from notc_pin.errors import ConfigError, check_finite, check_positive, check_vector
+from notc_pin.models.motors import PAPER_GEARS, DCMotor, MotorBank, paper_motor
+from notc_pin.models.robots import (
+    PAPER_URDF,
+    Payload,
+    Perturbation,
+    RobotModel,
+    apply_perturbation,
+    attach_payload,
+    load_robot,
+    paper_perturbation,
+)
+from notc_pin.models.trajectories import Reference, ReferenceSpec, paper_reference
+from notc_pin.sim.disturbances import ExternalTorque, NoTorque, SineTorque, StepTorque, SumTorque
+from notc_pin.sim.loop import MeasurementNoise, SimulationSettings
+from notc_pin.sim.plant import JointFriction, Plant
+
+
+@dataclass(frozen=True)
+class NOTCConfig:
+    """The neural compensator (paper section II): sizes, learning rate, seed.
+
+    Attributes:
+        hidden: hidden-layer size (3 in the paper).
+        learning_rate: alpha of eqs. (1)-(2) at the control period Ts [-].
+        seed: seed of the initial W1, b1 draw.
+        init_range: W1, b1 uniform in +-init_range.
+        inputs: comma list of "q" (measured joint angles, the paper), "dq" (measured joint
+            velocities), "q_des", "dq_des", "ddq_des" (the reference); "q,v" means "q,dq".
+        normalise: "none" (the paper), or "reference": each input entry x is fed as
+            (x - c) / r with c the midpoint and r the half-range of the matching reference
+            signal over the run (q and q_des from q_des, dq/dq_des from dq_des, ddq_des from
+            ddq_des; r at least ``min_range``).
+        min_range: smallest half-range used by the normalisation (rad, rad/s, rad/s^2).
+    """
+
+    hidden: int = 3
+    learning_rate: float = 0.045
+    seed: int = 0
+    init_range: float = 0.5
+    inputs: str = "q"
+    normalise: str = "none"
+    min_range: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hidden, int) or self.hidden < 1:
+            raise ConfigError(f"NOTCConfig.hidden must be an integer >= 1, got {self.hidden!r}")
+        check_positive("NOTCConfig.learning_rate", self.learning_rate)
+        check_positive("NOTCConfig.init_range", self.init_range)
+        if not isinstance(self.seed, int):
+            raise ConfigError(f"NOTCConfig.seed must be an integer, got {self.seed!r}")
+        try:
+            parse_inputs(self.inputs)
+        except ConfigError as exc:
+            raise ConfigError(f"NOTCConfig.inputs: {exc}") from None
+        if self.normalise not in ("none", "reference"):
+            raise ConfigError(
+                f"NOTCConfig.normalise must be 'none' or 'reference', got {self.normalise!r}"
+            )
+        check_positive("NOTCConfig.min_range", self.min_range)
+
+
+@dataclass(frozen=True)
+class StepDisturbance:
+    """External joint torque step: ``torque`` [N m] per joint from ``time`` [s] on."""
+
+    time: float = 5.0
+    torque: tuple[float, ...] = (-2.0, -2.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time", check_finite("StepDisturbance.time", self.time))
+        object.__setattr__(self, "torque", check_vector("StepDisturbance.torque", self.torque))
+
+    def build(self, nv: int) -> ExternalTorque:
+        if len(self.torque) != nv:
+            raise ConfigError(
+                f"StepDisturbance.torque has {len(self.torque)} entries, the robot has {nv} joints"
+            )
+        return StepTorque(self.time, self.torque)
+
+
+@dataclass(frozen=True)
+class SineDisturbance:
+    """External joint torque amplitude * sin(2 pi frequency (t - start) + phase), from ``start``.
+
+    Attributes:
+        amplitude: per joint [N m]; frequency [Hz]; phase [rad]; start [s].
+    """
+
+    amplitude: tuple[float, ...]
+    frequency: float = 1.0
+    phase: float = 0.0
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "amplitude", check_vector("SineDisturbance.amplitude [N m]", self.amplitude)
+        )
+        check_positive("SineDisturbance.frequency [Hz]", self.frequency)
+        check_finite("SineDisturbance.phase [rad]", self.phase)
+        check_finite("SineDisturbance.start [s]", self.start)
+
+    def build(self, nv: int) -> ExternalTorque:
+        if len(self.amplitude) != nv:
+            raise ConfigError(
+                f"SineDisturbance.amplitude has {len(self.amplitude)} entries, the robot has "
+                f"{nv} joints"
+            )
+        return SineTorque(self.amplitude, self.frequency, self.phase, self.start)
+
+
+@dataclass(frozen=True)
+class FrictionSpec:
+    """Unmodelled joint friction of the true arm (see :class:`notc_pin.sim.plant.JointFriction`).
+
+    Attributes:
+        viscous: per joint [N m s/rad]; coulomb: per joint [N m]; smoothing: [rad/s].
+    """
+
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...]
+    smoothing: float = 0.01
+
+    def build(self, nv: int) -> JointFriction:
+        f = JointFriction(self.viscous, self.coulomb, self.smoothing)
+        if f.viscous.size != nv:
+            raise ConfigError(f"FrictionSpec has {f.viscous.size} joints, the robot has {nv}")
+        return f
+
+
+@dataclass(frozen=True)
+class PayloadEvent:
+    """A payload that the true arm picks up at ``time`` [s] (0: carried from the start)."""
+
+    payload: Payload
+    time: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time", check_finite("PayloadEvent.time [s]", self.time))
+
+
+def _paper_motors(accurate: bool) -> tuple[DCMotor, ...]:
+    return tuple(paper_motor(accurate, n) for n in PAPER_GEARS)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines one run.
+
+    Attributes:
+        name: identifier used in file names.
+        description: one line for reports.
+        urdf: the controller's (nominal) robot model: a URDF path or an example-robot-data name
+            (see :func:`notc_pin.models.robots.load_robot`).
+        perturbation: nominal -> true robot (structured uncertainty of the arm).
+        true_motors, model_motors: the plant's motors and the controller's estimates.
+        kp [V/rad], kd [V s/rad]: PD gains per joint, on motor position.
+        controller: name of the base controller in :data:`CONTROLLERS` ("ct": the paper's
+            PD + FFC + computed torque; "pd-ffc": without the computed-torque term).
+        notc: the compensator wrapped around the base controller, or None.
+        disturbance: the external torque step (unstructured uncertainty), or None; its time
+            and size feed the elimination-time metric.
+        torques: further external torques on the true arm (steps and sines), summed.
+        friction: unmodelled joint friction of the true arm, or None.
+        payload: a payload on the true arm (from a given time on), or None.
+        noise: measurement noise on the joint angles, or None.
+        electrical: full motor model (L di/dt) in plant and feedforward, else the reduced L -> 0.
+        duration, Ts, h [s]: run length, control period, integration step.
+        windows: read-out windows of the metrics [s].
+        reference: desired motion factory (called once per build), used unless
+            ``reference_spec`` is set.
+        reference_spec: an n-joint reference built from the robot model (within its limits).
+        ct_inductance: the "ct" controller also feeds forward L^ d(tau_ct)/dt (not in the paper).
+    """
+
+    name: str
+    description: str = ""
+    urdf: str = str(PAPER_URDF)
+    perturbation: Perturbation = field(default_factory=paper_perturbation)
+    true_motors: tuple[DCMotor, ...] = field(default_factory=lambda: _paper_motors(True))
+    model_motors: tuple[DCMotor, ...] = field(default_factory=lambda: _paper_motors(False))
+    kp: tuple[float, ...] = (7.45, 9.40)
+    kd: tuple[float, ...] = (5.0, 0.20)
+    controller: str = "ct"
+    notc: NOTCConfig | None = None
+    disturbance: StepDisturbance | None = None
+    torques: tuple[StepDisturbance | SineDisturbance, ...] = ()
+    friction: FrictionSpec | None = None
+    payload: PayloadEvent | None = None
+    noise: MeasurementNoise | None = None
+    electrical: bool = True
+    duration: float = 10.0
+    Ts: float = 1e-3
+    h: float = 2e-4
+    windows: Windows = field(default_factory=Windows)
+    reference: Callable[[], Reference] = paper_reference
+    reference_spec: ReferenceSpec | None = None
+    ct_inductance: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "torques", tuple(self.torques))
+        for k, d in enumerate(self.torques):
+            if not isinstance(d, StepDisturbance | SineDisturbance):
+                raise ConfigError(
+                    f"Scenario.torques[{k}] must be a StepDisturbance or SineDisturbance, got {d!r}"
+                )
+        if not self.name or not isinstance(self.name, str):
+            raise ConfigError(f"Scenario.name must be a non-empty string, got {self.name!r}")
+        object.__setattr__(self, "kp", check_vector("Scenario.kp [V/rad]", self.kp))
+        object.__setattr__(self, "kd", check_vector("Scenario.kd [V s/rad]", self.kd))
+        if len(self.true_motors) != len(self.model_motors):
+            raise ConfigError(
+                f"Scenario has {len(self.true_motors)} true motors and "
+                f"{len(self.model_motors)} model motors; they must match"
+            )
+        if self.controller not in controller_names():
+            raise ConfigError(
+                f"Scenario.controller {self.controller!r} is unknown; choose one of "
+                f"{list(controller_names())}"
+            )
+        for gname in ("kp", "kd"):
+            if len(getattr(self, gname)) != len(self.true_motors):
+                raise ConfigError(
+                    f"Scenario.{gname} has {len(getattr(self, gname))} entries, but there are "
+                    f"{len(self.true_motors)} motors (one per joint)"
+                )
+        self.settings()  # validates duration, Ts, h
+        self.windows.check_inside(self.duration)
+
+    def settings(self) -> SimulationSettings:
+        return SimulationSettings(duration=self.duration, Ts=self.Ts, h=self.h)
+
+    def with_(self, **changes) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def describe(self) -> dict:
+        """JSON-friendly description (the configuration part of a result's JSON)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "robot": {"urdf": self.urdf, "perturbation": self.perturbation.to_dict()},
+            "true_motors": [asdict(m) for m in self.true_motors],
+            "model_motors": [asdict(m) for m in self.model_motors],
+            "kp_V_per_rad": list(self.kp),
+            "kd_Vs_per_rad": list(self.kd),
+            "controller": self.controller,
+            "notc": None if self.notc is None else asdict(self.notc),
+            "friction": None if self.friction is None else asdict(self.friction),
+            "payload": None if self.payload is None else asdict(self.payload),
+            "noise": None if self.noise is None else asdict(self.noise),
+            "disturbance": None
+            if self.disturbance is None
+            else {"time_s": self.disturbance.time, "torque_Nm": list(self.disturbance.torque)},
+            "torques": [{"type": type(d).__name__} | asdict(d) for d in self.torques],
+            "electrical_model": self.electrical,
+            "windows_s": asdict(self.windows),
+            "reference_spec": None if self.reference_spec is None else asdict(self.reference_spec),
+        }
+
+
+@dataclass(eq=False)
+class Built:
+    """The objects a scenario turns into."""
+
+    robot: RobotModel
+    true_model: object
+    plant: Plant
+    controller: Controller
+    reference: Reference
+    settings: SimulationSettings
+
+
+def build(scenario: Scenario) -> Built:
+    """Load the robot, perturb it, and assemble plant, controller and reference."""
+    robot = load_robot(scenario.urdf, with_visuals=False)
+    nv = robot.nv
+    true_model = apply_perturbation(robot.model, scenario.perturbation)
+    true_motors, model_motors = MotorBank(scenario.true_motors), MotorBank(scenario.model_motors)
+    true_motors.check_size(nv)
+    model_motors.check_size(nv)
+    for name, gains in (("kp", scenario.kp), ("kd", scenario.kd)):
+        if len(gains) != nv:
+            raise ConfigError(
+                f"Scenario.{name} has {len(gains)} entries, the robot has {nv} joints"
+            )
+    parts = [d.build(nv) for d in (scenario.disturbance, *scenario.torques) if d is not None]
+    if not parts:
+        disturbance: ExternalTorque = NoTorque(nv)
+    else:
+        disturbance = parts[0] if len(parts) == 1 else SumTorque(parts)
+    friction = None if scenario.friction is None else scenario.friction.build(nv)
+    changes = ()
+    if scenario.payload is not None:
+        loaded = attach_payload(true_model, scenario.payload.payload)
+        if scenario.payload.time <= 0.0:
+            true_model = loaded
+        else:
+            changes = ((scenario.payload.time, loaded),)
+    plant = Plant(
+        true_model,
+        true_motors,
+        disturbance,
+        electrical=scenario.electrical,
+        friction=friction,
+        model_changes=changes,
+    )
+    if scenario.reference_spec is not None:
+        reference = scenario.reference_spec.build(robot.model)
+    else:
+        reference = scenario.reference()
+    controller = get_factory(scenario.controller)(
+        BuildContext(scenario, robot, model_motors, reference)
+    )
+    if scenario.notc is not None:
+        cfg = scenario.notc
+        names = parse_inputs(cfg.inputs)
+        n_in = input_size(names, robot.nq, nv)
+        offset, scale = None, None
+        if cfg.normalise == "reference":
+            offset, scale = _normalisation(names, reference, scenario, cfg.min_range)
+        net = TwoLayerPerceptron(
+            n_in,
+            cfg.hidden,
+            nv,
+            cfg.learning_rate,
+            seed=cfg.seed,
+            init_range=cfg.init_range,
+            input_offset=offset,
+            input_scale=scale,
+        )
+        controller = NOTC(
+            controller, net, teaching="v_pd", inputs=cfg.inputs, reference=reference, nq=robot.nq
+        )
+    return Built(robot, true_model, plant, controller, reference, scenario.settings())
+
+
+def _normalisation(names, reference: Reference, scenario: Scenario, min_range: float):
+    """Input offset and scale from the reference over the run (NOTCConfig.normalise)."""
+    import numpy as np
+
+    t = np.arange(0.0, scenario.duration + 0.5 * scenario.Ts, scenario.Ts)
+    q, dq, ddq, _ = reference.sample_grid(t)
+    source = {"q": q, "q_des": q, "dq": dq, "dq_des": dq, "ddq_des": ddq}
+    offs, scls = [], []
+    for name in names:
+        x = source[name]
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        offs.append(0.5 * (lo + hi))
+        scls.append(1.0 / np.maximum(0.5 * (hi - lo), min_range))
+    return np.concatenate(offs), np.concatenate(scls)
+
+
+_STEP = StepDisturbance(time=5.0, torque=(-2.0, -2.0))
+PAPER_SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            "ct-structured",
+            "CT (PD + FFC + computed torque), structured uncertainty only (Fig. 4)",
+        ),
+        Scenario(
+            "ct-disturbed",
+            "CT, structured uncertainty + 2 N m step load at 5 s (Figs. 5, 7, 9)",
+            disturbance=_STEP,
+        ),
+        Scenario(
+            "notc-disturbed",
+            "CT + NOTC, structured uncertainty + 2 N m step load at 5 s (Figs. 6, 8, 10)",
+            disturbance=_STEP,
+            notc=NOTCConfig(),
+        ),
+    )
+}
+
+
+def paper_scenario(name: str) -> Scenario:
+    """One of :data:`PAPER_SCENARIOS`, by name; ConfigError lists the names otherwise."""
+    try:
+        return PAPER_SCENARIOS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown scenario {name!r}; choose one of {sorted(PAPER_SCENARIOS)}"
+        ) from None
+
+
+def endurance_scenario(duration: float = 600.0, period: float = 20.0) -> Scenario:
+    """A long NOTC run of the paper arm: every ``period`` [s] a move out (from 1.5 s into the
+    period) and, half a period later, the move back, with the 2 N m load switched on 5 s into each
+    period and off again 10 s later. For checking long-run stability and bounded weights."""
+    from notc_pin.models.trajectories import Move, RampDwellReference
+
+    duration = check_positive("endurance duration [s]", duration)
+    period = check_positive("endurance period [s]", period)
+    if period < 16.0:
+        raise ConfigError(f"endurance period must be >= 16 s (two moves, two steps), got {period}")
+    cycles = int(duration // period)
+    if cycles < 1:
+        raise ConfigError(f"endurance duration {duration} s is shorter than one period {period} s")
+    v = 0.048
+    moves = []
+    for k in range(cycles):
+        t0 = k * period
+        moves.append(Move(t0 + 1.5, 1.5, (-v, -v), 0.05))
+        moves.append(Move(t0 + 0.5 * period + 1.5, 1.5, (v, v), 0.05))
+    torques = []
+    for k in range(cycles):
+        t0 = k * period
+        torques.append(StepDisturbance(t0 + 5.0, (-2.0, -2.0)))
+        torques.append(StepDisturbance(t0 + 15.0, (2.0, 2.0)))
+
+    def reference() -> RampDwellReference:
+        return RampDwellReference((0.0, 0.0), moves)
+
+    return Scenario(
+        "notc-endurance",
+        f"CT + NOTC, {duration:g} s of repeated moves and 2 N m load steps (period {period:g} s)",
+        notc=NOTCConfig(),
+        torques=tuple(torques),
+        duration=duration,
+        windows=Windows((4.5, 5.0), (2.5, 2.95), (duration - 0.5, duration)),
+        reference=reference,
+    )

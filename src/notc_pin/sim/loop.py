@@ -1,0 +1,274 @@
+"""Fixed-step simulation: controller at period Ts with zero-order hold, plant RK4 sub-steps of h."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from notc_pin.control.base import Controller
+from notc_pin.errors import ConfigError, SimulationDiverged, check_positive
+from notc_pin.models.trajectories import Reference
+from notc_pin.sim.plant import Plant, check_steps
+from notc_pin.sim.results import Result
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Timing of a run.
+
+    Attributes:
+        duration: simulated time T [s] (> 0, a multiple of Ts).
+        Ts: control period [s]; the voltage is held constant over it.
+        h: plant integration step [s]; Ts must be an integer multiple of h.
+        max_current: a motor current beyond this [A] stops the run as diverged.
+        max_speed: a joint speed beyond this [rad/s] stops the run as diverged.
+        max_voltage: a commanded motor voltage beyond this [V] stops the run as diverged.
+    """
+
+    duration: float = 10.0
+    Ts: float = 1e-3
+    h: float = 2e-4
+    max_current: float = 1e3
+    max_speed: float = 1e3
+    max_voltage: float = 1e4
+
+    def __post_init__(self) -> None:
+        check_positive("duration (s)", self.duration)
+        check_positive("max_current (A)", self.max_current)
+        check_positive("max_speed (rad/s)", self.max_speed)
+        check_positive("max_voltage (V)", self.max_voltage)
+        check_steps(self.Ts, self.h)
+        k = round(self.duration / self.Ts)
+        if abs(k * self.Ts - self.duration) > 1e-9 * self.duration:
+            raise ConfigError(f"duration={self.duration} s must be a multiple of Ts={self.Ts} s")
+
+    @property
+    def substeps(self) -> int:
+        return check_steps(self.Ts, self.h)
+
+    @property
+    def control_steps(self) -> int:
+        return round(self.duration / self.Ts)
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Gaussian noise on the joint angles the controller measures.
+
+    Attributes:
+        q_std: standard deviation per joint [rad] (scalar: same for all joints).
+        seed: seed of the noise generator.
+    """
+
+    q_std: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.q_std < 0 or not math.isfinite(self.q_std):
+            raise ConfigError(
+                f"MeasurementNoise.q_std must be a finite number >= 0 rad, got {self.q_std!r}"
+            )
+        if not isinstance(self.seed, int):
+            raise ConfigError(f"MeasurementNoise.seed must be an integer, got {self.seed!r}")
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    reference: Reference,
+    settings: SimulationSettings,
+    q0: np.ndarray | None = None,
+    config: dict | None = None,
+    progress: Callable[[float], None] | None = None,
+    noise: MeasurementNoise | None = None,
+) -> Result:
+    """Run the closed loop and log every control instant.
+
+    The arm starts at rest at ``q0`` (default: the reference at t = 0) with the motor currents at
+    the steady value the controller asks for at t = 0. If the state leaves its bounds the run stops
+    and the partial result is returned with ``status == "diverged"``.
+
+    The controller's ``prepare(times)`` is called once with the control grid; at each control
+    instant ``step(t, q, v)`` gets views of the logged state row: it must not modify them.
+    The plant is advanced by :class:`~notc_pin.sim.plant.RK4Stepper`. Bounds are checked on blocks of
+    logged rows; the log ends at the first row out of bounds, as if checked at every step.
+
+    Args:
+        progress: called with the fraction of the run done, about 100 times per run.
+        noise: noise on the measured joint angles (the log keeps the true ``q``, and ``q_meas``).
+    """
+    nv, nq = plant.nv, plant.nq
+    if controller.nv != nv:
+        raise ConfigError(f"controller has {controller.nv} joints, the plant has {nv}")
+    if reference.nq != plant.nq:
+        raise ConfigError(f"reference has {reference.nq} joints, the plant has {plant.nq}")
+    m = settings.substeps
+    N = settings.control_steps
+    Ts, h = settings.Ts, settings.h
+    times = np.arange(N + 1) * Ts
+    q_des, dq_des, _, _ = reference.sample_grid(times)
+    # continuous joints (nq != nv): log joint angles, pin.difference from the neutral configuration
+    angle = None if plant.nq == nv else _angle_map(plant.model)
+    controller.prepare(times)  # work along the whole control grid, done once
+
+    q_start = q_des[0].copy() if q0 is None else np.asarray(q0, dtype=float)
+    x = plant.make_state(q_start, np.zeros(nv))
+    controller.reset()
+    _, v0, _ = plant.split(x)
+    V0 = np.array(controller.step(0.0, x[:nq].copy(), v0.copy()))
+    controller.reset()
+    x = plant.make_state(q_start, np.zeros(nv), V0 / plant.motors.R)
+    stepper = plant.stepper(h, m)
+    stepper.set_state(x)
+
+    # Logs are preallocated; the loop only copies rows. Signals that are functions of logged
+    # ones (currents of the reduced model, load and disturbance torques) are computed after it.
+    states = np.zeros((N + 1, plant.nx))
+    voltages = np.zeros((N + 1, nv))
+    accelerations = np.zeros((N + 1, nv))  # q'' at each control instant (first RK4 stage)
+    ctrl_log = {name: np.zeros((N + 1, nv)) for name in controller.signal_names}
+    scal_log = {name: np.zeros(N + 1) for name in controller.scalar_signal_names}
+    copies = [(ctrl_log[n], controller.signals[n]) for n in controller.signal_names]
+    copies += [
+        (scal_log[n][:, None], controller.signals[n]) for n in controller.scalar_signal_names
+    ]
+    if noise is not None and noise.q_std > 0:
+        rng = np.random.default_rng(noise.seed)
+        q_noise = rng.normal(0.0, noise.q_std, size=(N + 1, plant.nq))
+        q_meas = np.zeros((N + 1, nv))
+    else:
+        q_noise = q_meas = None
+    status, message, last = "ok", "", N
+    every = max(1, N // 100)
+    check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_row
+    checked = 0
+    x_now, V_in = stepper.x, stepper.voltage
+    step = controller.step
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is caught below
+        for k in range(N + 1):
+            t = k * Ts
+            row = states[k]
+            row[...] = x_now
+            q, v = row[:nq], row[nq : nq + nv]
+            if q_noise is None:
+                V = step(t, q, v)
+            else:
+                np.add(q, q_noise[k], out=q_meas[k])
+                V = step(t, q_meas[k], v)
+            voltages[k] = V
+            for dst, src in copies:
+                dst[k] = src
+            if k == N or k - checked >= check_every:
+                bad = _first_bad_row(states, voltages, checked, k, plant, settings)
+                if bad is not None:
+                    status, last = "diverged", bad
+                    try:
+                        _check_bounds(bad * Ts, states[bad], voltages[bad], plant, settings)
+                    except SimulationDiverged as exc:
+                        message = str(exc)
+                    break
+                checked = k
+            if k == N:
+                break
+            V_in[...] = V
+            stepper.advance(t, m)
+            accelerations[k] = stepper.start_acceleration
+            if progress is not None and k % every == 0:
+                progress(k / N)
+    if progress is not None:
+        progress(1.0)
+    sl = slice(0, last + 1)
+    S, Vs = states[sl], voltages[sl]
+    qs, vs = S[:, :nq], S[:, nq : nq + nv]
+    if angle is not None:  # continuous joints: log angles, one per velocity dimension
+        qs = np.stack([angle(row) for row in qs])
+        q_des = np.stack([angle(row) for row in q_des])
+    # the last row was not stepped from (end of run, or the row that left the bounds)
+    accelerations[last] = plant.acceleration(last * Ts, S[-1], Vs[-1])
+    acc = accelerations[sl]
+    n = np.array(plant.motors.n)
+    comp_gain = np.array(plant.motors.K_m / plant.motors.R)
+    current = S[:, nq + nv :] if plant.electrical else (Vs - plant._kbn * vs) / plant._R
+    motor_torque = plant._gain * current - plant._visc * vs
+    # (M + A) q'' + h = tau_motor + tau_ext + tau_f, so M q'' + h - tau_ext - tau_f = tau_motor - A q''
+    tau_load = motor_torque - np.array(plant.model.armature) * acc
+    # (torque() may return a reused buffer: copy each row)
+    tau_ext = np.array([plant.disturbance.torque(k * Ts).copy() for k in range(last + 1)])
+    tau_ext = tau_ext.reshape(-1, nv)
+    comp = sum(ctrl_log[c][sl] for c in controller.compensation_signals)
+    signals = {
+        "q_des": q_des[sl],
+        "q": qs,
+        "dq_des": dq_des[sl],
+        "dq": vs,
+        "thm_des": q_des[sl] * n,
+        "thm": qs * n,
+    }
+    signals.update({name: arr[sl] for name, arr in ctrl_log.items()})
+    signals["current"] = current
+    signals["voltage"] = Vs
+    signals["tau_ext"] = tau_ext
+    signals["tau_load"] = tau_load
+    signals["dist_motor"] = comp_gain * comp - tau_load / n
+    if q_meas is not None:
+        signals["q_meas"] = q_meas[sl]
+    signals.update({name: arr[sl] for name, arr in scal_log.items()})
+    run_config = {
+        "settings": {"duration_s": settings.duration, "Ts_s": Ts, "h_s": h},
+        "controller": controller.describe(),
+        "electrical_model": plant.electrical,
+        "measurement_noise": None
+        if noise is None
+        else {"q_std_rad": noise.q_std, "seed": noise.seed},
+    }
+    run_config.update(config or {})
+    return Result(
+        times[sl],
+        signals,
+        tuple(plant.model.names[1:]),
+        config=run_config,
+        status=status,
+        message=message,
+    )
+
+
+def _angle_map(model):
+    import pinocchio as pin
+
+    q0 = pin.neutral(model)
+    return lambda q: pin.difference(model, q0, q)
+
+
+def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
+    """First row in [k0, k1] whose state or voltage is out of bounds (as :func:`_check_bounds`)."""
+    nq, nv = plant.nq, plant.nv
+    S, V = states[k0 : k1 + 1], voltages[k0 : k1 + 1]
+    bad = ~np.isfinite(S).all(axis=1) | ~np.isfinite(V).all(axis=1)
+    bad |= (np.abs(S[:, nq : nq + nv]) > s.max_speed).any(axis=1)
+    bad |= (np.abs(V) > s.max_voltage).any(axis=1)
+    if plant.electrical:
+        bad |= (np.abs(S[:, nq + nv :]) > s.max_current).any(axis=1)
+    idx = np.flatnonzero(bad)
+    return None if idx.size == 0 else k0 + int(idx[0])
+
+
+def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: SimulationSettings):
+    q, v, i = plant.split(x)
+    if not (math.isfinite(float(x.sum())) and math.isfinite(float(V.sum()))):
+        bad = [plant.model.names[j + 1] for j in range(plant.nv) if not np.isfinite(v[j])]
+        raise SimulationDiverged(f"non-finite state or voltage at t={t:.4f} s (joints {bad})")
+    checks = [(v, s.max_speed, "joint '{}' speed", "rad/s", "max_speed")]
+    checks.append((V, s.max_voltage, "motor of joint '{}' voltage", "V", "max_voltage"))
+    if i is not None:
+        checks.append((i, s.max_current, "motor of joint '{}' current", "A", "max_current"))
+    for values, bound, what, unit, field in checks:
+        big = np.flatnonzero(np.abs(values) > bound)
+        if big.size:
+            j = int(big[0])
+            raise SimulationDiverged(
+                f"{what.format(plant.model.names[j + 1])} {values[j]:.3g} {unit} exceeds "
+                f"{field}={bound} {unit} at t={t:.4f} s"
+            )

@@ -1,0 +1,228 @@
+"""Result of a run: named time series, the run's configuration and its metrics; CSV + JSON files.
+
+CSV layout: a header line of column names, then one row per control instant. The first column is
+``t`` [s]; per-joint signals are named ``<signal><joint>`` with joints counted from 1 (``em1``,
+``v_pd2``); scalar signals keep their name (``nn_weight_norm``). The JSON beside it holds the
+configuration, the metrics, the status ("ok" or "diverged") and the signal list.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from notc_pin.errors import ConfigError
+
+FORMAT_VERSION = 1
+
+# Units of the logged signals (joint side unless "motor side").
+SIGNAL_UNITS = {
+    "q_des": "rad, desired joint angle",
+    "q": "rad, joint angle of the true arm",
+    "q_meas": "rad, joint angle as measured by the controller (with noise)",
+    "dq_des": "rad/s, desired joint velocity",
+    "dq": "rad/s, joint velocity",
+    "thm_des": "rad, desired motor position (motor side, n q_des)",
+    "thm": "rad, motor position (motor side, n q)",
+    "em": "rad, motor position error n (q_des - q) (motor side)",
+    "dem": "rad/s, motor speed error (motor side)",
+    "current": "A, motor current",
+    "voltage": "V, total motor voltage applied",
+    "v_pd": "V, PD output",
+    "v_ffc": "V, feedforward (inverse motor model) output",
+    "v_ct": "V, computed-torque output",
+    "v_nn": "V, NOTC network output",
+    "tau_ext": "N m, external (unstructured) joint torque on the true arm",
+    "tau_load": "N m, torque the gear transmits to the true arm, M q'' + h - tau_ext",
+    "dist_motor": "N m (motor side), total disturbance torque on the motor inertia, Figs. 7-8",
+    "nn_weight_norm": "-, Frobenius norm of the network's weights and biases",
+}
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+class Result:
+    """Named time series of one run.
+
+    Attributes:
+        time: sample times [s], shape (N,).
+        signals: name -> array of shape (N, nv) (per joint) or (N,) (scalar).
+        joint_names: names of the joints, in order.
+        config: JSON-friendly description of the run.
+        metrics: name -> number, filled by :mod:`notc_pin.analysis.metrics`.
+        status: "ok", or "diverged" when the run stopped early (``message`` says why).
+    """
+
+    def __init__(
+        self,
+        time: np.ndarray,
+        signals: Mapping[str, np.ndarray],
+        joint_names: tuple[str, ...],
+        config: dict | None = None,
+        metrics: dict | None = None,
+        status: str = "ok",
+        message: str = "",
+    ) -> None:
+        self.time = np.asarray(time, dtype=float)
+        self.signals = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+        for k, v in self.signals.items():
+            if v.shape[0] != self.time.shape[0]:
+                raise ConfigError(
+                    f"signal '{k}' has {v.shape[0]} samples, time has {self.time.size}"
+                )
+        self.joint_names = tuple(joint_names)
+        self.config = dict(config or {})
+        self.metrics = dict(metrics or {})
+        self.status = status
+        self.message = message
+
+    @property
+    def nv(self) -> int:
+        return len(self.joint_names)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal '{name}'; signals are {sorted(self.signals)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.signals
+
+    def window(self, t0: float, t1: float) -> np.ndarray:
+        """Boolean mask of the samples with t0 <= t < t1 [s]."""
+        t_end = float(self.time[-1]) if self.time.size else 0.0
+        if not (self.time.size and t0 < t1 and t0 >= float(self.time[0]) - 1e-9):
+            raise ConfigError(f"window [{t0}, {t1}) s is empty or outside the run [0, {t_end}] s")
+        if t1 > t_end + 1e-6 + (self.time[1] - self.time[0] if self.time.size > 1 else 0):
+            raise ConfigError(f"window [{t0}, {t1}) s ends after the run's last sample {t_end} s")
+        eps = 1e-9
+        return (self.time >= t0 - eps) & (self.time < t1 - eps)
+
+    # --- files ----------------------------------------------------------------------------
+    def columns(self) -> tuple[list[str], np.ndarray]:
+        """CSV column names and the (N, ncol) table."""
+        names = ["t"]
+        cols = [self.time[:, None]]
+        for key, arr in self.signals.items():
+            if arr.ndim == 1:
+                names.append(key)
+                cols.append(arr[:, None])
+            else:
+                names.extend(f"{key}{j + 1}" for j in range(arr.shape[1]))
+                cols.append(arr)
+        return names, np.hstack(cols)
+
+    def to_csv_text(self) -> str:
+        names, table = self.columns()
+        lines = [",".join(names)]
+        lines.extend(",".join(repr(float(x)) for x in row) for row in table)
+        return "\n".join(lines) + "\n"
+
+    def meta(self) -> dict:
+        return {
+            "format_version": FORMAT_VERSION,
+            "status": self.status,
+            "message": self.message,
+            "joint_names": list(self.joint_names),
+            "samples": int(self.time.size),
+            "signals": {
+                k: ("scalar" if v.ndim == 1 else "per_joint") for k, v in self.signals.items()
+            },
+            "units": {k: SIGNAL_UNITS.get(k, "") for k in self.signals},
+            "config": self.config,
+            "metrics": _jsonable(self.metrics),
+        }
+
+    def save(self, directory: str | Path, stem: str) -> tuple[Path, Path]:
+        """Write ``stem.csv`` and ``stem.json`` in ``directory`` (each atomically); return paths."""
+        directory = Path(directory)
+        csv_path, json_path = directory / f"{stem}.csv", directory / f"{stem}.json"
+        _atomic_write_text(csv_path, self.to_csv_text())
+        _atomic_write_text(json_path, json.dumps(self.meta(), indent=2, sort_keys=True) + "\n")
+        return csv_path, json_path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Result:
+        """Read a result from its CSV (and the JSON beside it, required)."""
+        path = Path(path)
+        csv_path = path.with_suffix(".csv")
+        json_path = path.with_suffix(".json")
+        for p in (csv_path, json_path):
+            if not p.is_file():
+                raise ConfigError(f"result file not found: {p}")
+        try:
+            meta = json.loads(json_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
+        for key in ("joint_names", "samples", "signals"):
+            if key not in meta:
+                raise ConfigError(f"result metadata {json_path} has no '{key}' field")
+        try:
+            with open(csv_path, encoding="utf-8") as f:
+                header = f.readline().strip().split(",")
+                table = np.loadtxt(f, delimiter=",", ndmin=2)
+        except (ValueError, UnicodeDecodeError) as exc:  # UnicodeDecodeError is a ValueError
+            raise ConfigError(f"result table {csv_path} is corrupt: {exc}") from None
+        if header[0] != "t":
+            raise ConfigError(f"result table {csv_path}: first column must be 't', got {header[0]}")
+        if table.shape[0] != meta["samples"]:
+            raise ConfigError(
+                f"result table {csv_path} has {table.shape[0]} rows, its metadata says "
+                f"{meta['samples']}: the file is truncated or was edited"
+            )
+        if table.shape[1] != len(header):
+            raise ConfigError(
+                f"result table {csv_path} has {table.shape[1]} columns, header has {len(header)}"
+            )
+        index = {name: k for k, name in enumerate(header)}
+        nv = len(meta["joint_names"])
+        signals = {}
+        for key, kind in meta["signals"].items():
+            names = [key] if kind == "scalar" else [f"{key}{j + 1}" for j in range(nv)]
+            missing = [n for n in names if n not in index]
+            if missing:
+                raise ConfigError(f"result table {csv_path} lacks columns {missing}")
+            cols = table[:, [index[n] for n in names]]
+            signals[key] = cols[:, 0] if kind == "scalar" else cols
+        return cls(
+            table[:, 0],
+            signals,
+            tuple(meta["joint_names"]),
+            meta.get("config", {}),
+            meta.get("metrics", {}),
+            meta.get("status", "ok"),
+            meta.get("message", ""),
+        )
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, float | np.floating):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj

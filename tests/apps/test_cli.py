@@ -1,0 +1,77 @@
+"""The command line: reproduce writes every figure and the report; bad input gives one line."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from notc_pin.apps.cli import main
+from notc_pin.sim.results import Result
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_run_short_scenario_writes_result(tmp_path, capsys):
+    code = main(["run", "notc-disturbed", "--out", str(tmp_path), "--duration", "1", "--quiet"])
+    assert code == 0
+    res = Result.load(tmp_path / "notc-disturbed.csv")
+    assert res.time[-1] == pytest.approx(1.0)
+    meta = json.loads((tmp_path / "notc-disturbed.json").read_text())
+    assert meta["status"] == "ok"
+    assert meta["config"]["scenario"]["notc"]["learning_rate"] == 0.045
+    assert "em_maxabs_run_rad" in meta["metrics"]
+
+
+@pytest.mark.parametrize(
+    "argv, culprit",
+    [
+        (["run", "nope", "--out", "x"], "unknown scenario"),
+        (["run", "ct-disturbed", "--out", "x", "--Ts", "0.001", "--h", "0.0003"], "multiple of h"),
+        (["run", "ct-disturbed", "--out", "x", "--kp", "1", "2", "3"], "kp"),
+        (["run", "ct-disturbed", "--out", "x", "--learning-rate", "0.1"], "--notc"),
+        (["run", "notc-disturbed", "--out", "x", "--learning-rate", "-1"], "learning_rate"),
+        (["view", "missing.csv", "--html", "x.html"], "not found"),
+    ],
+)
+def test_bad_input_one_line_exit_2(argv, culprit, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("notc-pin: error:")
+    assert culprit in err[0]
+
+
+def test_help_mentions_units():
+    out = subprocess.run(
+        [sys.executable, "-m", "notc_pin.apps.cli", "run", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    for unit in ("[s]", "[N m]", "[V/rad"):
+        assert unit in out
+
+
+def test_readme_commands_are_what_ci_runs():
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "<!-- test-command -->" in readme and "<!-- main-command -->" in readme
+    assert "test-command" in ci
+
+
+@pytest.mark.slow
+def test_reproduce_writes_figures_report_and_passes(tmp_path, capsys):
+    code = main(["reproduce", "--out", str(tmp_path), "--no-html"])
+    assert code == 0
+    for n in range(4, 11):
+        png = tmp_path / f"fig{n:02d}.png"
+        assert png.stat().st_size > 10_000
+    report = (tmp_path / "report.md").read_text()
+    assert "| quantity | paper | target | ours | check |" in report
+    assert "| off |" not in report  # every checked number within its tolerance
+    assert report.count("| ok |") == 9
+    for name in ("ct-structured", "ct-disturbed", "notc-disturbed"):
+        assert Result.load(tmp_path / f"{name}.csv").status == "ok"
+    assert "Contradictions" in capsys.readouterr().out

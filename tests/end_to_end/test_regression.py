@@ -1,0 +1,38 @@
+"""The speed work must not change results: the paper's NOTC run equals a committed reference."""
+
+import json
+import math
+from pathlib import Path
+
+from notc_pin.apps.runner import run
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "notc_disturbed_metrics.json"
+
+# Relative 1e-9; an absolute floor for metrics that are round-off-sized residuals (e.g. the elbow's
+# dwell error of 5e-11 rad, the mean of a signal whose samples are ~1e-13 apart between loops).
+REL, ABS = 1e-9, 1e-12
+
+
+def _close(a, b):
+    return a == b or abs(a - b) <= max(REL * max(abs(a), abs(b)), ABS)
+
+
+def test_notc_disturbed_metrics_equal_reference():
+    ref = json.loads(DATA.read_text())["metrics"]
+    got = run(PAPER_SCENARIOS["notc-disturbed"]).metrics
+    assert set(got) == set(ref)
+    bad = []
+    for key, want in ref.items():
+        have = got[key]
+        if isinstance(want, str):
+            if have != want:
+                bad.append((key, have, want))
+            continue
+        want_l = want if isinstance(want, list) else [want]
+        have_l = have if isinstance(have, list) else [have]
+        assert len(want_l) == len(have_l), key
+        for a, b in zip(have_l, want_l, strict=True):
+            if not (math.isfinite(b) and _close(a, b)) and a != b:
+                bad.append((key, a, b))
+    assert not bad, bad

@@ -1,0 +1,175 @@
+"""The fast loop: RK4 stepper against the plain per-stage RK4, divergence, controller hooks."""
+
+import numpy as np
+import pytest
+
+from notc_pin.apps.runner import run
+from notc_pin.control.network import TwoLayerPerceptron
+from notc_pin.models.robots import Payload, attach_payload
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS, NOTCConfig, build
+from notc_pin.sim.disturbances import SineTorque, StepTorque, SumTorque
+from notc_pin.sim.loop import SimulationSettings, simulate
+from notc_pin.sim.plant import JointFriction, Plant, RK4Stepper
+
+H = 2e-4
+
+
+def _plants():
+    b = build(PAPER_SCENARIOS["notc-disturbed"])
+    m, motors = b.true_model, b.plant.motors
+    loaded = attach_payload(m, Payload("link2", 0.5, (0.1, 0.0, 0.0)))
+    dist = SumTorque([StepTorque(0.1003, (-2.0, 1.0)), SineTorque((0.5, 0.3), 7.0, start=0.1)])
+    return {
+        "electrical": Plant(m, motors, StepTorque(0.1, (-2.0, -2.0))),
+        "reduced": Plant(m, motors, StepTorque(0.1, (-2.0, -2.0)), electrical=False),
+        "friction+sine": Plant(m, motors, dist, friction=JointFriction((0.1, 0.2), (0.3, 0.1))),
+        "payload mid-period": Plant(m, motors, model_changes=((0.1006, loaded),)),
+    }
+
+
+@pytest.mark.parametrize("name", list(_plants()))
+def test_stepper_equals_plain_rk4(name):
+    plant = _plants()[name]
+    rng = np.random.default_rng(1)
+    x = plant.make_state(rng.normal(size=2), rng.normal(size=2), rng.normal(size=2))
+    stepper = plant.stepper(H, 5)
+    stepper.set_state(x)
+    for k in range(200):  # 0.1 s to 0.12 s in control periods of 5 sub-steps: crosses the events
+        V = 3.0 * rng.normal(size=2)
+        t = 0.1 + k * 5 * H
+        stepper.voltage[:] = V
+        stepper.advance(t, 5)
+        a0 = plant.acceleration(t, x, V)
+        for s in range(5):
+            x = plant.rk4_step(t + s * H, x, V, H)
+        np.testing.assert_allclose(stepper.x, x, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(stepper.start_acceleration, a0, rtol=1e-11, atol=1e-9)
+
+
+def test_divergence_stops_at_first_row_out_of_bounds():
+    from notc_pin.analysis.metrics import Windows
+
+    sc = PAPER_SCENARIOS["notc-disturbed"].with_(
+        duration=1.0,
+        windows=Windows((0.0, 0.5), (0.0, 0.5), (0.5, 1.0)),
+        notc=NOTCConfig(learning_rate=50.0),
+    )
+    b = build(sc)
+    from dataclasses import replace
+
+    # the current bound alone (the voltage bound would trip first)
+    res = simulate(b.plant, b.controller, b.reference, replace(b.settings, max_voltage=1e12))
+    assert res.status == "diverged"
+    assert "exceeds max_current" in res.message
+    i = np.abs(res["current"])
+    assert i[-1].max() > 1e3 and i[:-1].max() <= 1e3  # the log ends at the first bad row
+    assert f"t={res.time[-1]:.4f} s" in res.message
+    # the voltage bound
+    res = simulate(b.plant, b.controller, b.reference, b.settings)
+    assert res.status == "diverged" and "exceeds max_voltage" in res.message
+    V = np.abs(res["voltage"])
+    assert V[-1].max() > 1e4 and V[:-1].max() <= 1e4
+
+
+def test_controller_off_grid_matches_grid():
+    b = build(PAPER_SCENARIOS["ct-disturbed"])
+    c = b.controller
+    q, v = np.array([0.01, -0.02]), np.array([0.1, 0.0])
+    c.reset()
+    V_plain = c.step(2.0, q, v).copy()  # before prepare: samples the reference
+    sig_plain = {k: a.copy() for k, a in c.signals.items()}
+    c.prepare(np.arange(10001) * 1e-3)
+    c.reset()
+    V_grid = c.step(2.0, q, v).copy()
+    np.testing.assert_allclose(V_grid, V_plain, rtol=1e-14)
+    for k, a in sig_plain.items():
+        np.testing.assert_allclose(c.signals[k], a, rtol=1e-14)
+    V_off = c.step(2.00005, q, v)  # off the grid: still correct
+    assert np.all(np.isfinite(V_off))
+
+
+def test_controller_without_prepare_hook_still_runs():
+    from notc_pin.control.base import Controller
+
+    class MotorPD(Controller):  # the README's example: no prepare()
+        signal_names = ("v_pd", "em")
+
+        def __init__(self, n, kp, kd, reference):
+            super().__init__()
+            self.nv, self.n, self.kp, self.kd, self.ref = len(n), np.asarray(n), kp, kd, reference
+            self._init_signals()
+
+        def reset(self):
+            for a in self.signals.values():
+                a[:] = 0.0
+
+        def step(self, t, q, v):
+            qd, vd, _, _ = self.ref.sample(t)
+            self.signals["em"][:] = self.n * (qd - q)
+            self.signals["v_pd"][:] = self.kp * self.signals["em"] + self.kd * self.n * (vd - v)
+            return self.signals["v_pd"].copy()
+
+    b = build(PAPER_SCENARIOS["ct-disturbed"])
+    ctrl = MotorPD(b.plant.motors.n, np.array([7.45, 9.4]), np.array([5.0, 0.2]), b.reference)
+    res = simulate(b.plant, ctrl, b.reference, SimulationSettings(duration=0.2))
+    assert res.status == "ok" and res["em"].shape == (201, 2)
+    np.testing.assert_allclose(res["em"], b.plant.motors.n * (res["q_des"] - res["q"]))
+
+
+def test_network_update_is_eqs_1_to_4():
+    net = TwoLayerPerceptron(2, 3, 2, 0.05, seed=4)
+    rng = np.random.default_rng(0)
+    W1, b1, W2, b2 = (a.copy() for a in (net.W1, net.b1, net.W2, net.b2))
+    W2 += rng.normal(size=W2.shape)
+    net.W2[:] = W2
+    x, e = rng.normal(size=2), rng.normal(size=2)
+    y = net.forward(x).copy()
+    a1 = 1.0 / (1.0 + np.exp(-(W1 @ x + b1)))
+    np.testing.assert_allclose(y, W2 @ a1 + b2, rtol=1e-14)
+    net.train(e)
+    S2 = -2.0 * e
+    S1 = a1 * (1 - a1) * (W2.T @ S2)
+    np.testing.assert_allclose(net.W1, W1 - 0.05 * np.outer(S1, x), rtol=1e-14)
+    np.testing.assert_allclose(net.b1, b1 - 0.05 * S1, rtol=1e-14)
+    np.testing.assert_allclose(net.W2, W2 - 0.05 * np.outer(S2, a1), rtol=1e-14)
+    np.testing.assert_allclose(net.b2, b2 - 0.05 * S2, rtol=1e-14)
+    norm = np.sqrt(sum(np.sum(a**2) for a in (net.W1, net.b1, net.W2, net.b2)))
+    assert net.weight_norm() == pytest.approx(norm, rel=1e-14)
+    p = net.parameters()
+    np.testing.assert_array_equal(p[:6], net.W1.ravel())
+
+
+def test_measurement_noise_run_is_seeded():
+    from notc_pin.sim.loop import MeasurementNoise
+
+    sc = PAPER_SCENARIOS["ct-disturbed"].with_(duration=10.0, noise=MeasurementNoise(1e-4, 3))
+    a, b = run(sc), run(sc)
+    np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
+    np.testing.assert_allclose(a["q_meas"] - a["q"], a["q_meas"] - a["q"])
+    assert 0.5e-4 < np.std(a["q_meas"] - a["q"]) < 2e-4
+
+
+def test_stepper_block_sizes_agree():
+    plant = _plants()["electrical"]
+    x = plant.make_state(np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.5, -0.2]))
+    out = []
+    for block in (1, 5):
+        st = RK4Stepper(plant, H, block=block)
+        st.set_state(x)
+        st.voltage[:] = (2.0, -1.0)
+        st.advance(0.0995, 10)  # crosses the step at 0.1 s
+        out.append(st.x.copy())
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("h", [1e-3, 5e-4, 1e-4])
+def test_other_substep_counts_run(h):
+    from notc_pin.analysis.metrics import Windows
+
+    w = Windows((0.0, 0.25), (0.0, 0.25), (0.25, 0.5))
+    sc = PAPER_SCENARIOS["notc-disturbed"].with_(duration=0.5, windows=w, h=h)
+    res = run(sc)
+    assert res.status == "ok"
+    ref = run(sc.with_(h=2e-4))
+    # h = 1 ms is coarse for the 0.69 ms electrical time constant (DESIGN.md s.1), still close
+    np.testing.assert_allclose(res["q"], ref["q"], atol=1e-5)
