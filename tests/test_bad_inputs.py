@@ -11,8 +11,7 @@ import pytest
 from notc_pin.analysis.metrics import Windows
 from notc_pin.apps.runner import run
 from notc_pin.errors import ConfigError, RobotModelError
-from notc_pin.models.motors import paper_motors
-from notc_pin.models.robots import (
+from notc_pin.models import (
     LinkPerturbation,
     Payload,
     Perturbation,
@@ -20,10 +19,10 @@ from notc_pin.models.robots import (
     attach_payload,
     load_robot,
     paper_arm,
+    paper_motors,
 )
 from notc_pin.scenarios.scenario import FrictionSpec, NOTCConfig, Scenario, build, paper_scenario
-from notc_pin.sim.plant import JointFriction, Plant
-from notc_pin.sim.results import Result
+from notc_pin.sim import JointFriction, Plant, Result
 
 ARM = paper_arm(with_visuals=False).model
 

@@ -9,23 +9,24 @@ from dataclasses import asdict
 import pytest
 
 from notc_pin.analysis.metrics import Windows
-from notc_pin.control.network import TwoLayerPerceptron
-from notc_pin.control.notc import NOTC
-from notc_pin.control.paper_law import IndependentJointCT
+from notc_pin.control import NOTC, IndependentJointCT, TwoLayerPerceptron
 from notc_pin.errors import ConfigError, RobotModelError
-from notc_pin.models.motors import DCMotor, MotorBank, paper_motor, paper_motors
-from notc_pin.models.robots import (
+from notc_pin.models import (
     PAPER_URDF,
+    DCMotor,
     LinkPerturbation,
+    MotorBank,
+    Move,
     Perturbation,
     apply_perturbation,
     load_urdf,
     paper_arm,
+    paper_motor,
+    paper_motors,
+    paper_reference,
 )
-from notc_pin.models.trajectories import Move, paper_reference
 from notc_pin.scenarios.scenario import NOTCConfig, Scenario, paper_scenario
-from notc_pin.sim.loop import SimulationSettings
-from notc_pin.sim.plant import Plant
+from notc_pin.sim import Plant, SimulationSettings
 
 URDF_TEXT = PAPER_URDF.read_text(encoding="utf-8")
 GOOD_MOTOR = asdict(paper_motor(True, 88.0))

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from notc_pin.apps.cli import main
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
 
 ROOT = Path(__file__).resolve().parents[2]
 

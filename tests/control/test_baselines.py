@@ -17,17 +17,16 @@ from notc_pin.apps.compare import (
     scenario_set,
 )
 from notc_pin.apps.runner import run
-from notc_pin.control.baselines import (
+from notc_pin.control import (
     SlotineLiRegressor,
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
 )
 from notc_pin.errors import ConfigError
-from notc_pin.models.motors import MotorBank
-from notc_pin.models.robots import apply_perturbation, load_robot, paper_arm
+from notc_pin.models import MotorBank, apply_perturbation, load_robot, paper_arm
 from notc_pin.scenarios.scenario import build, paper_scenario
-from notc_pin.sim.loop import simulate
+from notc_pin.sim import simulate
 
 
 def _true_paper():
@@ -206,8 +205,8 @@ def test_adaptive_stays_bounded_with_measurement_noise():
 
 
 def test_pid_anti_windup_clamps_and_holds():
-    from notc_pin.control.baselines import MotorPID
-    from notc_pin.models.trajectories import paper_reference
+    from notc_pin.control import MotorPID
+    from notc_pin.models import paper_reference
 
     sc = paper_scenario("ct-structured")
     model = paper_arm(with_visuals=False).model
@@ -246,7 +245,7 @@ def test_baselines_run_on_the_ur5(tmp_path):
 
 def test_error_elimination_time_on_synthetic_errors():
     from notc_pin.apps.compare import error_elimination_time
-    from notc_pin.sim.results import Result
+    from notc_pin.sim import Result
 
     t = np.arange(0.0, 7.0, 1e-3)
     decaying = np.where(t >= 5.0, 0.5 * np.exp(-(t - 5.0) / 0.05), 0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from notc_pin.control.network import TwoLayerPerceptron
+from notc_pin.control import TwoLayerPerceptron
 
 
 def logsig(n):

@@ -6,10 +6,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from notc_pin.models.motors import paper_motors
-from notc_pin.models.robots import apply_perturbation, paper_arm, paper_perturbation
-from notc_pin.models.trajectories import Move, RampDwellReference, paper_reference
-from notc_pin.sim.plant import Plant
+from notc_pin.models import (
+    Move,
+    RampDwellReference,
+    apply_perturbation,
+    paper_arm,
+    paper_motors,
+    paper_perturbation,
+    paper_reference,
+)
+from notc_pin.sim import Plant
 
 
 @pytest.fixture(scope="module")

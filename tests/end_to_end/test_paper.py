@@ -13,7 +13,7 @@ from closed_form import TRUE, gravity
 
 from notc_pin.apps.runner import run
 from notc_pin.scenarios.scenario import paper_scenario
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
 
 pytestmark = pytest.mark.slow
 

@@ -6,9 +6,14 @@ import pinocchio as pin
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from notc_pin.models.motors import paper_motors
-from notc_pin.models.robots import LinkPerturbation, Perturbation, apply_perturbation, paper_arm
-from notc_pin.sim.plant import Plant
+from notc_pin.models import (
+    LinkPerturbation,
+    Perturbation,
+    apply_perturbation,
+    paper_arm,
+    paper_motors,
+)
+from notc_pin.sim import Plant
 
 NOMINAL = paper_arm(with_visuals=False).model
 MOTORS = paper_motors(True)

@@ -8,24 +8,28 @@ import pinocchio as pin
 import pytest
 
 from notc_pin.apps.runner import run
-from notc_pin.control.network import TwoLayerPerceptron
-from notc_pin.control.notc import NOTC, parse_inputs
-from notc_pin.control.paper_law import IndependentJointCT
+from notc_pin.control import NOTC, IndependentJointCT, TwoLayerPerceptron, parse_inputs
 from notc_pin.errors import ConfigError, RobotModelError
-from notc_pin.models.motors import DCMotor, MotorBank, MotorSpec, paper_motor_spec, size_gears
-from notc_pin.models.robots import (
+from notc_pin.models import (
+    DCMotor,
     LinkPerturbation,
+    MotorBank,
+    MotorSpec,
     Payload,
     Perturbation,
     PerturbationDistribution,
+    QuinticPointToPoint,
+    ReferenceSpec,
+    SumOfSines,
     apply_perturbation,
     erd_robot_names,
     erd_share_dir,
     load_robot,
     load_urdf,
     moving_links,
+    paper_motor_spec,
+    size_gears,
 )
-from notc_pin.models.trajectories import QuinticPointToPoint, ReferenceSpec, SumOfSines
 from notc_pin.scenarios.config import (
     load_motor_toml,
     load_scenario_toml,
@@ -33,8 +37,7 @@ from notc_pin.scenarios.config import (
     reference_peak_torque,
 )
 from notc_pin.scenarios.scenario import NOTCConfig, SineDisturbance, build
-from notc_pin.sim.loop import SimulationSettings, simulate
-from notc_pin.sim.plant import Plant
+from notc_pin.sim import Plant, SimulationSettings, simulate
 
 ARMS = ("ur5", "panda", "double_pendulum", "kinova")
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]

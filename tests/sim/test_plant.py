@@ -8,16 +8,15 @@ import pytest
 from closed_form import NOMINAL, TRUE, Arm, coriolis, gravity, kinetic_energy, mass_matrix
 from closed_form import potential_energy as closed_potential
 
-from notc_pin.models.motors import paper_motors
-from notc_pin.models.robots import (
+from notc_pin.models import (
     LinkPerturbation,
     Perturbation,
     apply_perturbation,
     paper_arm,
+    paper_motors,
     paper_perturbation,
 )
-from notc_pin.sim.disturbances import StepTorque
-from notc_pin.sim.plant import Plant
+from notc_pin.sim import Plant, StepTorque
 
 RTOL = 1e-9
 ATOL = 1e-12

@@ -4,12 +4,19 @@ import numpy as np
 import pytest
 
 from notc_pin.apps.runner import run
-from notc_pin.control.network import TwoLayerPerceptron
-from notc_pin.models.robots import Payload, attach_payload
+from notc_pin.control import TwoLayerPerceptron
+from notc_pin.models import Payload, attach_payload
 from notc_pin.scenarios.scenario import PAPER_SCENARIOS, NOTCConfig, build
-from notc_pin.sim.disturbances import SineTorque, StepTorque, SumTorque
-from notc_pin.sim.loop import SimulationSettings, simulate
-from notc_pin.sim.plant import JointFriction, Plant, RK4Stepper
+from notc_pin.sim import (
+    JointFriction,
+    Plant,
+    RK4Stepper,
+    SimulationSettings,
+    SineTorque,
+    StepTorque,
+    SumTorque,
+    simulate,
+)
 
 H = 2e-4
 
@@ -89,7 +96,7 @@ def test_controller_off_grid_matches_grid():
 
 
 def test_controller_without_prepare_hook_still_runs():
-    from notc_pin.control.base import Controller
+    from notc_pin.control import Controller
 
     class MotorPD(Controller):  # the README's example: no prepare()
         signal_names = ("v_pd", "em")
@@ -140,7 +147,7 @@ def test_network_update_is_eqs_1_to_4():
 
 
 def test_measurement_noise_run_is_seeded():
-    from notc_pin.sim.loop import MeasurementNoise
+    from notc_pin.sim import MeasurementNoise
 
     sc = PAPER_SCENARIOS["ct-disturbed"].with_(duration=10.0, noise=MeasurementNoise(1e-4, 3))
     a, b = run(sc), run(sc)

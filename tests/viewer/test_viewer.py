@@ -25,10 +25,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from notc_pin.viewer import playback as viewer
 from notc_pin.apps.runner import run
 from notc_pin.errors import ConfigError
-from notc_pin.models.robots import (
+from notc_pin.models import (
     PAPER_LINKS_NOMINAL,
     PAPER_LINKS_TRUE,
     Perturbation,
@@ -39,7 +38,8 @@ from notc_pin.models.robots import (
     perturb_visual_model,
 )
 from notc_pin.scenarios.scenario import paper_scenario
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
+from notc_pin.viewer import playback as viewer
 
 CHROMIUM_FLAGS = [
     "--headless",

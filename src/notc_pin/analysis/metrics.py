@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from notc_pin.errors import ConfigError, check_vector
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from notc_pin.analysis import plots
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
 
 # figure number -> (scenario, plot function, title)
 FIGURES: dict[int, tuple[str, Callable, str]] = {

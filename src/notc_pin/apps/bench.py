@@ -30,15 +30,20 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from notc_pin.control.base import Controller
-from notc_pin.control.paper_law import IndependentJointCT
+from notc_pin.control import Controller, IndependentJointCT
 from notc_pin.errors import ConfigError
-from notc_pin.models.motors import DCMotor, MotorBank
-from notc_pin.models.robots import LinkPerturbation, Perturbation, apply_perturbation, load_robot
-from notc_pin.models.trajectories import Reference, SumOfSines
+from notc_pin.models import (
+    DCMotor,
+    LinkPerturbation,
+    MotorBank,
+    Perturbation,
+    Reference,
+    SumOfSines,
+    apply_perturbation,
+    load_robot,
+)
 from notc_pin.scenarios.scenario import PAPER_SCENARIOS, build
-from notc_pin.sim.loop import SimulationSettings, simulate
-from notc_pin.sim.plant import Plant
+from notc_pin.sim import Plant, SimulationSettings, simulate
 
 BENCH_MOTOR = DCMotor(R=1.0, L=1.0e-3, K_b=0.1, K_m=0.1, J_m=1.0e-5, B_m=1.0e-4, n=100.0)
 

@@ -168,7 +168,7 @@ def cmd_scenarios(args) -> int:
 
     for name, sc in PAPER_SCENARIOS.items():
         print(f"{name:16s} {sc.description}")
-    from notc_pin.models.robots import ERD_ROBOTS, erd_robot_names
+    from notc_pin.models import ERD_ROBOTS, erd_robot_names
 
     try:
         names = erd_robot_names()
@@ -185,7 +185,7 @@ def cmd_compare(args) -> int:
     from notc_pin.apps.compare import compare
 
     if args.adaptation_gain is not None:
-        from notc_pin.control.baselines import register_slotine_li
+        from notc_pin.control import register_slotine_li
 
         register_slotine_li("slotine-li", args.adaptation_gain)
     t0 = time.perf_counter()

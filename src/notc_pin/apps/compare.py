@@ -24,11 +24,9 @@ import numpy as np
 import pinocchio as pin
 
 from notc_pin.analysis.metrics import Windows, standard_metrics
-from notc_pin.control.base import Controller
-from notc_pin.control.baselines import pd_bandwidth
-from notc_pin.control.paper_law import pd_gains_for_bandwidth
+from notc_pin.control import Controller, pd_bandwidth, pd_gains_for_bandwidth
 from notc_pin.errors import ConfigError
-from notc_pin.models.motors import DCMotor, MotorBank, paper_motor, paper_motors
+from notc_pin.models import DCMotor, MotorBank, paper_motor, paper_motors
 from notc_pin.models.robots import (
     ERD_ROBOTS,
     PAPER_URDF,
@@ -56,7 +54,7 @@ from notc_pin.scenarios.scenario import (
     StepDisturbance,
     build,
 )
-from notc_pin.sim.loop import MeasurementNoise, simulate
+from notc_pin.sim import MeasurementNoise, simulate
 from notc_pin.sim.results import Result, _atomic_write_text
 
 # ---------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from pathlib import Path
 from notc_pin.analysis.paper import FIGURES, report_markdown, write_figure
 from notc_pin.apps.runner import run
 from notc_pin.scenarios.scenario import PAPER_SCENARIOS, Scenario
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result
 
 
 def run_scenarios(

@@ -6,8 +6,7 @@ from collections.abc import Callable
 
 from notc_pin.analysis.metrics import payload_metrics, standard_metrics
 from notc_pin.scenarios.scenario import Scenario, build
-from notc_pin.sim.loop import simulate
-from notc_pin.sim.results import Result
+from notc_pin.sim import Result, simulate
 
 
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:

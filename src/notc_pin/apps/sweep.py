@@ -65,7 +65,7 @@ import numpy as np
 from notc_pin.analysis.metrics import Windows
 from notc_pin.apps.engines import Engine, make_engine
 from notc_pin.errors import ConfigError
-from notc_pin.models.robots import LinkPerturbation, Perturbation
+from notc_pin.models import LinkPerturbation, Perturbation
 from notc_pin.scenarios.scenario import NOTCConfig, Scenario, StepDisturbance, paper_scenario
 
 if sys.version_info >= (3, 11):

@@ -32,8 +32,7 @@ from notc_pin.control.base import Controller
 from notc_pin.control.paper_law import IndependentJointCT
 from notc_pin.control.registry import BuildContext, register_controller
 from notc_pin.errors import ConfigError, check_nonnegative, check_positive, check_vector
-from notc_pin.models.motors import MotorBank
-from notc_pin.models.trajectories import Reference
+from notc_pin.models import MotorBank, Reference
 
 # ---------------------------------------------------------------------------------------------
 # shared pieces
@@ -532,7 +531,7 @@ def _ctc(ctx: BuildContext) -> Controller:
 
 def true_parameters(ctx: BuildContext) -> np.ndarray:
     """theta of the true arm (at t = 0) and true motors, for logging the estimate's error only."""
-    from notc_pin.models.robots import apply_perturbation
+    from notc_pin.models import apply_perturbation
 
     sc = ctx.scenario
     true_model = apply_perturbation(ctx.robot.model, sc.perturbation)

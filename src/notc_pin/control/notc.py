@@ -14,7 +14,7 @@ import numpy as np
 from notc_pin.control.base import Controller
 from notc_pin.control.network import TwoLayerPerceptron
 from notc_pin.errors import ConfigError
-from notc_pin.models.trajectories import Reference
+from notc_pin.models import Reference
 
 NOTC_SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des")
 

@@ -15,8 +15,7 @@ import pinocchio as pin
 from notc_pin.control.base import Controller
 from notc_pin.control.registry import BuildContext, register_controller
 from notc_pin.errors import ConfigError, check_vector
-from notc_pin.models.motors import MotorBank
-from notc_pin.models.trajectories import Reference
+from notc_pin.models import MotorBank, Reference
 
 
 class IndependentJointCT(Controller):

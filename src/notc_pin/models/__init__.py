@@ -1,0 +1,50 @@
+"""Models of the robot and its task: URDF loading and validation, the robot catalogue, perturbations
+and payloads (the true arm), DC motors and gear sizing, reference trajectories."""
+
+from notc_pin.models.motors import (  # noqa: F401
+    MOTOR_FIELDS,
+    PAPER_GEARS,
+    DCMotor,
+    GearSizing,
+    MotorBank,
+    MotorSpec,
+    paper_motor,
+    paper_motor_spec,
+    paper_motors,
+    size_gears,
+)
+from notc_pin.models.robots import (  # noqa: F401
+    ERD_ROBOTS,
+    PAPER_LINKS_NOMINAL,
+    PAPER_LINKS_TRUE,
+    PAPER_URDF,
+    ERDRobot,
+    LinkPerturbation,
+    Payload,
+    Perturbation,
+    PerturbationDistribution,
+    RobotModel,
+    apply_perturbation,
+    attach_payload,
+    check_inertia,
+    erd_robot_names,
+    erd_share_dir,
+    link_axis,
+    load_robot,
+    load_urdf,
+    moving_links,
+    paper_arm,
+    paper_perturbation,
+    perturb_visual_model,
+    validate_model,
+)
+from notc_pin.models.trajectories import (  # noqa: F401
+    ConfigurationReference,
+    Move,
+    QuinticPointToPoint,
+    RampDwellReference,
+    Reference,
+    ReferenceSpec,
+    SumOfSines,
+    paper_reference,
+)

@@ -19,18 +19,23 @@ import pinocchio as pin
 import tomllib
 
 from notc_pin.analysis.metrics import Windows
-from notc_pin.control.paper_law import pd_gains_for_bandwidth
+from notc_pin.control import pd_gains_for_bandwidth
 from notc_pin.errors import ConfigError
-from notc_pin.models.motors import GearSizing, MotorBank, MotorSpec, paper_motor_spec, size_gears
-from notc_pin.models.robots import (
+from notc_pin.models import (
+    GearSizing,
     LinkPerturbation,
+    MotorBank,
+    MotorSpec,
     Payload,
     Perturbation,
     PerturbationDistribution,
+    QuinticPointToPoint,
+    ReferenceSpec,
     attach_payload,
     load_robot,
+    paper_motor_spec,
+    size_gears,
 )
-from notc_pin.models.trajectories import QuinticPointToPoint, ReferenceSpec
 from notc_pin.scenarios.scenario import (
     FrictionSpec,
     NOTCConfig,
@@ -452,7 +457,7 @@ def load_perturbation_toml(path: str | Path, model: pin.Model | None = None) -> 
     scenario TOML, at top level or under ``[perturbation]``), or ``[random]`` with a seed (drawn
     from :class:`~notc_pin.models.robots.PerturbationDistribution` for ``model``). With ``model`` the
     result is validated against it (link names, masses, inertias)."""
-    from notc_pin.models.robots import apply_perturbation
+    from notc_pin.models import apply_perturbation
 
     data = read_toml(path)
     data = data.get("perturbation", data)

@@ -10,26 +10,45 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 
 from notc_pin.analysis.metrics import Windows
-from notc_pin.control.base import Controller
-from notc_pin.control.network import TwoLayerPerceptron
-from notc_pin.control.notc import NOTC, input_size, parse_inputs
-from notc_pin.control.registry import BuildContext, controller_names, get_factory
+from notc_pin.control import (
+    NOTC,
+    BuildContext,
+    Controller,
+    TwoLayerPerceptron,
+    controller_names,
+    get_factory,
+    input_size,
+    parse_inputs,
+)
 from notc_pin.errors import ConfigError, check_finite, check_positive, check_vector
-from notc_pin.models.motors import PAPER_GEARS, DCMotor, MotorBank, paper_motor
-from notc_pin.models.robots import (
+from notc_pin.models import (
+    PAPER_GEARS,
     PAPER_URDF,
+    DCMotor,
+    MotorBank,
     Payload,
     Perturbation,
+    Reference,
+    ReferenceSpec,
     RobotModel,
     apply_perturbation,
     attach_payload,
     load_robot,
+    paper_motor,
     paper_perturbation,
+    paper_reference,
 )
-from notc_pin.models.trajectories import Reference, ReferenceSpec, paper_reference
-from notc_pin.sim.disturbances import ExternalTorque, NoTorque, SineTorque, StepTorque, SumTorque
-from notc_pin.sim.loop import MeasurementNoise, SimulationSettings
-from notc_pin.sim.plant import JointFriction, Plant
+from notc_pin.sim import (
+    ExternalTorque,
+    JointFriction,
+    MeasurementNoise,
+    NoTorque,
+    Plant,
+    SimulationSettings,
+    SineTorque,
+    StepTorque,
+    SumTorque,
+)
 
 
 @dataclass(frozen=True)
@@ -404,7 +423,7 @@ def endurance_scenario(duration: float = 600.0, period: float = 20.0) -> Scenari
     """A long NOTC run of the paper arm: every ``period`` [s] a move out (from 1.5 s into the
     period) and, half a period later, the move back, with the 2 N m load switched on 5 s into each
     period and off again 10 s later. For checking long-run stability and bounded weights."""
-    from notc_pin.models.trajectories import Move, RampDwellReference
+    from notc_pin.models import Move, RampDwellReference
 
     duration = check_positive("endurance duration [s]", duration)
     period = check_positive("endurance period [s]", period)

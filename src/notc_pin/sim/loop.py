@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from notc_pin.control.base import Controller
+from notc_pin.control import Controller
 from notc_pin.errors import ConfigError, SimulationDiverged, check_positive
-from notc_pin.models.trajectories import Reference
+from notc_pin.models import Reference
 from notc_pin.sim.plant import Plant, check_steps
 from notc_pin.sim.results import Result
 

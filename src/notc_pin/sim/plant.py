@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from notc_pin.errors import ConfigError, check_nonnegative, check_positive, check_vector
-from notc_pin.models.motors import MotorBank
+from notc_pin.models import MotorBank
 from notc_pin.sim.disturbances import ExternalTorque, NoTorque
 
 

@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 
 from notc_pin.errors import ConfigError, check_positive
-from notc_pin.models.robots import (
+from notc_pin.models import (
     Perturbation,
     RobotModel,
     apply_perturbation,
