@@ -39,6 +39,7 @@ from notc_pin.models.robots import (  # noqa: F401
     validate_model,
 )
 from notc_pin.models.trajectories import (  # noqa: F401
+    REFERENCE_KINDS,
     ConfigurationReference,
     Move,
     QuinticPointToPoint,
@@ -47,4 +48,5 @@ from notc_pin.models.trajectories import (  # noqa: F401
     ReferenceSpec,
     SumOfSines,
     paper_reference,
+    reference_from_dict,
 )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -29,6 +29,12 @@ class Reference(ABC):
     def sample_grid(self, times: np.ndarray) -> tuple[np.ndarray, ...]:
         """Like :meth:`sample` for a 1-D array of times; each result has shape (len(times), nq)."""
         return self.sample(np.asarray(times, dtype=float).reshape(-1))
+
+    kind: str = ""
+
+    def to_dict(self) -> dict:
+        """JSON-friendly description, inverse of :func:`reference_from_dict` (``type`` + fields)."""
+        raise ConfigError(f"{type(self).__name__} cannot be described as a table")
 
 
 @dataclass(frozen=True)
@@ -65,7 +71,9 @@ def _blend_profile(x: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 class RampDwellReference(Reference):
-    """Dwells joined by blended constant-velocity ramps (the paper's reference, DESIGN.md s.1)."""
+    """Dwells joined by blended constant-velocity ramps (the paper's reference)."""
+
+    kind = "ramp_dwell"
 
     def __init__(self, q0: Sequence[float], moves: Sequence[Move]) -> None:
         self.q0 = np.array(check_vector("RampDwellReference.q0", q0))
@@ -76,6 +84,26 @@ class RampDwellReference(Reference):
                 raise ConfigError(
                     f"move {k} has {len(mv.velocity)} velocities; the reference has {self.nq} joints"
                 )
+
+    def to_dict(self) -> dict:
+        moves = [
+            {
+                "start": m.start,
+                "duration": m.duration,
+                "velocity": list(m.velocity),
+                "blend": m.blend,
+            }
+            for m in self.moves
+        ]
+        return {"type": self.kind, "q0": self.q0.tolist(), "moves": moves}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RampDwellReference:
+        moves = [
+            Move(m["start"], m["duration"], tuple(m["velocity"]), m.get("blend", 0.05))
+            for m in data.get("moves", [])
+        ]
+        return cls(tuple(data["q0"]), moves)
 
     def sample(self, t):
         t_arr = np.asarray(t, dtype=float)
@@ -167,6 +195,8 @@ class QuinticPointToPoint(Reference):
             two in-limit points stays between them, so the whole motion is then inside).
     """
 
+    kind = "quintic"
+
     def __init__(
         self,
         waypoints: Sequence[Sequence[float]],
@@ -208,6 +238,18 @@ class QuinticPointToPoint(Reference):
         self.starts = np.array(
             [d * (k + 1) + float(np.sum(self.move_time[:k])) for k in range(n_moves)]
         )
+
+    def to_dict(self) -> dict:
+        return {
+            "type": self.kind,
+            "waypoints": self.waypoints.tolist(),
+            "move_time": self.move_time.tolist() or [1.0],
+            "dwell": self.dwell,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> QuinticPointToPoint:
+        return cls(data["waypoints"], data.get("move_time", 1.0), data.get("dwell", 1.0))
 
     @property
     def end_time(self) -> float:
@@ -264,6 +306,8 @@ class SumOfSines(Reference):
         lower, upper: joint limits [rad]: center +- sum |a_k| must be inside, else ConfigError.
     """
 
+    kind = "sum_of_sines"
+
     def __init__(
         self,
         center: Sequence[float],
@@ -296,6 +340,26 @@ class SumOfSines(Reference):
             np.stack([self.center - reach, self.center + reach]),
             lower,
             upper,
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "type": self.kind,
+            "center": self.center.tolist(),
+            "amplitudes": self.amplitudes.tolist(),
+            "frequencies": self.frequencies.tolist(),
+            "phases": self.phases.tolist(),
+            "ramp": self.ramp,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SumOfSines:
+        return cls(
+            data["center"],
+            data["amplitudes"],
+            data["frequencies"],
+            data.get("phases"),
+            data.get("ramp", 1.0),
         )
 
     def sample(self, t):
@@ -411,6 +475,15 @@ class ReferenceSpec:
             raise ConfigError(f"ReferenceSpec.{name} has {len(v)} entries, the robot has {nv}")
         return np.array(v)
 
+    def to_dict(self) -> dict:
+        """``{"type": "spec", field: value, ...}`` (see :func:`reference_from_dict`)."""
+        return {"type": "spec"} | {
+            f.name: [list(w) for w in self.waypoints]
+            if f.name == "waypoints"
+            else getattr(self, f.name)
+            for f in fields(self)
+        }
+
     def build(self, model) -> Reference:
         """The reference for a Pinocchio model, inside its position limits (minus ``margin``);
         a :class:`ConfigurationReference` when the model has continuous joints."""
@@ -455,3 +528,31 @@ def _tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
     lo[(lo < -1e10) | empty] = -np.inf
     hi[(hi > 1e10) | empty] = np.inf
     return lo, hi
+
+
+REFERENCE_KINDS: dict[str, type[Reference]] = {
+    cls.kind: cls for cls in (RampDwellReference, QuinticPointToPoint, SumOfSines)
+}
+
+
+def reference_from_dict(data: dict) -> Reference | ReferenceSpec:
+    """A reference from :meth:`Reference.to_dict`, or a :class:`ReferenceSpec` from its fields
+    (``{"type": "spec", ...}``); ConfigError names an unknown type or a bad field."""
+    if not isinstance(data, dict) or "type" not in data:
+        raise ConfigError(f"reference must be a table with a 'type', got {data!r}")
+    kind = data["type"]
+    if kind == "spec":
+        fields_ = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k != "type"
+        }
+        if "waypoints" in fields_:
+            fields_["waypoints"] = tuple(tuple(w) for w in fields_["waypoints"])
+        return ReferenceSpec(**fields_)
+    if kind not in REFERENCE_KINDS:
+        raise ConfigError(
+            f"reference type {kind!r} is unknown; choose one of {sorted(REFERENCE_KINDS)} or 'spec'"
+        )
+    try:
+        return REFERENCE_KINDS[kind].from_dict(data)
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"reference of type {kind!r}: missing or bad field {exc}") from None
