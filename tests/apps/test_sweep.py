@@ -7,7 +7,7 @@ import pytest
 
 from notc_pin.apps.cli import main
 from notc_pin.apps.engines import DaskEngine, InProcess, LocalPool
-from notc_pin.apps.sweep import SweepSpec, apply_params, read_rows, run_sweep, scenario_for
+from notc_pin.apps.sweep import SweepSpec, read_rows, run_sweep, scenario_for
 from notc_pin.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,7 +44,9 @@ def _quiet(msg):
 def test_points_are_seeded_and_map_onto_scenarios(spec):
     pts = list(spec.points())
     assert len(pts) == len(spec) == 8
-    assert [p["run_id"] for p in pts] == sorted(p["run_id"] for p in pts) or True
+    ids = [p["run_id"] for p in pts]
+    assert len(set(ids)) == len(ids)  # every run has its own id, built from its indices
+    assert all(p["run_id"] == f"g{p['grid']:04d}-d{p['draw']:05d}" for p in pts)
     again = list(spec.points())
     assert pts == again  # same file, same draws
     # common random numbers: both grid points of a draw see the same perturbation
@@ -62,24 +64,11 @@ def test_points_are_seeded_and_map_onto_scenarios(spec):
     assert (sc.notc is None) == (ok["params"]["notc"] is False)
 
 
-def test_apply_params_keys():
-    from notc_pin.scenarios.scenario import PAPER_SCENARIOS
-
-    sc = apply_params(
-        PAPER_SCENARIOS["ct-disturbed"],
-        {"kp.2": 3.0, "kd": [1.0, 0.1], "disturbance.time": 4.0, "notc.seed": 7, "Ts": 2e-3},
-    )
-    assert sc.kp == (7.45, 3.0) and sc.kd == (1.0, 0.1)
-    assert sc.disturbance.time == 4.0 and sc.notc.seed == 7 and sc.Ts == 2e-3
-    with pytest.raises(ConfigError, match="does not map"):
-        apply_params(sc, {"perturbation.link1.colour": 1})
-
-
 @pytest.mark.parametrize(
     "text, culprit",
     [
         ("[sweep]\ndraws = 0", "draws"),
-        ("[grid]\nnope = [1]", "does not map"),
+        ("[grid]\nnope = [1]", "unknown key 'nope'"),
         ('[random]\n"notc.seed" = { poisson = [1, 2] }', "unknown distribution"),
         ("[grid]\nTs = [0.001]\n[set]\nTs = 0.002", "more than one table"),
         ("[grid]\nh = [0.0003]", "multiple of h"),

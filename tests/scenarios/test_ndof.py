@@ -273,7 +273,7 @@ def _matched(name, duration=1.5, ct_inductance=False, **kw):
         duration=duration,
         **kw,
     )
-    return r.scenario.with_(ct_inductance=ct_inductance)
+    return r.scenario.with_(controller_params={"inductance": ct_inductance})
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda", "double_pendulum"])

@@ -42,6 +42,20 @@ class Windows:
             ("dwell_after", self.dwell_after),
         )
 
+    def for_duration(self, duration: float) -> Windows:
+        """The windows of a run shortened or lengthened to ``duration`` [s]: windows that still fit
+        are kept, the others become the run's last 0.5 s; dwell_after is always the last 0.5 s
+        when the old one no longer fits."""
+        d = float(duration)
+        end = (max(0.0, d - 0.5), d)
+        if all(t1 <= d + 1e-9 for _, (_, t1) in self.items()):
+            return self
+
+        def fit(win):
+            return win if win[1] <= d + 1e-9 else end
+
+        return Windows(fit(self.dwell_before), fit(self.ramp), end)
+
     def check_inside(self, duration: float) -> None:
         """ConfigError unless every window ends by ``duration`` [s]."""
         for name, (_, t1) in self.items():

@@ -74,68 +74,52 @@ def _base_scenario(args):
 NDOF_INPUTS = "q,dq,q_des,dq_des,ddq_des"
 
 
-def _scenario_from_args(args):
-    from dataclasses import replace
+def option_overrides(args) -> dict:
+    """The overrides (keys of :mod:`notc_pin.scenarios.overrides`) that ``run``'s options ask for:
+    ``--duration`` is ``duration``, ``--learning-rate`` is ``notc.learning_rate``, and so on;
+    ``--set KEY=VALUE`` entries come last and win."""
+    from notc_pin.scenarios.overrides import parse_assignment
 
-    from notc_pin.scenarios.scenario import NOTCConfig, StepDisturbance
-
-    sc = _base_scenario(args)
-    changes = {}
-    for field_name, attr in (("duration", "duration"), ("Ts", "Ts"), ("h", "h")):
-        val = getattr(args, attr)
+    changes: dict = {}
+    for key, val in (
+        ("duration", args.duration),
+        ("Ts", args.Ts),
+        ("h", args.h),
+        ("disturbance.time", args.step_time),
+        ("disturbance.torque", None if args.step_torque is None else list(args.step_torque)),
+        ("kp", None if args.kp is None else list(args.kp)),
+        ("kd", None if args.kd is None else list(args.kd)),
+        ("notc.learning_rate", args.learning_rate),
+        ("notc.seed", args.seed),
+        ("notc.hidden", args.hidden),
+    ):
         if val is not None:
-            changes[field_name] = val
+            changes[key] = val
     if args.reduced:
         changes["electrical"] = False
     if args.no_disturbance:
-        changes["disturbance"] = None
-    elif args.step_time is not None or args.step_torque is not None:
-        base = sc.disturbance or StepDisturbance()
-        changes["disturbance"] = StepDisturbance(
-            base.time if args.step_time is None else args.step_time,
-            base.torque if args.step_torque is None else tuple(args.step_torque),
-        )
-    if args.kp is not None:
-        changes["kp"] = tuple(args.kp)
-    if args.kd is not None:
-        changes["kd"] = tuple(args.kd)
-    notc_changes = {
-        k: v
-        for k, v in (
-            ("learning_rate", args.learning_rate),
-            ("seed", args.seed),
-            ("hidden", args.hidden),
-        )
-        if v is not None
-    }
-    if args.notc or (notc_changes and sc.notc is not None):
-        default = NOTCConfig()
-        if sc.notc is None and len(sc.kp) != 2:  # n-DOF default (see README)
-            default = NOTCConfig(
-                hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference"
-            )
-        changes["notc"] = replace(sc.notc or default, **notc_changes)
-    elif notc_changes:
+        changes["disturbance"] = False
+        changes.pop("disturbance.time", None)
+        changes.pop("disturbance.torque", None)
+    if args.notc:
+        changes["notc"] = True
+    for item in args.set or ():
+        key, value = parse_assignment(item)
+        changes[key] = value
+    return changes
+
+
+def _scenario_from_args(args):
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    sc = _base_scenario(args)
+    changes = option_overrides(args)
+    notc_keys = [k for k in changes if k.startswith("notc.")]
+    if notc_keys and sc.notc is None and changes.get("notc") is not True:
         raise ConfigError(
-            f"--learning-rate/--seed/--hidden apply to NOTC, but scenario '{sc.name}' has none; "
-            "add --notc"
+            f"{', '.join(notc_keys)} apply to NOTC, but scenario '{sc.name}' has none; add --notc"
         )
-    if "duration" in changes:
-        d = changes["duration"]
-        w = sc.windows
-        if w.dwell_after[1] > d:
-            from notc_pin.analysis.metrics import Windows
-
-            changes["windows"] = Windows(
-                dwell_before=_clip(w.dwell_before, d),
-                ramp=_clip(w.ramp, d),
-                dwell_after=(max(0.0, d - 0.5), d),
-            )
-    return replace(sc, **changes)
-
-
-def _clip(w, d):
-    return w if w[1] <= d else (max(0.0, d - 0.5), d)
+    return apply_overrides(sc, changes)
 
 
 def cmd_run(args) -> int:
@@ -154,6 +138,33 @@ def cmd_run(args) -> int:
         print(f"  {res.message}")
     for key, val in res.metrics.items():
         print(f"  {key}: {val}")
+    return 0 if res.status == "ok" else 1
+
+
+def cmd_rerun(args) -> int:
+    import json
+
+    from notc_pin.apps.runner import run
+    from notc_pin.scenarios.scenario import Scenario
+
+    path = Path(args.result)
+    json_path = path.with_suffix(".json") if path.suffix == ".csv" else path
+    if not json_path.is_file():
+        raise ConfigError(f"result file not found: {json_path}")
+    try:
+        meta = json.loads(json_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
+    recorded = (meta.get("config") or {}).get("scenario")
+    if not isinstance(recorded, dict):
+        raise ConfigError(f"{json_path} records no scenario (config.scenario)")
+    sc = Scenario.from_dict(recorded)
+    res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
+    stem = args.name or json_path.stem
+    csv_path, out_json = res.save(args.out, stem)
+    print(f"{sc.name}: status {res.status}; wrote {csv_path} and {out_json}")
+    if res.status != "ok":
+        print(f"  {res.message}")
     return 0 if res.status == "ok" else 1
 
 
@@ -281,8 +292,28 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--learning-rate", type=float, help="NOTC learning rate alpha (default 0.045)")
     u.add_argument("--seed", type=int, help="NOTC initial-weight seed (default 0)")
     u.add_argument("--hidden", type=int, help="NOTC hidden neurons (default 3)")
+    u.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="change any field of the scenario by its dotted key, e.g. controller.omega_i=50, "
+        "notc.learning_rate=0.02, perturbation.link1.mass_scale=1.1, windows.ramp=[2.5,2.9] "
+        "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides)",
+    )
     u.add_argument("--quiet", action="store_true", help="no progress lines")
     u.set_defaults(func=cmd_run)
+
+    rr = sub.add_parser(
+        "rerun",
+        help="run again the scenario recorded in a result's JSON",
+        description="Rebuild the scenario recorded in RESULT.json and run it again into OUT; "
+        "with the same code the CSV is byte for byte the same.",
+    )
+    rr.add_argument("result", help="a result's JSON (or CSV) written by run, reproduce, compare")
+    rr.add_argument("--out", required=True, type=Path, help="output folder")
+    rr.add_argument("--name", help="file stem (default: the result's own stem)")
+    rr.add_argument("--quiet", action="store_true", help="no progress lines")
+    rr.set_defaults(func=cmd_rerun)
 
     v = sub.add_parser(
         "view",

@@ -19,18 +19,8 @@ so controllers are compared on the same perturbed robots)::
     "perturbation.link1.mass_scale" = { uniform = [1.0, 1.4] }
     "notc.seed" = { integers = [0, 1000] }
 
-Keys (a value always *sets* the field):
-
-* a :class:`~notc_pin.scenarios.scenario.Scenario` field: ``duration``, ``Ts``, ``h``, ``electrical``,
-  ``controller``, ``kp``, ``kd`` (lists, V/rad and V s/rad per joint) or ``kp.<j>`` (joint j from 1);
-* ``scenario``: the base scenario itself (only in ``[grid]``);
-* ``notc``: ``true`` / ``false`` (add the compensator with defaults / remove it); ``notc.<field>``
-  of :class:`~notc_pin.scenarios.scenario.NOTCConfig` (``learning_rate``, ``seed``, ``hidden``, ...);
-* ``perturbation.<link>.<field>`` of :class:`~notc_pin.models.robots.LinkPerturbation` (``mass_scale``,
-  ``length_scale``, ``inertia_scale``, ``com_offset``); other links keep the base's values;
-* ``disturbance.time`` [s], ``disturbance.torque`` [N m per joint], ``disturbance = false``;
-* ``windows.<name>`` = [t0, t1] [s] for the metric windows dwell_before, ramp, dwell_after
-  (a shorter ``duration`` moves windows past its end as ``notc-pin run --duration`` does).
+Keys: those of :mod:`notc_pin.scenarios.overrides` (the same as ``notc-pin run --set``), plus
+``scenario`` (the base scenario itself, only in ``[grid]``).
 
 Distributions: ``uniform = [lo, hi]``, ``loguniform = [lo, hi]``, ``normal = [mean, std]``,
 ``integers = [lo, hi]`` (hi excluded), ``choice = [a, b, ...]``. Draw d uses the generator
@@ -45,7 +35,6 @@ resume log), ``results.csv`` (tidy: one row per run, sorted by run id; per-joint
 
 from __future__ import annotations
 
-import copy
 import csv
 import hashlib
 import io
@@ -57,16 +46,14 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Mapping
-from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from notc_pin.analysis.metrics import Windows
 from notc_pin.apps.engines import Engine, make_engine
 from notc_pin.errors import ConfigError
-from notc_pin.models import LinkPerturbation, Perturbation
-from notc_pin.scenarios.scenario import NOTCConfig, Scenario, StepDisturbance, paper_scenario
+from notc_pin.scenarios.overrides import apply_overrides, check_key
+from notc_pin.scenarios.scenario import Scenario, paper_scenario
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -74,8 +61,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
-_WINDOWS = ("dwell_before", "ramp", "dwell_after")
-_SCENARIO_FIELDS = {"duration", "Ts", "h", "electrical", "controller", "kp", "kd"}
 
 
 # --- the sweep description ------------------------------------------------------------------
@@ -222,112 +207,7 @@ class SweepSpec:
 def scenario_for(point: Mapping) -> Scenario:
     """The scenario of one sweep point: base scenario with the point's parameters applied."""
     sc = paper_scenario(point["scenario"])
-    return apply_params(sc, point["params"])
-
-
-def apply_params(sc: Scenario, params: Mapping) -> Scenario:
-    """``sc`` with sweep parameters (keys as in the module docstring) applied; ConfigError names
-    a key that does not map onto the scenario."""
-    changes: dict = {}
-    notc = sc.notc
-    links = copy.copy(sc.perturbation.as_dict())
-    dist = sc.disturbance
-    kp, kd = list(sc.kp), list(sc.kd)
-    windows = dict(sc.windows.items())
-    windows_changed = False
-    link_fields = {f.name for f in fields(LinkPerturbation)}
-    notc_fields = {f.name for f in fields(NOTCConfig)}
-    for key in sorted(params):
-        val = params[key]
-        parts = key.split(".")
-        head = parts[0]
-        if key in _SCENARIO_FIELDS - {"kp", "kd"}:
-            changes[key] = val
-        elif head in ("kp", "kd") and len(parts) <= 2:
-            gains = kp if head == "kp" else kd
-            if len(parts) == 1:
-                gains[:] = list(val) if isinstance(val, list) else [val] * len(gains)
-            else:
-                j = _joint_index(key, parts[1], len(gains))
-                gains[j] = val
-        elif key == "notc":
-            if not isinstance(val, bool):
-                raise ConfigError(f"sweep key 'notc' must be true or false, got {val!r}")
-            notc = (notc or NOTCConfig()) if val else None
-        elif head == "notc" and len(parts) == 2 and parts[1] in notc_fields:
-            if params.get("notc", True) is not False:  # notc = false wins over notc.* keys
-                notc = replace(notc or NOTCConfig(), **{parts[1]: val})
-        elif head == "perturbation" and len(parts) == 3 and parts[2] in link_fields:
-            lp = links.get(parts[1], LinkPerturbation())
-            v = tuple(val) if parts[2] == "com_offset" else val
-            links[parts[1]] = replace(lp, **{parts[2]: v})
-        elif head == "windows" and len(parts) == 2 and parts[1] in _WINDOWS:
-            windows[parts[1]] = tuple(val)
-            windows_changed = True
-        elif key == "disturbance":
-            if val is not False:
-                raise ConfigError("sweep key 'disturbance' can only be false (no step)")
-            dist = None
-        elif head == "disturbance" and len(parts) == 2 and parts[1] in ("time", "torque"):
-            base = dist or StepDisturbance()
-            v = tuple(val) if parts[1] == "torque" else val
-            dist = replace(base, **{parts[1]: v})
-        else:
-            raise ConfigError(
-                f"sweep key {key!r} does not map onto a scenario field (see notc_pin.apps.sweep)"
-            )
-    if "duration" in changes and not windows_changed:
-        d = float(changes["duration"])
-        w = sc.windows
-
-        def clip(win):
-            return win if win[1] <= d else (max(0.0, d - 0.5), d)
-
-        if any(win[1] > d for _, win in w.items()):  # as `notc-pin run --duration`
-            changes["windows"] = Windows(clip(w.dwell_before), clip(w.ramp), (max(0.0, d - 0.5), d))
-    if windows_changed:
-        changes["windows"] = Windows(**windows)
-    changes.update(
-        notc=notc,
-        perturbation=Perturbation(links),
-        disturbance=dist,
-        kp=tuple(kp),
-        kd=tuple(kd),
-    )
-    return sc.with_(**changes)
-
-
-def check_key(key: str) -> None:
-    """ConfigError unless ``key`` is a sweep key (see the module docstring)."""
-    parts = key.split(".")
-    head = parts[0]
-    ok = (
-        key in _SCENARIO_FIELDS
-        or key in ("notc", "disturbance")
-        or (head in ("kp", "kd") and len(parts) == 2)
-        or (head == "notc" and len(parts) == 2 and parts[1] in {f.name for f in fields(NOTCConfig)})
-        or (
-            head == "perturbation"
-            and len(parts) == 3
-            and parts[2] in {f.name for f in fields(LinkPerturbation)}
-        )
-        or (head == "disturbance" and len(parts) == 2 and parts[1] in ("time", "torque"))
-        or (head == "windows" and len(parts) == 2 and parts[1] in _WINDOWS)
-    )
-    if not ok:
-        raise ConfigError(
-            f"sweep key {key!r} does not map onto a scenario field (see notc_pin.apps.sweep)"
-        )
-
-
-def _joint_index(key: str, text: str, n: int) -> int:
-    try:
-        j = int(text) - 1
-    except ValueError:
-        j = -1
-    if not 0 <= j < n:
-        raise ConfigError(f"sweep key {key!r}: joint must be 1..{n}")
-    return j
+    return apply_overrides(sc, point["params"])
 
 
 # --- one run (the worker) -------------------------------------------------------------------

@@ -9,14 +9,15 @@ from notc_pin.control.baselines import (  # noqa: F401
     ClassicCT,
     MotorMap,
     MotorPID,
+    PIDParams,
     SlotineLi,
+    SlotineLiParams,
     SlotineLiRegressor,
     baseline_gains,
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
     pd_bandwidth,
-    register_slotine_li,
     slotine_li_gamma_rule,
     true_parameters,
 )
@@ -30,14 +31,21 @@ from notc_pin.control.notc import (  # noqa: F401
     parse_inputs,
 )
 from notc_pin.control.paper_law import (  # noqa: F401
+    CTParams,
     IndependentJointCT,
     pd_gains_for_bandwidth,
 )
 from notc_pin.control.registry import (  # noqa: F401
-    CONTROLLERS,
     BuildContext,
+    ControllerEntry,
     ControllerFactory,
     controller_names,
+    describe_controllers,
+    get_entry,
     get_factory,
+    make_params,
+    parameter_names,
+    register_alias,
     register_controller,
+    resolve,
 )

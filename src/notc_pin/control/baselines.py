@@ -24,6 +24,7 @@ so the baselines are neither stiffer nor softer than the paper's PD.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -496,8 +497,30 @@ def baseline_gains(ctx: BuildContext) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class PIDParams:
+    """Parameters of the ``pid`` controllers.
+
+    Attributes:
+        omega_i: integration rate of the PD output [1/s]; None: the gain rule 2 alpha / Ts.
+        vi_max: clamp of the integral voltage [V] (anti-windup).
+        v_max: output saturation [V], or None (none).
+    """
+
+    omega_i: float | None = None
+    vi_max: float = 12.0
+    v_max: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.omega_i is not None:
+            check_positive("omega_i [1/s]", self.omega_i)
+        check_positive("vi_max [V]", self.vi_max)
+        if self.v_max is not None:
+            check_positive("v_max [V]", self.v_max)
+
+
 def _pid(ctx: BuildContext, computed_torque: bool) -> Controller:
-    sc = ctx.scenario
+    sc, p = ctx.scenario, ctx.params
     g = baseline_gains(ctx)
     return MotorPID(
         ctx.robot.model,
@@ -505,25 +528,29 @@ def _pid(ctx: BuildContext, computed_torque: bool) -> Controller:
         sc.kp,
         sc.kd,
         ctx.reference,
-        omega_i=g["omega_i"],
+        omega_i=g["omega_i"] if p.omega_i is None else p.omega_i,
+        vi_max=p.vi_max,
+        v_max=p.v_max,
         inductance_feedforward=sc.electrical,
         computed_torque=computed_torque,
     )
 
 
-@register_controller("pid")
+@register_controller(
+    "pid", params=PIDParams, description="PID (integrator of PD output) + FFC + CT"
+)
 def _pid_ct(ctx: BuildContext) -> Controller:
     """PID (integrator of the PD output) + FFC + CT: NOTC's network replaced by an integrator."""
     return _pid(ctx, True)
 
 
-@register_controller("pid-noct")
+@register_controller("pid-noct", params=PIDParams, description="PID + FFC, no computed torque")
 def _pid_noct(ctx: BuildContext) -> Controller:
     """PID + FFC, no computed-torque term."""
     return _pid(ctx, False)
 
 
-@register_controller("ctc")
+@register_controller("ctc", description="classic computed torque, measured state")
 def _ctc(ctx: BuildContext) -> Controller:
     g = baseline_gains(ctx)
     return ClassicCT(ctx.robot.model, ctx.model_motors, g["ctc_kp"], g["ctc_kd"], ctx.reference)
@@ -573,15 +600,38 @@ def slotine_li_gamma_rule(ctx: BuildContext) -> float:
     return float(np.min(g["omega_i"] * D[loaded] * g["omega_n"][loaded] / ygy[loaded]))
 
 
-def register_slotine_li(name: str, gamma: float | None = None, projection: bool = True) -> None:
-    """Register a Slotine-Li variant as ``name``: adaptation gain ``gamma`` [1/(N m rad)], or
-    None for :func:`slotine_li_gamma_rule`."""
-    if gamma is not None:
-        check_nonnegative("gamma", gamma)
+@dataclass(frozen=True)
+class SlotineLiParams:
+    """Parameters of the ``slotine-li`` controllers.
 
-    @register_controller(name)
+    Attributes:
+        gamma: adaptation gain [1/(N m rad)] (>= 0); None: the entry's default (the gain rule
+            :func:`slotine_li_gamma_rule` for ``slotine-li``, 0 for ``slotine-li-fixed``).
+        projection: keep masses >= min_mass and armature, viscous >= 0.
+        min_mass: [kg] (> 0).
+    """
+
+    gamma: float | None = None
+    projection: bool = True
+    min_mass: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.gamma is not None:
+            check_nonnegative("gamma [1/(N m rad)]", self.gamma)
+        if not isinstance(self.projection, bool):
+            raise ConfigError(f"projection must be true or false, got {self.projection!r}")
+        check_positive("min_mass [kg]", self.min_mass)
+
+
+def _register_slotine_li(name: str, default_gamma: float | None, description: str) -> None:
+    """Register a Slotine-Li entry whose adaptation gain defaults to ``default_gamma``
+    [1/(N m rad)] (None: :func:`slotine_li_gamma_rule`)."""
+
+    @register_controller(name, params=SlotineLiParams, description=description)
     def _factory(ctx: BuildContext) -> Controller:
         g = baseline_gains(ctx)
+        p = ctx.params
+        gamma = p.gamma if p.gamma is not None else default_gamma
         return SlotineLi(
             ctx.robot.model,
             ctx.model_motors,
@@ -589,10 +639,11 @@ def register_slotine_li(name: str, gamma: float | None = None, projection: bool 
             g["sl_kd"],
             ctx.reference,
             gamma=slotine_li_gamma_rule(ctx) if gamma is None else gamma,
-            projection=projection,
+            projection=p.projection,
+            min_mass=p.min_mass,
             theta_true=true_parameters(ctx),
         )
 
 
-register_slotine_li("slotine-li")
-register_slotine_li("slotine-li-fixed", 0.0)  # gamma = 0: passivity-based law, no adaptation
+_register_slotine_li("slotine-li", None, "Slotine-Li adaptive")
+_register_slotine_li("slotine-li-fixed", 0.0, "Slotine-Li without adaptation (gamma = 0)")

@@ -13,6 +13,7 @@ import numpy as np
 
 from notc_pin.control.base import Controller
 from notc_pin.control.network import TwoLayerPerceptron
+from notc_pin.control.registry import register_alias
 from notc_pin.errors import ConfigError
 from notc_pin.models import Reference
 
@@ -144,3 +145,8 @@ class NOTC(Controller):
             "input_offset": net.input_offset.tolist(),
             "input_scale": net.input_scale.tolist(),
         }
+
+
+register_alias("notc", "ct", description="ct + NOTC (the set-up's network; the paper: input q)")
+register_alias("notc-qv", "ct", {"inputs": "q,dq"}, "ct + NOTC with inputs q, dq")
+register_alias("notc-noct", "pd-ffc", description="PD + FFC + NOTC, no computed-torque term")

@@ -8,6 +8,7 @@ signals (per joint arrays, SI) in ``self.signals`` for the result log.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -187,7 +188,23 @@ def pd_gains_for_bandwidth(
     return tuple(float(x) for x in kp), tuple(float(x) for x in kd)
 
 
-@register_controller("ct")
+@dataclass(frozen=True)
+class CTParams:
+    """Parameters of the ``ct`` controller.
+
+    Attributes:
+        inductance: also feed forward the computed torque's inductance term
+            (L^/K_m^)(1/n) d tau_ct/dt (not in the paper; only with the full motor model).
+    """
+
+    inductance: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.inductance, bool):
+            raise ConfigError(f"inductance must be true or false, got {self.inductance!r}")
+
+
+@register_controller("ct", params=CTParams, description="the paper's PD + FFC + CT, no network")
 def _ct(ctx: BuildContext) -> Controller:
     sc = ctx.scenario
     return IndependentJointCT(
@@ -198,11 +215,11 @@ def _ct(ctx: BuildContext) -> Controller:
         ctx.reference,
         sc.electrical,
         True,
-        ct_inductance=sc.ct_inductance and sc.electrical,
+        ct_inductance=ctx.params.inductance and sc.electrical,
     )
 
 
-@register_controller("pd-ffc")
+@register_controller("pd-ffc", description="the paper's PD + FFC, no computed torque")
 def _pd_ffc(ctx: BuildContext) -> Controller:
     sc = ctx.scenario
     return IndependentJointCT(

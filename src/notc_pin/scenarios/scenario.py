@@ -15,10 +15,11 @@ from notc_pin.control import (
     BuildContext,
     Controller,
     TwoLayerPerceptron,
-    controller_names,
     get_factory,
     input_size,
+    make_params,
     parse_inputs,
+    resolve,
 )
 from notc_pin.errors import ConfigError, check_finite, check_positive, check_vector
 from notc_pin.models import (
@@ -37,6 +38,7 @@ from notc_pin.models import (
     paper_motor,
     paper_perturbation,
     paper_reference,
+    reference_from_dict,
 )
 from notc_pin.sim import (
     ExternalTorque,
@@ -190,8 +192,11 @@ class Scenario:
         perturbation: nominal -> true robot (structured uncertainty of the arm).
         true_motors, model_motors: the plant's motors and the controller's estimates.
         kp [V/rad], kd [V s/rad]: PD gains per joint, on motor position.
-        controller: name of the base controller in :data:`CONTROLLERS` ("ct": the paper's
-            PD + FFC + computed torque; "pd-ffc": without the computed-torque term).
+        controller: a name of the controller registry (:func:`notc_pin.control.controller_names`;
+            "ct": the paper's PD + FFC + computed torque; "pd-ffc": without the computed-torque
+            term); an alias such as "notc" is stored as its base with ``notc`` set.
+        controller_params: the controller's parameters, a table validated by the registry
+            (:func:`notc_pin.control.make_params`); stored as sorted (key, value) pairs.
         notc: the compensator wrapped around the base controller, or None.
         disturbance: the external torque step (unstructured uncertainty), or None; its time
             and size feed the elimination-time metric.
@@ -202,10 +207,11 @@ class Scenario:
         electrical: full motor model (L di/dt) in plant and feedforward, else the reduced L -> 0.
         duration, Ts, h [s]: run length, control period, integration step.
         windows: read-out windows of the metrics [s].
-        reference: desired motion factory (called once per build), used unless
-            ``reference_spec`` is set.
+        reference: the desired motion (a Reference, or a factory called once per build), used
+            unless ``reference_spec`` is set.
         reference_spec: an n-joint reference built from the robot model (within its limits).
-        ct_inductance: the "ct" controller also feeds forward L^ d(tau_ct)/dt (not in the paper).
+        setup: the set-up that produced the scenario (per-joint table, checks), JSON-friendly,
+            recorded in results; None for a hand-made scenario.
     """
 
     name: str
@@ -228,11 +234,21 @@ class Scenario:
     Ts: float = 1e-3
     h: float = 2e-4
     windows: Windows = field(default_factory=Windows)
-    reference: Callable[[], Reference] = paper_reference
+    reference: Reference | Callable[[], Reference] = paper_reference
     reference_spec: ReferenceSpec | None = None
-    ct_inductance: bool = False
+    controller_params: tuple = ()
+    setup: dict | None = None
 
     def __post_init__(self) -> None:
+        base, notc_changes = resolve(self.controller)
+        if notc_changes is not None:  # an alias: base controller + NOTC
+            object.__setattr__(self, "controller", base)
+            object.__setattr__(self, "notc", replace(self.notc or NOTCConfig(), **notc_changes))
+        params = self.controller_params
+        if isinstance(params, dict):
+            params = tuple(sorted(params.items()))
+        object.__setattr__(self, "controller_params", tuple(params))
+        make_params(self.controller, dict(self.controller_params))  # validates, names the key
         object.__setattr__(self, "torques", tuple(self.torques))
         for k, d in enumerate(self.torques):
             if not isinstance(d, StepDisturbance | SineDisturbance):
@@ -247,11 +263,6 @@ class Scenario:
             raise ConfigError(
                 f"Scenario has {len(self.true_motors)} true motors and "
                 f"{len(self.model_motors)} model motors; they must match"
-            )
-        if self.controller not in controller_names():
-            raise ConfigError(
-                f"Scenario.controller {self.controller!r} is unknown; choose one of "
-                f"{list(controller_names())}"
             )
         for gname in ("kp", "kd"):
             if len(getattr(self, gname)) != len(self.true_motors):
@@ -270,7 +281,12 @@ class Scenario:
         return replace(self, **changes)
 
     def describe(self) -> dict:
-        """JSON-friendly description (the configuration part of a result's JSON)."""
+        """JSON-friendly description (the configuration part of a result's JSON); the inverse of
+        :meth:`from_dict`, so a result's scenario rebuilds the run."""
+        return self.to_dict()
+
+    def to_dict(self) -> dict:
+        """Every field as JSON-friendly values (SI units in the key names)."""
         return {
             "name": self.name,
             "description": self.description,
@@ -280,18 +296,95 @@ class Scenario:
             "kp_V_per_rad": list(self.kp),
             "kd_Vs_per_rad": list(self.kd),
             "controller": self.controller,
+            "controller_params": dict(self.controller_params),
             "notc": None if self.notc is None else asdict(self.notc),
             "friction": None if self.friction is None else asdict(self.friction),
-            "payload": None if self.payload is None else asdict(self.payload),
+            "payload": None
+            if self.payload is None
+            else {"payload": self.payload.payload.to_dict(), "time": self.payload.time},
             "noise": None if self.noise is None else asdict(self.noise),
             "disturbance": None
             if self.disturbance is None
             else {"time_s": self.disturbance.time, "torque_Nm": list(self.disturbance.torque)},
             "torques": [{"type": type(d).__name__} | asdict(d) for d in self.torques],
             "electrical_model": self.electrical,
+            "duration_s": self.duration,
+            "Ts_s": self.Ts,
+            "h_s": self.h,
             "windows_s": asdict(self.windows),
+            "reference": _reference_dict(self.reference),
             "reference_spec": None if self.reference_spec is None else asdict(self.reference_spec),
+            "setup": self.setup,
         }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Scenario:
+        """A scenario from :meth:`to_dict` (e.g. ``result.config["scenario"]``); ConfigError
+        names a missing or bad entry."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"scenario must be a table, got {type(data).__name__}")
+        try:
+            return cls._from_dict(data)
+        except KeyError as exc:
+            raise ConfigError(f"scenario table lacks the entry {exc}") from None
+        except (TypeError, AttributeError) as exc:
+            raise ConfigError(f"scenario table has a bad entry ({exc})") from None
+
+    @classmethod
+    def _from_dict(cls, d: dict) -> Scenario:
+        def opt(key, make):
+            return None if d.get(key) is None else make(d[key])
+
+        torques = []
+        for k, tq in enumerate(d.get("torques", [])):
+            kind = {"StepDisturbance": StepDisturbance, "SineDisturbance": SineDisturbance}.get(
+                tq.get("type")
+            )
+            if kind is None:
+                raise ConfigError(f"scenario torques[{k}] has an unknown type {tq.get('type')!r}")
+            torques.append(kind(**{k2: v for k2, v in tq.items() if k2 != "type"}))
+        ref = d.get("reference")
+        spec = d.get("reference_spec")
+        return cls(
+            name=d["name"],
+            description=d.get("description", ""),
+            urdf=d["robot"]["urdf"],
+            perturbation=Perturbation.from_dict(d["robot"].get("perturbation") or {}),
+            true_motors=tuple(DCMotor(**m) for m in d["true_motors"]),
+            model_motors=tuple(DCMotor(**m) for m in d["model_motors"]),
+            kp=tuple(d["kp_V_per_rad"]),
+            kd=tuple(d["kd_Vs_per_rad"]),
+            controller=d.get("controller", "ct"),
+            controller_params=tuple(sorted((d.get("controller_params") or {}).items())),
+            notc=opt("notc", lambda x: NOTCConfig(**x)),
+            disturbance=opt(
+                "disturbance", lambda x: StepDisturbance(x["time_s"], tuple(x["torque_Nm"]))
+            ),
+            torques=tuple(torques),
+            friction=opt(
+                "friction",
+                lambda x: FrictionSpec(tuple(x["viscous"]), tuple(x["coulomb"]), x["smoothing"]),
+            ),
+            payload=opt(
+                "payload", lambda x: PayloadEvent(Payload.from_dict(x["payload"]), x["time"])
+            ),
+            noise=opt("noise", lambda x: MeasurementNoise(**x)),
+            electrical=d.get("electrical_model", True),
+            duration=d["duration_s"],
+            Ts=d["Ts_s"],
+            h=d["h_s"],
+            windows=Windows(**{k: tuple(v) for k, v in d["windows_s"].items()}),
+            reference=paper_reference if ref is None else reference_from_dict(ref),
+            reference_spec=None if spec is None else reference_from_dict({"type": "spec"} | spec),
+            setup=d.get("setup"),
+        )
+
+
+def _reference_dict(reference) -> dict:
+    """The table of a scenario's ``reference`` (a Reference, a ReferenceSpec or a factory)."""
+    if isinstance(reference, Reference | ReferenceSpec):
+        return reference.to_dict()
+    return reference().to_dict()
 
 
 @dataclass(eq=False)
@@ -343,9 +436,11 @@ def build(scenario: Scenario) -> Built:
     if scenario.reference_spec is not None:
         reference = scenario.reference_spec.build(robot.model)
     else:
-        reference = scenario.reference()
+        ref = scenario.reference
+        reference = ref if isinstance(ref, Reference) else ref()
+    params = make_params(scenario.controller, dict(scenario.controller_params))
     controller = get_factory(scenario.controller)(
-        BuildContext(scenario, robot, model_motors, reference)
+        BuildContext(scenario, robot, model_motors, reference, params)
     )
     if scenario.notc is not None:
         cfg = scenario.notc

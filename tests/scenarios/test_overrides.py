@@ -1,0 +1,117 @@
+"""One way to change a scenario: dotted keys (run --set, run's options, sweeps)."""
+
+import json
+
+import pytest
+
+from notc_pin.analysis.metrics import Windows
+from notc_pin.errors import ConfigError
+from notc_pin.scenarios.overrides import apply_overrides, override_keys, parse_assignment
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS, Scenario
+
+
+def test_keys_set_the_named_fields():
+    sc = apply_overrides(
+        PAPER_SCENARIOS["ct-disturbed"],
+        {
+            "kp.2": 3.0,
+            "kd": [1.0, 0.1],
+            "disturbance.time": 4.0,
+            "notc.seed": 7,
+            "Ts": 2e-3,
+            "h": 2e-4,
+            "perturbation.link1.mass_scale": 1.3,
+            "noise.q_std": 1e-4,
+        },
+    )
+    assert sc.kp == (7.45, 3.0) and sc.kd == (1.0, 0.1)
+    assert sc.disturbance.time == 4.0 and sc.disturbance.torque == (-2.0, -2.0)
+    assert sc.notc.seed == 7 and sc.notc.learning_rate == 0.045  # notc.* adds the default
+    assert sc.Ts == 2e-3
+    links = sc.perturbation.as_dict()
+    assert links["link1"].mass_scale == 1.3
+    assert links["link1"].length_scale == pytest.approx(0.35 / 0.25)  # the rest kept
+    assert sc.noise.q_std == 1e-4 and sc.noise.seed == 0
+
+
+def test_false_removes_and_notc_false_wins():
+    base = PAPER_SCENARIOS["notc-disturbed"]
+    sc = apply_overrides(base, {"notc": False, "notc.seed": 3, "disturbance": False})
+    assert sc.notc is None and sc.disturbance is None
+    with pytest.raises(ConfigError, match="can only be false"):
+        apply_overrides(base, {"disturbance": True})
+
+
+def test_controller_parameters_are_validated_by_the_registry():
+    sc = apply_overrides(PAPER_SCENARIOS["ct-disturbed"], {"controller": "pid"})
+    sc = apply_overrides(sc, {"controller.omega_i": 50.0})
+    assert sc.controller == "pid" and dict(sc.controller_params) == {"omega_i": 50.0}
+    with pytest.raises(ConfigError, match=r"no parameter 'omega'.*omega_i"):
+        apply_overrides(sc, {"controller.omega": 1.0})
+    with pytest.raises(ConfigError, match="omega_i"):
+        apply_overrides(sc, {"controller.omega_i": -1.0})
+    # changing the controller drops the old one's parameters
+    assert apply_overrides(sc, {"controller": "ct"}).controller_params == ()
+
+
+def test_alias_becomes_base_plus_notc():
+    sc = apply_overrides(PAPER_SCENARIOS["ct-disturbed"], {"controller": "notc-qv"})
+    assert sc.controller == "ct" and sc.notc.inputs == "q,dq"
+    assert Scenario("x", controller="notc-noct").controller == "pd-ffc"
+
+
+def test_unknown_key_lists_the_valid_keys():
+    with pytest.raises(ConfigError) as err:
+        apply_overrides(PAPER_SCENARIOS["ct-disturbed"], {"perturbation.link1.colour": 1})
+    msg = str(err.value)
+    assert "unknown key 'perturbation.link1.colour'" in msg
+    assert all(k in msg for k in ("duration", "controller.<param>", "windows.ramp"))
+    assert len(override_keys()) == len(set(override_keys()))
+
+
+def test_duration_moves_only_windows_that_no_longer_fit():
+    base = PAPER_SCENARIOS["ct-disturbed"]  # windows (4.5, 5), (2.5, 2.95), (9.5, 10)
+    sc = apply_overrides(base, {"duration": 6.0})
+    assert sc.windows == Windows((4.5, 5.0), (2.5, 2.95), (5.5, 6.0))
+    assert apply_overrides(base, {"duration": 12.0}).windows == base.windows
+    # explicit windows win over the duration rule
+    sc = apply_overrides(base, {"duration": 6.0, "windows.dwell_after": [5.0, 6.0]})
+    assert sc.windows.dwell_after == (5.0, 6.0)
+
+
+@pytest.mark.parametrize(
+    "text, key, value",
+    [
+        ("duration=3", "duration", 3),
+        ("notc.learning_rate = 0.02", "notc.learning_rate", 0.02),
+        ("kd=[1.0, 0.1]", "kd", [1.0, 0.1]),
+        ("electrical=false", "electrical", False),
+        ("controller=pid", "controller", "pid"),  # not TOML: kept as text
+        ('controller="pid"', "controller", "pid"),
+    ],
+)
+def test_assignments_read_values_as_toml(text, key, value):
+    assert parse_assignment(text) == (key, value)
+
+
+@pytest.mark.parametrize("text", ["duration", "=3", "colour=red"])
+def test_bad_assignments_are_refused(text):
+    with pytest.raises(ConfigError):
+        parse_assignment(text)
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_SCENARIOS))
+def test_scenario_table_round_trips_through_json(name):
+    sc = apply_overrides(PAPER_SCENARIOS[name], {"controller.inductance": True, "noise.seed": 4})
+    table = json.loads(json.dumps(sc.to_dict()))
+    again = Scenario.from_dict(table)
+    assert json.loads(json.dumps(again.to_dict())) == table
+    assert again.controller_params == (("inductance", True),)
+    assert again.noise.seed == 4
+
+
+def test_from_dict_names_what_is_missing():
+    table = PAPER_SCENARIOS["ct-disturbed"].to_dict()
+    del table["kp_V_per_rad"]
+    with pytest.raises(ConfigError, match="kp_V_per_rad"):
+        Scenario.from_dict(table)
