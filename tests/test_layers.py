@@ -1,0 +1,128 @@
+"""The package's layers: no import cycle, and imports only go down the layer order.
+
+Read from the source with the AST (module-level imports and imports inside functions alike), so
+the test does not depend on what happens to be imported at run time."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PKG = "notc_pin"
+
+# A subpackage may import only from layers below it (errors is the floor; apps the top).
+LAYERS = {
+    "errors": 0,
+    "models": 1,
+    "control": 2,
+    "sim": 3,
+    "analysis": 4,
+    "viewer": 4,
+    "scenarios": 5,
+    "apps": 6,
+}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for f in (SRC / PKG).rglob("*.py"):
+        parts = list(f.relative_to(SRC).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = f
+    return out
+
+
+def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
+    """Modules of the package that ``name`` imports (relative imports resolved)."""
+    is_pkg = path.name == "__init__.py"
+    base = name.split(".") if is_pkg else name.split(".")[:-1]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        targets = []
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:
+                mod = ".".join(base[: len(base) - node.level + 1] + ([mod] if mod else []))
+            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        for t in targets:
+            if t in known and t != name and not name.startswith(t + "."):
+                found.add(t)
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    mods = _modules()
+    known = set(mods) - {PKG}
+    return {m: imports_of(m, f, known) for m, f in mods.items()}
+
+
+def cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in g.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_planted_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle():
+    assert cycles(graph()) == []
+
+
+def _layer(module: str) -> str:
+    return module.split(".")[1]
+
+
+def test_every_module_belongs_to_a_layer():
+    unknown = {_layer(m) for m in graph() if m != PKG and _layer(m) not in LAYERS}
+    assert unknown == set()
+
+
+def test_imports_only_go_down_the_layers():
+    bad = []
+    for m, deps in graph().items():
+        if m == PKG:
+            continue
+        for d in deps:
+            if _layer(d) != _layer(m) and LAYERS[_layer(d)] >= LAYERS[_layer(m)]:
+                bad.append(f"{m} imports {d}")
+    assert bad == []
+
+
+@pytest.mark.parametrize("layer", ["models", "control", "sim"])
+def test_lower_layers_do_not_reach_up(layer):
+    above = {k for k, v in LAYERS.items() if v > LAYERS[layer]}
+    reach = {d for m, deps in graph().items() if m.startswith(f"{PKG}.{layer}") for d in deps}
+    assert {_layer(d) for d in reach} & above == set()
