@@ -115,3 +115,24 @@ def test_from_dict_names_what_is_missing():
     del table["kp_V_per_rad"]
     with pytest.raises(ConfigError, match="kp_V_per_rad"):
         Scenario.from_dict(table)
+
+
+def test_scenario_toml_goes_through_the_same_keys():
+    from notc_pin.scenarios.config import scenario_from_dict
+
+    data = {
+        "robot": "double_pendulum",
+        "duration": 3.0,
+        "controller": {"name": "pid", "omega_i": 40.0},
+        "notc": {"learning_rate": 0.002},
+        "windows": {"ramp": [1.2, 1.6]},
+    }
+    sc = scenario_from_dict(data).scenario
+    assert sc.duration == 3.0 and sc.controller == "pid"
+    assert dict(sc.controller_params) == {"omega_i": 40.0}
+    assert sc.notc.learning_rate == 0.002 and sc.windows.ramp == (1.2, 1.6)
+    assert sc.windows.dwell_after[1] <= 3.0
+    with pytest.raises(ConfigError, match="valid keys"):
+        scenario_from_dict({**data, "controller": {"name": "pid", "omega": 1.0}})
+    with pytest.raises(ConfigError, match=r"\[controller\] needs name"):
+        scenario_from_dict({**data, "controller": {"omega_i": 1.0}})

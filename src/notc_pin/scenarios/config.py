@@ -11,7 +11,7 @@ the reference. :func:`load_scenario_toml` reads the same choices from a TOML fil
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ from notc_pin.models import (
     paper_motor_spec,
     size_gears,
 )
+from notc_pin.scenarios.overrides import apply_overrides
 from notc_pin.scenarios.scenario import (
     FrictionSpec,
     NOTCConfig,
@@ -271,7 +272,7 @@ _TOP_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "Ts": (_NUMBER, "a number of seconds"),
     "h": (_NUMBER, "a number of seconds"),
     "electrical": ((bool,), "true or false"),
-    "controller": ((str,), "a controller name"),
+    "controller": ((str, dict), "a controller name or a [controller] table"),
     "perturbation": ((dict,), "a table"),
     "perturbation_random": ((dict,), "a table"),
     "reference": ((dict,), "a table"),
@@ -340,9 +341,20 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
         robot = str(cand) if cand.exists() else robot
     nv = load_robot(robot, with_visuals=False).nv
     kw: dict = {}
-    for key in ("duration", "Ts", "h", "electrical", "controller", "description"):
+    # set-up inputs go to the set-up; scenario fields are overrides, applied as `run --set` would
+    for key in ("Ts", "h"):
         if key in data:
             kw[key] = data[key]
+    changes = {k: data[k] for k in ("duration", "electrical", "description") if k in data}
+    ctl = data.get("controller")
+    if isinstance(ctl, dict):
+        ctl = dict(ctl)
+        if "name" not in ctl or not isinstance(ctl["name"], str):
+            raise ConfigError("[controller] needs name = a controller name (notc-pin scenarios)")
+        changes["controller"] = ctl.pop("name")
+        changes.update({f"controller.{k}": v for k, v in ctl.items()})
+    elif ctl is not None:
+        changes["controller"] = ctl
     if "perturbation" in data and "perturbation_random" in data:
         raise ConfigError("give either [perturbation] or [perturbation_random], not both")
     if "perturbation" in data:
@@ -394,7 +406,8 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
             kw[key] = gains[key]
     if "notc" in data:
         tab = _only("notc", data["notc"], {f.name for f in fields(NOTCConfig)})
-        kw["notc"] = NOTCConfig(**tab)
+        changes["notc"] = True
+        changes.update({f"notc.{k}": v for k, v in tab.items()})
     torques = []
     for k, tab in enumerate(data.get("torques", [])):
         kind = tab.get("type") if isinstance(tab, dict) else None
@@ -442,8 +455,9 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
         kw["payload_mass"] = None
     if "windows" in data:
         t = _only("windows", data["windows"], {"dwell_before", "ramp", "dwell_after"})
-        kw["windows"] = Windows(**{k: _array(f"windows.{k} [s]", v) for k, v in t.items()})
-    return ndof_scenario(robot, data.get("name"), log=log, **kw)
+        changes.update({f"windows.{k}": list(_array(f"windows.{k} [s]", v)) for k, v in t.items()})
+    resolved = ndof_scenario(robot, data.get("name"), log=log, **kw)
+    return replace(resolved, scenario=apply_overrides(resolved.scenario, changes))
 
 
 def load_scenario_toml(path: str | Path, robot: str | None = None, log=None) -> Resolved:

@@ -14,8 +14,9 @@ Keys (a value always *sets* the field):
 * ``disturbance = false``, ``disturbance.time`` [s], ``disturbance.torque`` [N m per joint];
 * ``noise = false``, ``noise.q_std`` [rad], ``noise.seed``;
 * ``friction = false``; ``payload = false``, ``payload.time`` [s], ``payload.mass`` [kg];
-* ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` without new
-  windows moves the windows that no longer fit (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
+* ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` moves the
+  windows that no longer fit and are not given
+  (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
 """
 
 from __future__ import annotations
@@ -130,8 +131,9 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
     links = sc.perturbation.as_dict()
     dist, noise, friction, payload = sc.disturbance, sc.noise, sc.friction, sc.payload
     kp, kd = list(sc.kp), list(sc.kd)
-    windows = dict(sc.windows.items())
-    windows_changed = False
+    duration = changes.get("duration", sc.duration)
+    windows = dict(sc.windows.for_duration(duration).items()) if "duration" in changes else {}
+    windows = windows or dict(sc.windows.items())
     for key in sorted(changes):
         val = changes[key]
         parts = key.split(".")
@@ -150,7 +152,7 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
                 if parts[1] not in parameter_names(base):
                     raise ConfigError(
                         f"key {key!r}: controller {base!r} has no parameter {parts[1]!r}; "
-                        f"valid: {list(parameter_names(base))}"
+                        f"valid keys: {list(parameter_names(base))}"
                     )
                 params[parts[1]] = val
             elif key == "notc":
@@ -189,14 +191,10 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
                     payload = replace(payload, payload=Payload(p.frame, val, p.com, p.inertia))
             elif head == "windows":
                 windows[parts[1]] = tuple(val)
-                windows_changed = True
         except TypeError as exc:
             raise ConfigError(f"key {key!r}: bad value {val!r} ({exc})") from None
-    if windows_changed:
-        fields_["windows"] = Windows(**windows)
-    elif "duration" in fields_:
-        fields_["windows"] = sc.windows.for_duration(fields_["duration"])
     fields_.update(
+        windows=Windows(**windows),
         controller=base,
         controller_params=tuple(sorted(params.items())),
         notc=notc,
