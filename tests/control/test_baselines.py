@@ -194,7 +194,7 @@ def test_compare_bad_input_one_line(argv, culprit, capsys):
 
 
 def test_adaptive_stays_bounded_with_measurement_noise():
-    """Viscous columns on the measured v: no noise-squared drift of the estimate (DESIGN s.2)."""
+    """Viscous columns on the measured v: no noise-squared drift of the estimate."""
     sc = replace(scenario_set(paper_setup())["noise"], controller="slotine-li", name="sl-noise")
     res = run(sc)
     assert res.status == "ok"

@@ -1,4 +1,4 @@
-"""The paper's three runs (DESIGN.md s.1, s.3): qualitative results and the paper's numbers.
+"""The paper's three runs (docs/reconstruction.md): qualitative results and the paper's numbers.
 
 Each scenario is simulated once (module-scoped fixture, a few seconds each).
 """
@@ -70,7 +70,7 @@ def test_ct_disturbance_torque_on_motor(runs):
 def test_ct_load_and_disturbance_signals_follow_the_physics(runs):
     """In a dwell the arm is (nearly) still: the torque the gears transmit is the true arm's
     gravity at the measured angles minus the external step (closed form, tests/closed_form.py),
-    and the disturbance on the motor is (K_m/R) V_ct - tau_load / n (DESIGN.md s.2)."""
+    and the disturbance on the motor is (K_m/R) V_ct - tau_load / n (docs/reconstruction.md)."""
     r = runs["ct-disturbed"]
     n = np.array([88.0, 210.0])
     for (t0, t1), tau_ext in (((4.5, 5.0), 0.0), ((9.5, 10.0), -2.0)):

@@ -1,6 +1,6 @@
 """Metrics of a result: window means and extremes, RMS errors, disturbance elimination time.
 
-Window conventions follow DESIGN.md s.3: means over [t0, t1) of the signed signal, per joint.
+Window conventions (docs/reconstruction.md): means over [t0, t1) of the signed signal, per joint.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from notc_pin.sim import Result
 
 @dataclass(frozen=True)
 class Windows:
-    """Read-out windows [s], each (t0, t1) with t0 < t1 (DESIGN.md s.3).
+    """Read-out windows [s], each (t0, t1) with t0 < t1.
 
     Attributes:
         dwell_before: a dwell before the disturbance step.

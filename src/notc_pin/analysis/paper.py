@@ -1,6 +1,6 @@
 """The paper's reproduction: which run each figure needs, the paper's numbers beside ours, the report.
 
-Numbers and read-out windows are those of DESIGN.md s.3. ``target`` is what a faithful
+Numbers and read-out windows are those of docs/reconstruction.md. ``target`` is what a faithful
 reconstruction gives (the acceptance values of the reproduction, +-10 %); ``paper`` is the value the
 paper states.
 """
@@ -142,9 +142,9 @@ PAPER_NUMBERS: tuple[PaperNumber, ...] = (
 )
 
 CONTRADICTIONS = """\
-- Table I is garbled in the source text; we read it as in DESIGN.md s.1 (controller uses the
+- Table I is garbled in the source text; we read it as in docs/reconstruction.md (controller uses the
   inaccurate values, the true plant the accurate ones). The gear ratios, PD gains, reference,
-  control period and disturbance sign are not given; ours are the reconstruction of DESIGN.md s.1.
+  control period and disturbance sign are not given; ours are the reconstruction described there.
 - An error of 0.006 rad together with a PD output of 0.006 V (Fig. 10) implies Kp near 1 V/rad, not
   the 7-9 V/rad that the no-NOTC numbers require (V_pd / e_m = 3.7 V / 0.5 rad).
 - The network integrates the PD output (feedback-error learning), so in dwells the true steady-state

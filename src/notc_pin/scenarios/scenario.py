@@ -1,7 +1,7 @@
 """Scenarios: a frozen, validated description of one run, and the builder that turns it into
 plant, controller and reference (config -> models -> plant/controller -> simulation).
 
-The paper's three runs (DESIGN.md s.1) are in :data:`PAPER_SCENARIOS`.
+The paper's three runs (docs/reconstruction.md) are in :data:`PAPER_SCENARIOS`.
 """
 
 from __future__ import annotations
