@@ -65,7 +65,7 @@ def _blend_profile(x: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 class RampDwellReference(Reference):
-    """Dwells joined by blended constant-velocity ramps (the paper's reference, DESIGN.md s.1)."""
+    """Dwells joined by blended constant-velocity ramps (the paper's reference)."""
 
     def __init__(self, q0: Sequence[float], moves: Sequence[Move]) -> None:
         self.q0 = np.array(check_vector("RampDwellReference.q0", q0))
@@ -111,7 +111,7 @@ class RampDwellReference(Reference):
 
 
 def paper_reference() -> RampDwellReference:
-    """The paper's reference (DESIGN.md s.1): from q = 0, two moves of both joints at -0.048 rad/s,
+    """The paper's reference: from q = 0, two moves of both joints at -0.048 rad/s,
     each 1.5 s long with 0.05 s blends, starting at 1.5 s and 6.5 s."""
     v = (-0.048, -0.048)
     return RampDwellReference(
@@ -415,7 +415,7 @@ class ReferenceSpec:
         """The reference for a Pinocchio model, inside its position limits (minus ``margin``);
         a :class:`ConfigurationReference` when the model has continuous joints."""
         nv = model.nv
-        lo, hi = _tangent_limits(model)
+        lo, hi = tangent_limits(model)
         lo, hi = lo + self.margin, hi - self.margin
         amp = self._vec("amplitude", self.amplitude, nv)
         if self.home:
@@ -442,7 +442,7 @@ class ReferenceSpec:
         return ref if model.nq == nv else ConfigurationReference(model, ref)
 
 
-def _tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
+def tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
     """Position limits per velocity dimension [rad]; +-inf for continuous joints."""
     lo, hi = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
     for j in range(1, model.njoints):
@@ -455,3 +455,6 @@ def _tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
     lo[(lo < -1e10) | empty] = -np.inf
     hi[(hi > 1e10) | empty] = np.inf
     return lo, hi
+
+
+_tangent_limits = tangent_limits  # the former private name, still imported by other packages
