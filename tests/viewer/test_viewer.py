@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from notc_pin import viewer
 from notc_pin.apps.runner import run
 from notc_pin.errors import ConfigError
 from notc_pin.models import (
@@ -39,7 +40,7 @@ from notc_pin.models import (
 )
 from notc_pin.scenarios.scenario import paper_scenario
 from notc_pin.sim import Result
-from notc_pin.viewer import playback as viewer
+from notc_pin.viewer import live, scene
 
 CHROMIUM_FLAGS = [
     "--headless",
@@ -106,7 +107,7 @@ def _digit_shown(anim: dict, slot: int, t: float) -> int | None:
     """The digit the time readout shows in ``slot`` at key time t (None: blank)."""
     shown = []
     for d in range(10):
-        times, values = anim[f"/meshcat/{viewer.READOUT_ROOT}/d{slot}/{d}"][".visible"]
+        times, values = anim[f"/meshcat/{scene.READOUT_ROOT}/d{slot}/{d}"][".visible"]
         k = int(np.searchsorted(times, t + 1e-9)) - 1
         if k >= 0 and values[k]:
             shown.append(d)
@@ -160,7 +161,7 @@ def _project(commands: list[dict], point: np.ndarray) -> tuple[float, float]:
     rel = np.asarray(point) + s - eye
     x, y, z = rel @ r, rel @ u, rel @ f
     w, h = WINDOW
-    th = math.tan(math.radians(viewer.CAMERA_FOV_DEG) / 2)
+    th = math.tan(math.radians(scene.CAMERA_FOV_DEG) / 2)
     xn, yn = x / (z * th * (w / h)), y / (z * th)
     return (xn + 1) / 2 * w, (1 - yn) / 2 * h
 
@@ -322,7 +323,7 @@ def test_perturbed_visuals_box_sphere_mesh_and_fixed_part(tmp_path):
     commands = viewer.html_commands(viewer.playback_html(res, robot=robot, fps=10))
     anim = _animation(commands)
     for name in geoms:
-        for root in (viewer.ACTUAL_ROOT, viewer.GHOST_ROOT):
+        for root in (scene.ACTUAL_ROOT, scene.GHOST_ROOT):
             assert len(anim[f"/meshcat/{root}/visuals/{name}"][".position"][0]) == 11
 
 
@@ -386,7 +387,7 @@ def test_key_frames_match_the_logged_joint_angles(paper_run):
     commands = viewer.html_commands(html_path.read_text(encoding="utf-8"))
     anim = _animation(commands)
     fr = viewer.frames(result, viewer.DEFAULT_FPS)
-    for root, signal_name in ((viewer.ACTUAL_ROOT, "q"), (viewer.GHOST_ROOT, "q_des")):
+    for root, signal_name in ((scene.ACTUAL_ROOT, "q"), (scene.GHOST_ROOT, "q_des")):
         logged = result[signal_name][fr.index]
         links = {}
         for name in ("link1_0", "link2_0"):
@@ -441,7 +442,7 @@ def test_speed_scales_playback_time_not_the_readout(paper_run, tmp_path, capsys)
     assert viewer.view_command(str(csv_path), str(out), 2.0, 10.0) == 0
     assert str(out) in capsys.readouterr().out
     anim = _animation(viewer.html_commands(out.read_text(encoding="utf-8")))
-    times, _ = anim[f"/meshcat/{viewer.ACTUAL_ROOT}/visuals/link1_0"][".position"]
+    times, _ = anim[f"/meshcat/{scene.ACTUAL_ROOT}/visuals/link1_0"][".position"]
     assert times.size == 101 and times[-1] == pytest.approx(5.0)  # 10 s played in 5 s
     assert [_digit_shown(anim, s, 5.0) for s in range(4)] == [1, 0, 0, 0]  # still reads 10.00 s
 
@@ -483,10 +484,10 @@ def test_n_dof_robot_with_meshes(tmp_path):
     for k in (0, 7, fr.time.size - 1):
         want = viewer.geometry_transforms(vr, fr.q[k])
         for name in moving:
-            pos = anim[f"/meshcat/{viewer.ACTUAL_ROOT}/visuals/{name}"][".position"][1][k]
+            pos = anim[f"/meshcat/{scene.ACTUAL_ROOT}/visuals/{name}"][".position"][1][k]
             assert pos == pytest.approx(want[name][:3, 3], abs=1e-9)
     ghost_objects = [
-        c for c in commands if c["type"] == "set_object" and f"/{viewer.GHOST_ROOT}/" in c["path"]
+        c for c in commands if c["type"] == "set_object" and f"/{scene.GHOST_ROOT}/" in c["path"]
     ]
     assert len(ghost_objects) == 6  # translucent copies, from the loaded triangles
 
@@ -582,27 +583,25 @@ def test_serve_plays_on_localhost_and_says_when_a_port_is_taken(paper_run, monke
         assert (
             len(notes) == 1
             and "port 7000 is taken" in notes[0]
-            and str(viewer._port_of(url)) in notes[0]
+            and str(live._port_of(url)) in notes[0]
         )
         assert _get(url) == 200
         # the server holds the scene with the animation (what a connecting browser receives)
-        scene = viewer._LIVE[url].static_html()
-        blobs = re.findall(
-            r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', scene
-        )
+        page = live._LIVE[url].static_html()
+        blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', page)
         import base64
 
         import umsgpack
 
         cmds = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
         anim = _animation(cmds)
-        times, _ = anim[f"/meshcat/{viewer.ACTUAL_ROOT}/visuals/link2_0"][".position"]
+        times, _ = anim[f"/meshcat/{scene.ACTUAL_ROOT}/visuals/link2_0"][".position"]
         assert times.size == 101
     finally:
         viewer.shutdown(url)
     assert _get(url) == -1
     # a meshcat server asked for but not running: a clear error, no hang
-    monkeypatch.setattr(viewer, "ZMQ_PROBE_TIMEOUT_S", 0.3)
+    monkeypatch.setattr(live, "ZMQ_PROBE_TIMEOUT_S", 0.3)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         free = s.getsockname()[1]
@@ -613,7 +612,7 @@ def test_serve_plays_on_localhost_and_says_when_a_port_is_taken(paper_run, monke
 def test_view_command_prints_url_and_stops_on_ctrl_c(paper_run):
     _, csv_path, _ = paper_run
     code = (
-        "import sys; from notc_pin.viewer.playback import view_command; "
+        "import sys; from notc_pin.viewer.command import view_command; "
         f"sys.exit(view_command({str(csv_path)!r}, None, 1.0, 10.0))"
     )
     env = dict(os.environ, BROWSER="false")  # were anything to try opening a browser

@@ -160,7 +160,7 @@ def cmd_run(args) -> int:
 def cmd_view(args) -> int:
     from notc_pin.viewer import view_command
 
-    return view_command(args.result, args.html, args.speed, args.fps)
+    return view_command(args.result, args.html, args.speed, args.fps, args.robot)
 
 
 def cmd_scenarios(args) -> int:
@@ -295,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--html", help="write a self-contained HTML playback to this file and exit")
     v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
     v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
+    v.add_argument(
+        "--robot",
+        help="the robot to draw instead of the one the result names: a catalogue name "
+        "(paper, ur5, ...) or a URDF path",
+    )
     v.set_defaults(func=cmd_view)
 
     c = sub.add_parser(
