@@ -139,7 +139,7 @@ class RampDwellReference(Reference):
 
 
 def paper_reference() -> RampDwellReference:
-    """The paper's reference (DESIGN.md s.1): from q = 0, two moves of both joints at -0.048 rad/s,
+    """The paper's reference: from q = 0, two moves of both joints at -0.048 rad/s,
     each 1.5 s long with 0.05 s blends, starting at 1.5 s and 6.5 s."""
     v = (-0.048, -0.048)
     return RampDwellReference(
@@ -488,7 +488,7 @@ class ReferenceSpec:
         """The reference for a Pinocchio model, inside its position limits (minus ``margin``);
         a :class:`ConfigurationReference` when the model has continuous joints."""
         nv = model.nv
-        lo, hi = _tangent_limits(model)
+        lo, hi = tangent_limits(model)
         lo, hi = lo + self.margin, hi - self.margin
         amp = self._vec("amplitude", self.amplitude, nv)
         if self.home:
@@ -515,7 +515,7 @@ class ReferenceSpec:
         return ref if model.nq == nv else ConfigurationReference(model, ref)
 
 
-def _tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
+def tangent_limits(model) -> tuple[np.ndarray, np.ndarray]:
     """Position limits per velocity dimension [rad]; +-inf for continuous joints."""
     lo, hi = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
     for j in range(1, model.njoints):
@@ -556,3 +556,6 @@ def reference_from_dict(data: dict) -> Reference | ReferenceSpec:
         return REFERENCE_KINDS[kind].from_dict(data)
     except (KeyError, TypeError) as exc:
         raise ConfigError(f"reference of type {kind!r}: missing or bad field {exc}") from None
+
+
+_tangent_limits = tangent_limits  # the former private name, still imported by other packages
