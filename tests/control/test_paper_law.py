@@ -1,0 +1,207 @@
+"""IndependentJointCT (the paper's PD + FFC + CT law) term by term against a hand computation.
+
+The truth is written out here from the law's definition, with the controller's arm from the
+closed-form 2-link model (``closed_form.NOMINAL``, the URDF's Table I inaccurate values) instead
+of Pinocchio, and the motor terms from the Table I inaccurate motors:
+
+    V_pd  = Kp e_m + Kd e_m',  e_m = n (q_d - q)
+    V_ffc = (R^ (J^ th'' + B^ th') + L^ (J^ th''' + B^ th'')) / K^ + K_b^ th',  th = n q_d
+    V_ct  = (R^ / K^) (1/n) (M(q_d) q_d'' + C(q_d, q_d') q_d' + g(q_d))
+
+Tolerance: the closed form and Pinocchio's RNEA evaluate the same sums of a few tens of products
+of O(1) numbers, so they agree to a few hundred ulps of the largest term; rtol = 1e-12 with an
+absolute floor of 1e-12 times the largest |V| of the term is ~1e3 above that and ~1e6 below the
+smallest planted error checked (a dropped B^ L^ product is ~1e-6 of V_ffc).
+"""
+
+from __future__ import annotations
+
+import closed_form as cf
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from notc_pin.control import IndependentJointCT
+from notc_pin.models import (
+    PAPER_URDF,
+    Move,
+    RampDwellReference,
+    load_robot,
+    paper_motors,
+    paper_reference,
+)
+
+KP = np.array([7.45, 9.40])  # the paper's gains [V/rad], [V s/rad]
+KD = np.array([5.0, 0.20])
+TS = 1e-3
+GRID = np.arange(0, 3001) * TS  # prepare() grid: 0 .. 3 s
+
+
+def fast_reference() -> RampDwellReference:
+    """Large rates away from q = 0 so that Coriolis and centrifugal terms are O(1) of V_ct."""
+    return RampDwellReference((0.4, 1.1), (Move(0.2, 1.0, (1.5, -2.0), 0.1),))
+
+
+def hand_law(ref, q, v, t, inductance=True, computed_torque=True):
+    """(V_pd, V_ffc, V_ct) [V] of the law at time t [s], measured q [rad], v [rad/s]."""
+    m = paper_motors(False)
+    qd, vd, ad, jd = ref.sample(t)
+    n = m.n
+    th1, th2, th3 = n * vd, n * ad, n * jd  # motor-side rate, acceleration, jerk of th = n q_d
+    v_ffc = (m.R * (m.J_m * th2 + m.B_m * th1)) / m.K_m + m.K_b * th1
+    if inductance:
+        v_ffc = v_ffc + m.L * (m.J_m * th3 + m.B_m * th2) / m.K_m
+    if computed_torque:
+        tau_ct = (
+            cf.mass_matrix(cf.NOMINAL, qd) @ ad
+            + cf.coriolis(cf.NOMINAL, qd, vd)
+            + cf.gravity(cf.NOMINAL, qd)
+        )
+        v_ct = m.R / m.K_m / n * tau_ct
+    else:
+        v_ct = np.zeros(2)
+    e_m = n * (qd - q)
+    de_m = n * (vd - v)
+    v_pd = KP * e_m + KD * de_m
+    return v_pd, v_ffc, v_ct
+
+
+def make(ref, inductance=True, computed_torque=True, armature=None):
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    if armature is not None:  # the law must ignore the model's armature
+        model = pin.Model(model)
+        model.armature = np.asarray(armature, dtype=float)
+    ctl = IndependentJointCT(
+        model,
+        paper_motors(False),
+        KP,
+        KD,
+        ref,
+        inductance_feedforward=inductance,
+        computed_torque=computed_torque,
+    )
+    ctl.prepare(GRID)
+    ctl.reset()
+    return ctl
+
+
+def check(ctl, ref, t, q, v, inductance=True, computed_torque=True):
+    out = np.array(ctl.step(t, q, v))
+    v_pd, v_ffc, v_ct = hand_law(ref, q, v, t, inductance, computed_torque)
+    for name, want in (("v_pd", v_pd), ("v_ffc", v_ffc), ("v_ct", v_ct)):
+        got = ctl.signals[name]
+        np.testing.assert_allclose(
+            got, want, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(want).max()), err_msg=name
+        )
+    qd, vd = ref.sample(t)[:2]
+    np.testing.assert_allclose(ctl.signals["em"], paper_motors(False).n * (qd - q), rtol=1e-12)
+    np.testing.assert_allclose(ctl.signals["dem"], paper_motors(False).n * (vd - v), rtol=1e-12)
+    total = v_pd + v_ffc + v_ct
+    np.testing.assert_allclose(out, total, rtol=1e-12, atol=1e-12 * np.abs(total).max())
+    return v_pd, v_ffc, v_ct
+
+
+# measured states off the reference, so that every PD term is non-zero
+STATES = [
+    (np.array([0.013, -0.021]), np.array([0.31, -0.17])),
+    (np.array([-0.2, 0.35]), np.array([-0.05, 0.4])),
+]
+# on-grid instants (blend in with jerk, cruise, blend out, dwell) and off-grid ones
+ON_GRID = [1501, 1520, 2200, 2980, 100]
+OFF_GRID = [1.5234567, 2.47123, 2.97711, 0.03333]
+
+
+@pytest.mark.parametrize("inductance", [True, False])
+@pytest.mark.parametrize("k", ON_GRID)
+def test_paper_reference_on_grid(k, inductance):
+    ref = paper_reference()
+    ctl = make(ref, inductance)
+    t = GRID[k]
+    for q, v in STATES:
+        check(ctl, ref, t, q, v, inductance)
+
+
+@pytest.mark.parametrize("t", OFF_GRID)
+def test_paper_reference_off_grid(t):
+    """A step at an instant not in prepare()'s grid samples the reference at that instant."""
+    ref = paper_reference()
+    ctl = make(ref)
+    assert t not in set(GRID.tolist())
+    for q, v in STATES:
+        check(ctl, ref, t, q, v)
+
+
+@pytest.mark.parametrize("t", [GRID[400], GRID[650], GRID[1150], 0.4321, 0.8765])
+def test_fast_reference_exercises_coriolis(t):
+    """Coriolis/centrifugal torques are a sizeable part of V_ct here, so dropping q_d' from the
+    computed torque (or using q instead of q_d) fails."""
+    ref = fast_reference()
+    ctl = make(ref)
+    qd, vd, ad, _ = ref.sample(t)
+    h = cf.coriolis(cf.NOMINAL, qd, vd)
+    tau = cf.inverse_dynamics(cf.NOMINAL, qd, vd, ad)
+    # h is far above the 1e-12 tolerance of V_ct: dropping it is caught
+    assert np.abs(h).min() > 1e-3 * np.abs(tau).max()
+    for q, v in STATES:
+        check(ctl, ref, t, q, v)
+
+
+def test_jerk_term_is_present_in_the_blend():
+    """In the blend the L^ J^ th''' term is a measurable part of V_ffc, so checking the full
+    model against the reduced one distinguishes them (else the inductance test proves nothing)."""
+    ref = paper_reference()
+    t = GRID[1510]
+    full = hand_law(ref, *STATES[0], t, inductance=True)[1]
+    reduced = hand_law(ref, *STATES[0], t, inductance=False)[1]
+    assert np.all(np.abs(full - reduced) > 1e-6 * np.abs(full))
+
+
+@pytest.mark.parametrize("t", [GRID[1510], GRID[2200], 2.3456789])
+def test_without_computed_torque(t):
+    ref = paper_reference()
+    ctl = make(ref, computed_torque=False)
+    for q, v in STATES:
+        _, _, v_ct = check(ctl, ref, t, q, v, computed_torque=False)
+        np.testing.assert_array_equal(ctl.signals["v_ct"], np.zeros(2))
+
+
+def test_model_armature_is_ignored():
+    """The rotor inertia is in V_ffc; the controller model's armature must not enter V_ct too."""
+    ref = fast_reference()
+    ctl = make(ref, armature=(0.5, 0.25))
+    for t in (GRID[400], 0.4321):
+        for q, v in STATES:
+            check(ctl, ref, t, q, v)
+
+
+def test_gravity_hold_at_rest():
+    """At rest on the reference (q = q_d, v = 0, dwell) V = V_ct = (R^/K^)(1/n) g(q_d): the
+    voltage that holds the arm, a number one can check on paper."""
+    ref = paper_reference()
+    ctl = make(ref)
+    qd = ref.sample(0.5)[0]
+    out = np.array(ctl.step(GRID[500], qd.copy(), np.zeros(2)))
+    m = paper_motors(False)
+    g = cf.gravity(cf.NOMINAL, (0.0, 0.0))  # q_d = 0 in the first dwell
+    # g1 = (m1 a1/2 + m2 a1 + m2 a2/2) g, g2 = m2 (a2/2) g
+    a1, a2, m1, m2 = 0.25, 0.15, 1.95, 0.93
+    np.testing.assert_allclose(
+        g, [(m1 * a1 / 2 + m2 * a1 + m2 * a2 / 2) * 9.81, m2 * a2 / 2 * 9.81], rtol=1e-14
+    )
+    np.testing.assert_allclose(out, m.R / m.K_m / m.n * g, rtol=1e-12)
+    np.testing.assert_array_equal(ctl.signals["v_pd"], np.zeros(2))
+
+
+def test_on_and_off_grid_agree():
+    """The same instant reached through the prepared grid and through a fresh, unprepared
+    controller (off-grid path everywhere) gives the same voltages."""
+    ref = fast_reference()
+    on = make(ref)
+    off = IndependentJointCT(
+        load_robot(PAPER_URDF, with_visuals=False).model, paper_motors(False), KP, KD, ref
+    )
+    for k in (250, 400, 1150):
+        for q, v in STATES:
+            a = np.array(on.step(GRID[k], q, v))
+            b = np.array(off.step(GRID[k], q, v))
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max())
