@@ -1,0 +1,247 @@
+"""NOTC around a stub base controller: output = base + network, and one training step of
+eqs. (1)-(4) with the base's teaching signal, computed here by hand from the weights before the
+step; the network's train() against finite differences of |t - y|^2 with t = y + e held fixed.
+
+Tolerances: the hand update repeats the same few products as the code in another order, so the
+two agree to a few ulps of the largest weight (rtol = 1e-13 with an absolute floor of 1e-14 is
+~100x above that); for the finite differences see test_train_is_gradient_descent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from notc_pin.control import NOTC, Controller, TwoLayerPerceptron
+from notc_pin.models import Move, RampDwellReference
+
+ALPHA = 0.045
+
+
+def logsig(n):
+    return 1.0 / (1.0 + np.exp(-n))
+
+
+class StubBase(Controller):
+    """Returns a fixed voltage and logs a teaching signal ``v_pd`` that depends on t (so a stale
+    or foreign teaching value fails), plus an unrelated signal ``other``."""
+
+    signal_names = ("v_pd", "other")
+    compensation_signals = ("other",)
+
+    def __init__(self, voltage=(1.25, -0.75)) -> None:
+        super().__init__()
+        self.nv = 2
+        self.voltage = np.array(voltage, dtype=float)
+        self.steps = 0
+        self._init_signals()
+
+    @staticmethod
+    def teaching_at(t: float) -> np.ndarray:
+        return np.array([0.3 + 2.0 * t, -0.45 + np.sin(7.0 * t)])
+
+    def reset(self) -> None:
+        self.steps = 0
+
+    def step(self, t, q, v):
+        self.steps += 1
+        self.signals["v_pd"][:] = self.teaching_at(t)
+        self.signals["other"][:] = (9.0, -9.0)
+        return self.voltage.copy()
+
+
+def randomised_network(n_in, seed, offset=None, scale=None) -> TwoLayerPerceptron:
+    """Non-zero W2, b2 (the initial W2 = 0 would make S1 = 0 and hide the hidden-layer update)."""
+    net = TwoLayerPerceptron(n_in, 3, 2, ALPHA, seed=seed, input_offset=offset, input_scale=scale)
+    rng = np.random.default_rng(100 + seed)
+    net.W1 = rng.normal(size=net.W1.shape)
+    net.b1 = rng.normal(size=net.b1.shape)
+    net.W2 = rng.normal(size=net.W2.shape)
+    net.b2 = rng.normal(size=net.b2.shape)
+    return net
+
+
+def hand_step(W1, b1, W2, b2, x, e):
+    """y and the weights after one update of eqs. (1)-(4) with error e, written out."""
+    a1 = logsig(W1 @ x + b1)
+    y = W2 @ a1 + b2
+    S2 = -2.0 * e  # (3), linear output layer
+    S1 = a1 * (1.0 - a1) * (W2.T @ S2)  # (4), log-sigmoid hidden layer
+    return y, (
+        W1 - ALPHA * np.outer(S1, x),  # (1)
+        b1 - ALPHA * S1,  # (2)
+        W2 - ALPHA * np.outer(S2, a1),
+        b2 - ALPHA * S2,
+    )
+
+
+def weights(net):
+    return [p.copy() for p in (net.W1, net.b1, net.W2, net.b2)]
+
+
+def ref():
+    return RampDwellReference((0.1, -0.2), (Move(0.0, 2.0, (0.5, -0.3), 0.2),))
+
+
+CASES = {
+    # inputs, network input x as a function of (t, q, v, reference), offset, scale
+    "q": ("q", lambda t, q, v, r: q, None, None),
+    "q scaled": ("q", lambda t, q, v, r: q, (0.05, -0.1), (2.0, 0.5)),
+    "q,dq": ("q,dq", lambda t, q, v, r: np.concatenate([q, v]), None, None),
+    "q,v": ("q,v", lambda t, q, v, r: np.concatenate([q, v]), None, None),
+    "dq_des,q": (
+        "dq_des,q",
+        lambda t, q, v, r: np.concatenate([r.sample(t)[1], q]),
+        None,
+        None,
+    ),
+    "q_des,ddq_des": (
+        "q_des,ddq_des",
+        lambda t, q, v, r: np.concatenate([r.sample(t)[0], r.sample(t)[2]]),
+        None,
+        None,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_output_and_update_follow_eqs_1_to_4(case):
+    inputs, make_x, offset, scale = CASES[case]
+    r = ref()
+    n_in = 4 if "," in inputs else 2
+    base = StubBase()
+    net = randomised_network(n_in, seed=len(case), offset=offset, scale=scale)
+    notc = NOTC(base, net, teaching="v_pd", inputs=inputs, reference=r)
+    rng = np.random.default_rng(7)
+    for t in (0.013, 0.1, 0.35):  # several steps: each uses that step's teaching signal
+        q, v = rng.normal(size=2), rng.normal(size=2)
+        W1, b1, W2, b2 = weights(net)
+        x = np.asarray(make_x(t, q, v, r), dtype=float)
+        if offset is not None:
+            x = (x - np.asarray(offset)) * np.asarray(scale)
+        e = StubBase.teaching_at(t)
+        y, (W1n, b1n, W2n, b2n) = hand_step(W1, b1, W2, b2, x, e)
+        out = np.array(notc.step(t, q, v))
+        np.testing.assert_allclose(out, base.voltage + y, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(notc.signals["v_nn"], y, rtol=1e-13, atol=1e-14)
+        for name, got, want in zip(
+            ("W1", "b1", "W2", "b2"), weights(net), (W1n, b1n, W2n, b2n), strict=True
+        ):
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-14, err_msg=name)
+        # the update is not trivially small: every layer moved by far more than the tolerance
+        for before, after in zip((W1, b1, W2, b2), weights(net), strict=True):
+            assert np.abs(after - before).max() > 1e-4
+        norm = np.sqrt(sum(np.sum(p**2) for p in (W1n, b1n, W2n, b2n)))
+        assert notc.signals["nn_weight_norm"][0] == pytest.approx(norm, rel=1e-13)
+    assert base.steps == 3
+
+
+def test_teaching_sign_matters():
+    """The update with -e differs from the update with e in every layer (a sign flip of the
+    teaching signal in NOTC must fail the test above); and a step with e reduces |t - y|^2 for
+    t = y + e, while -e increases it (first order, alpha small enough here)."""
+    x = np.array([0.2, -0.6])
+    e = StubBase.teaching_at(0.1)
+    net = randomised_network(2, seed=3)
+    W1, b1, W2, b2 = weights(net)
+    _, plus = hand_step(W1, b1, W2, b2, x, e)
+    _, minus = hand_step(W1, b1, W2, b2, x, -e)
+    for a, b in zip(plus, minus, strict=True):
+        assert np.abs(a - b).max() > 1e-3
+    y0 = W2 @ logsig(W1 @ x + b1) + b2
+    target = y0 + e
+    for new, grows in ((plus, False), (minus, True)):
+        y1 = new[2] @ logsig(new[0] @ x + new[1]) + new[3]
+        loss0, loss1 = np.sum((target - y0) ** 2), np.sum((target - y1) ** 2)
+        assert (loss1 > loss0) == grows
+
+
+def test_teaching_is_the_named_base_signal():
+    """teaching='other' trains on the base's 'other' signal, not on v_pd."""
+    base = StubBase()
+    net = randomised_network(2, seed=5)
+    notc = NOTC(base, net, teaching="other", inputs="q")
+    q, v = np.array([0.1, 0.2]), np.zeros(2)
+    W1, b1, W2, b2 = weights(net)
+    _, want = hand_step(W1, b1, W2, b2, q, np.array([9.0, -9.0]))
+    notc.step(0.2, q, v)
+    for got, w in zip(weights(net), want, strict=True):
+        np.testing.assert_allclose(got, w, rtol=1e-13, atol=1e-14)
+
+
+def test_reset_restores_the_seeded_network_and_zero_output():
+    base = StubBase()
+    net = TwoLayerPerceptron(2, 3, 2, ALPHA, seed=11)
+    W1, b1 = net.W1.copy(), net.b1.copy()
+    notc = NOTC(base, net)
+    for k in range(5):
+        notc.step(0.01 * k, np.array([0.3, -0.1]), np.zeros(2))
+    assert np.abs(net.W2).max() > 0
+    notc.reset()
+    np.testing.assert_array_equal(net.W1, W1)
+    np.testing.assert_array_equal(net.b1, b1)
+    np.testing.assert_array_equal(net.W2, np.zeros((2, 3)))
+    # W2 = b2 = 0 after reset: the first output is the base's voltage alone
+    out = np.array(notc.step(0.0, np.array([0.3, -0.1]), np.zeros(2)))
+    np.testing.assert_array_equal(out, base.voltage)
+    assert base.steps == 1
+
+
+def test_compensation_signals_include_v_nn():
+    notc = NOTC(StubBase(), TwoLayerPerceptron(2, 3, 2, ALPHA))
+    assert notc.compensation_signals == ("other", "v_nn")
+    assert notc.signal_names == ("v_pd", "other", "v_nn")
+
+
+@pytest.mark.parametrize("sizes", [(2, 3, 2), (4, 5, 2), (1, 2, 3)])
+def test_train_is_gradient_descent(sizes):
+    """train() (the loop's path) moves theta by -alpha dLoss/dtheta, Loss = |t - y(theta)|^2,
+    t = y(theta0) + e held fixed; dLoss/dtheta by central differences of step 1e-6.
+
+    Central differences: truncation (h^2/6)|L'''| ~ 1e-12 for O(1) derivatives, rounding
+    eps |L| / h ~ 1e-10 for |L| ~ 1; atol = 1e-8 * alpha is 100x above their sum (times alpha)
+    and far below the update itself (>1e-4 per entry, checked)."""
+    n_in, n_h, n_out = sizes
+    rng = np.random.default_rng(sum(sizes))
+    net = TwoLayerPerceptron(
+        n_in,
+        n_h,
+        n_out,
+        ALPHA,
+        seed=2,
+        input_offset=rng.normal(size=n_in),
+        input_scale=rng.uniform(0.5, 2.0, n_in),
+    )
+    for name in ("W1", "b1", "W2", "b2"):
+        setattr(net, name, rng.normal(size=getattr(net, name).shape))
+    x = rng.normal(size=n_in)
+    e = rng.normal(size=n_out)
+    theta0 = weights(net)
+    target = net.forward(x).copy() + e
+
+    def loss(params):
+        W1, b1, W2, b2 = params
+        xs = (x - net.input_offset) * net.input_scale
+        y = W2 @ logsig(W1 @ xs + b1) + b2
+        return float(np.sum((target - y) ** 2))
+
+    step = 1e-6
+    grads = []
+    for i, p in enumerate(theta0):
+        g = np.zeros_like(p)
+        for idx in np.ndindex(p.shape):
+            plus = [q.copy() for q in theta0]
+            minus = [q.copy() for q in theta0]
+            plus[i][idx] += step
+            minus[i][idx] -= step
+            g[idx] = (loss(plus) - loss(minus)) / (2 * step)
+        grads.append(g)
+    net.forward(x)
+    net.train(e)
+    for name, before, after, g in zip(
+        ("W1", "b1", "W2", "b2"), theta0, weights(net), grads, strict=True
+    ):
+        np.testing.assert_allclose(
+            after - before, -ALPHA * g, rtol=0, atol=1e-8 * ALPHA, err_msg=name
+        )
+        assert np.abs(after - before).max() > 1e-4

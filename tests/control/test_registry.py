@@ -1,0 +1,109 @@
+"""The controller registry: every registered name builds, for the paper arm, through a
+BuildContext as scenarios.scenario.build assembles it, and gives a controller that holds the
+nominal arm at rest with the voltage a hand computation predicts; unknown names are refused
+with the list of names.
+"""
+
+from __future__ import annotations
+
+import closed_form as cf
+import numpy as np
+import pytest
+
+from notc_pin.control import (
+    CONTROLLERS,
+    BuildContext,
+    Controller,
+    controller_names,
+    get_factory,
+    register_controller,
+)
+from notc_pin.errors import ConfigError
+from notc_pin.models import MotorBank, load_robot
+from notc_pin.scenarios.scenario import paper_scenario
+
+# Expected behaviour at rest on the paper reference's first dwell (q = q_d = 0, v = 0): the
+# controllers with a model-based gravity term output the nominal gravity hold voltage
+# (R^/K^)(1/n) g^(0); the ones without (PD + FFC, PID + FFC without CT) output zero.
+WITH_GRAVITY = {"ct", "ctc", "pid", "slotine-li", "slotine-li-fixed"}
+WITHOUT_GRAVITY = {"pd-ffc", "pid-noct"}
+GRID = np.arange(0, 201) * 1e-3  # control instants [s]
+
+
+def context(name: str) -> BuildContext:
+    """The BuildContext that scenarios.scenario.build hands to the factory of ``name``."""
+    sc = paper_scenario("ct-disturbed").with_(controller=name)
+    robot = load_robot(sc.urdf, with_visuals=False)
+    return BuildContext(sc, robot, MotorBank(sc.model_motors), sc.reference())
+
+
+def hold_voltage() -> np.ndarray:
+    """(R^/K^)(1/n) g^(q = 0) [V]: g from the closed-form nominal arm, Table I inaccurate motors."""
+    sc = paper_scenario("ct-disturbed")
+    m = MotorBank(sc.model_motors)
+    return m.R / m.K_m / m.n * cf.gravity(cf.NOMINAL, (0.0, 0.0))
+
+
+def test_known_names_are_registered():
+    names = controller_names()
+    assert WITH_GRAVITY | WITHOUT_GRAVITY <= set(names)
+    assert list(names) == sorted(names)
+
+
+@pytest.mark.parametrize("name", controller_names())
+def test_every_name_builds_and_steps(name):
+    ctl = get_factory(name)(context(name))
+    assert isinstance(ctl, Controller)
+    assert ctl.nv == 2
+    assert set(ctl.compensation_signals) <= set(ctl.signal_names)
+    ctl.prepare(GRID)
+    ctl.reset()
+    q, v = np.zeros(2), np.zeros(2)
+    for k in (0, 100, 200):
+        out = np.array(ctl.step(GRID[k], q, v))
+        assert out.shape == (2,) and np.all(np.isfinite(out))
+        for s in ctl.signal_names:
+            assert ctl.signals[s].shape == (2,), s
+        for s in ctl.scalar_signal_names:
+            assert ctl.signals[s].shape == (1,), s
+        if name in WITH_GRAVITY:
+            # the laws differ in how they compute it (RNEA, CRBA + bias, regressor), but at
+            # rest every term but gravity vanishes: agreement to rounding (rtol 1e-12)
+            np.testing.assert_allclose(out, hold_voltage(), rtol=1e-12)
+        elif name in WITHOUT_GRAVITY:
+            np.testing.assert_allclose(out, np.zeros(2), atol=1e-12)
+    assert ctl.describe()["type"] == type(ctl).__name__
+
+
+def test_gravity_hold_is_not_zero():
+    """The hold voltage is far from zero, so the two expectations above are distinguishable."""
+    assert np.all(np.abs(hold_voltage()) > 0.1)
+
+
+def test_unknown_name_lists_every_name():
+    with pytest.raises(ConfigError) as info:
+        get_factory("no-such-controller")
+    msg = str(info.value)
+    assert "no-such-controller" in msg
+    for name in controller_names():
+        assert repr(name) in msg
+
+
+def test_scenario_refuses_an_unknown_controller():
+    with pytest.raises(ConfigError, match="Scenario.controller") as info:
+        paper_scenario("ct-disturbed").with_(controller="nope")
+    for name in controller_names():
+        assert repr(name) in str(info.value)
+
+
+def test_register_controller_adds_a_name(monkeypatch):
+    monkeypatch.setattr("notc_pin.control.registry.CONTROLLERS", dict(CONTROLLERS))
+    from notc_pin.control import registry
+
+    def factory(ctx):
+        return "built"
+
+    assert register_controller("test-only")(factory) is factory
+    assert "test-only" in registry.controller_names()
+    assert registry.get_factory("test-only")(None) == "built"
+    assert "test-only" not in CONTROLLERS
