@@ -169,7 +169,8 @@ def test_model_armature_is_ignored():
     """The rotor inertia is in V_ffc; the controller model's armature must not enter V_ct too."""
     ref = fast_reference()
     ctl = make(ref, armature=(0.5, 0.25))
-    for t in (GRID[400], 0.4321):
+    for t in (GRID[250], 0.2777, GRID[1150]):  # blends: q_d'' != 0, so A q_d'' would show
+        assert np.abs(ref.sample(t)[2]).min() > 1.0
         for q, v in STATES:
             check(ctl, ref, t, q, v)
 
