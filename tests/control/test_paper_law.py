@@ -206,3 +206,33 @@ def test_on_and_off_grid_agree():
             a = np.array(on.step(GRID[k], q, v))
             b = np.array(off.step(GRID[k], q, v))
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max())
+
+
+@pytest.mark.parametrize("t", [GRID[250], 0.2777, GRID[1150], GRID[700]])
+def test_ct_inductance_is_the_rate_of_the_computed_torque(t):
+    """ct_inductance adds (L^/K^)(1/n) d tau_ct/dt along q_d; d/dt by central differences of
+    the closed-form tau_ct(q_d(t)) with step dt = 1e-5 s (inside one blend, where q_d is a
+    polynomial in t). Truncation dt^2/6 |tau_ct'''| <= 1e-10 * 2.5e3 N m/s^3 / 6 ~ 4e-8 N m/s,
+    rounding eps |tau| / dt ~ 1e-10 N m/s, against |d tau/dt| ~ 1e2 N m/s: rtol = 1e-6 leaves a
+    25x margin on the truncation bound."""
+    ref = fast_reference()
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    m = paper_motors(False)
+    plain = make(ref)
+    with_l = IndependentJointCT(model, m, KP, KD, ref, ct_inductance=True)
+    with_l.prepare(GRID)
+
+    def tau_ct(s):
+        qd, vd, ad, _ = ref.sample(s)
+        return cf.inverse_dynamics(cf.NOMINAL, qd, vd, ad)
+
+    dt = 1e-5
+    rate = (tau_ct(t + dt) - tau_ct(t - dt)) / (2 * dt)
+    q, v = STATES[0]
+    plain.step(t, q, v)
+    base_ct = plain.signals["v_ct"].copy()
+    with_l.step(t, q, v)
+    extra = with_l.signals["v_ct"] - base_ct
+    want = m.L / m.K_m / m.n * rate
+    np.testing.assert_allclose(extra, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
+    assert np.abs(want).min() > 1e-6  # in the cruise (GRID[700]) Coriolis still changes q_d
