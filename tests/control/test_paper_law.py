@@ -213,8 +213,8 @@ def test_ct_inductance_is_the_rate_of_the_computed_torque(t):
     """ct_inductance adds (L^/K^)(1/n) d tau_ct/dt along q_d; d/dt by central differences of
     the closed-form tau_ct(q_d(t)) with step dt = 1e-5 s (inside one blend, where q_d is a
     polynomial in t). Truncation dt^2/6 |tau_ct'''| <= 1e-10 * 2.5e3 N m/s^3 / 6 ~ 4e-8 N m/s,
-    rounding eps |tau| / dt ~ 1e-10 N m/s, against |d tau/dt| ~ 1e2 N m/s: rtol = 1e-6 leaves a
-    25x margin on the truncation bound."""
+    rounding eps |tau| / dt ~ 1e-10 N m/s; the smallest rate checked is ~0.5 N m/s (mid-blend,
+    where q_d''' = 0), so the relative error is below ~1e-7 and rtol = 1e-6 is 10x above it."""
     ref = fast_reference()
     model = load_robot(PAPER_URDF, with_visuals=False).model
     m = paper_motors(False)
@@ -235,4 +235,4 @@ def test_ct_inductance_is_the_rate_of_the_computed_torque(t):
     extra = with_l.signals["v_ct"] - base_ct
     want = m.L / m.K_m / m.n * rate
     np.testing.assert_allclose(extra, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
-    assert np.abs(want).min() > 1e-6  # in the cruise (GRID[700]) Coriolis still changes q_d
+    assert np.abs(want).min() > 1e-5  # non-zero at every instant checked, the cruise included
