@@ -213,8 +213,8 @@ def test_ct_inductance_is_the_rate_of_the_computed_torque(t):
     """ct_inductance adds (L^/K^)(1/n) d tau_ct/dt along q_d; d/dt by central differences of
     the closed-form tau_ct(q_d(t)) with step dt = 1e-5 s (inside one blend, where q_d is a
     polynomial in t). Truncation dt^2/6 |tau_ct'''| <= 1e-10 * 2.5e3 N m/s^3 / 6 ~ 4e-8 N m/s,
-    rounding eps |tau| / dt ~ 1e-10 N m/s; the smallest rate checked is ~0.5 N m/s (mid-blend,
-    where q_d''' = 0), so the relative error is below ~1e-7 and rtol = 1e-6 is 10x above it."""
+    rounding eps |tau| / dt ~ 1e-10 N m/s; the smallest rate checked is ~0.25 N m/s (elbow,
+    cruise), so the relative error is below ~2e-7 and rtol = 1e-6 is 5x above it."""
     ref = fast_reference()
     model = load_robot(PAPER_URDF, with_visuals=False).model
     m = paper_motors(False)
