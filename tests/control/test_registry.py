@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from notc_pin.control import (
-    CONTROLLERS,
     BuildContext,
     Controller,
     controller_names,
+    get_entry,
     get_factory,
     register_controller,
+    resolve,
 )
 from notc_pin.errors import ConfigError
 from notc_pin.models import MotorBank, load_robot
@@ -50,7 +51,18 @@ def test_known_names_are_registered():
     assert list(names) == sorted(names)
 
 
-@pytest.mark.parametrize("name", controller_names())
+FACTORIES = [n for n in controller_names() if not get_entry(n).is_alias]
+
+
+def test_aliases_name_a_registered_base():
+    aliases = set(controller_names()) - set(FACTORIES)
+    assert {"notc", "notc-qv", "notc-noct"} <= aliases
+    for name in aliases:
+        base, notc = resolve(name)
+        assert base in FACTORIES and isinstance(notc, dict)
+
+
+@pytest.mark.parametrize("name", FACTORIES)
 def test_every_name_builds_and_steps(name):
     ctl = get_factory(name)(context(name))
     assert isinstance(ctl, Controller)
@@ -90,15 +102,18 @@ def test_unknown_name_lists_every_name():
 
 
 def test_scenario_refuses_an_unknown_controller():
-    with pytest.raises(ConfigError, match="Scenario.controller") as info:
+    with pytest.raises(ConfigError, match="unknown controller") as info:
         paper_scenario("ct-disturbed").with_(controller="nope")
     for name in controller_names():
         assert repr(name) in str(info.value)
 
 
 def test_register_controller_adds_a_name(monkeypatch):
-    monkeypatch.setattr("notc_pin.control.registry.CONTROLLERS", dict(CONTROLLERS))
     from notc_pin.control import registry
+
+    registry.controller_names()  # load the built-in entries before copying them
+    before = dict(registry._ENTRIES)
+    monkeypatch.setattr("notc_pin.control.registry._ENTRIES", dict(before))
 
     def factory(ctx):
         return "built"
@@ -106,4 +121,4 @@ def test_register_controller_adds_a_name(monkeypatch):
     assert register_controller("test-only")(factory) is factory
     assert "test-only" in registry.controller_names()
     assert registry.get_factory("test-only")(None) == "built"
-    assert "test-only" not in CONTROLLERS
+    assert "test-only" not in before

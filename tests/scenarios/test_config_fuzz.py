@@ -125,6 +125,24 @@ def test_base_document_is_valid():
     scenario_from_dict(BASE)
 
 
+def _leaf(tree, path):
+    for key in path:
+        tree = tree[key]
+    return tree
+
+
+def _culprit(path) -> str:
+    """The last named key of a path (list indices are not names)."""
+    return next(str(k) for k in reversed(path) if isinstance(k, str))
+
+
+NUMERIC_PATHS = [
+    p
+    for p in PATHS
+    if isinstance(_leaf(BASE, p), int | float) and not isinstance(_leaf(BASE, p), bool)
+]
+
+
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(PATHS), values)
 def test_one_bad_value_in_a_valid_document_is_named(path, value):
@@ -133,3 +151,43 @@ def test_one_bad_value_in_a_valid_document_is_named(path, value):
         scenario_from_dict(data)
     except ConfigError as exc:
         assert "invalid entry" not in str(exc), (path, value, str(exc))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.sampled_from(NUMERIC_PATHS),
+    st.one_of(
+        st.text(min_size=1, max_size=5), st.booleans(), st.dictionaries(st.just("a"), scalars)
+    ),
+)
+def test_a_number_replaced_by_text_or_a_table_is_refused_and_named(path, value):
+    """Where the valid document has a number, a string, a boolean or a table must be refused,
+    and the message must name the key (a number's type is never converted)."""
+    with pytest.raises(ConfigError) as err:
+        scenario_from_dict(_replace(BASE, path, value))
+    assert _culprit(path) in str(err.value), (path, value, str(err.value))
+
+
+@pytest.mark.parametrize(
+    "path, value, culprit",
+    [
+        (("duration",), -1.0, "duration"),
+        (("payload", "mass"), -1.0, "mass"),
+        (("payload", "com"), [0.0, 0.0], "com"),
+        (("friction", "coulomb"), -1.0, "coulomb"),
+        (("friction", "smoothing"), 0.0, "smoothing"),
+        (("torques", 0, "type"), "ramp", "type"),
+        (("reference", "kind"), "spline", "kind"),
+        (("reference", "moves"), 0, "moves"),
+        (("gains", "bandwidth"), -1.0, "bandwidth"),
+        (("notc", "hidden"), 0, "hidden"),
+        (("notc", "learning_rate"), -0.1, "learning_rate"),
+        (("notc", "inputs"), "x", "inputs"),
+        (("windows", "ramp"), [0.1, 0.05], "ramp"),
+        (("perturbation", "default", "mass_scale"), 0.0, "mass_scale"),
+    ],
+)
+def test_out_of_range_values_are_refused_with_the_culprit_named(path, value, culprit):
+    with pytest.raises(ConfigError) as err:
+        scenario_from_dict(_replace(BASE, path, value))
+    assert culprit in str(err.value)

@@ -78,7 +78,7 @@ def test_missing_json_is_refused(tmp_path, short_result):
 def test_round_trip_keeps_metrics_and_config(tmp_path, short_result):
     csv_path, json_path = short_result.save(tmp_path, "run")
     back = Result.load(csv_path)
-    assert back.metrics == json.loads(json.dumps(back.metrics))
+    assert back.metrics == json.loads(json.dumps(short_result.meta()["metrics"]))
     assert back.metrics["em_maxabs_run_rad"] == short_result.metrics["em_maxabs_run_rad"]
     assert back.config["scenario"]["name"] == "notc-disturbed"
     for name, arr in short_result.signals.items():

@@ -152,8 +152,13 @@ def test_measurement_noise_run_is_seeded():
     sc = PAPER_SCENARIOS["ct-disturbed"].with_(duration=10.0, noise=MeasurementNoise(1e-4, 3))
     a, b = run(sc), run(sc)
     np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
-    np.testing.assert_allclose(a["q_meas"] - a["q"], a["q_meas"] - a["q"])
-    assert 0.5e-4 < np.std(a["q_meas"] - a["q"]) < 2e-4
+    # the noise is exactly the seeded draw N(0, 1e-4^2) of numpy's default generator, one row per
+    # control instant: q_meas = q + noise in floating point, so q_meas - q equals the draw to
+    # within one rounding of q (|q| <= 0.2 rad: 2.8e-17 rad)
+    draw = np.random.default_rng(3).normal(0.0, 1e-4, size=a["q"].shape)
+    np.testing.assert_allclose(a["q_meas"] - a["q"], draw, rtol=0, atol=1e-16)
+    other = run(sc.with_(noise=MeasurementNoise(1e-4, 4)))
+    assert not np.array_equal(other["q_meas"] - other["q"], a["q_meas"] - a["q"])
 
 
 def test_stepper_block_sizes_agree():

@@ -17,7 +17,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 from notc_pin.errors import ConfigError
 
@@ -132,13 +132,22 @@ def get_entry(name: str) -> ControllerEntry:
 
 
 def get_factory(name: str) -> ControllerFactory:
-    """The factory of the (non-alias) controller ``name``."""
+    """The factory of the (non-alias) controller ``name``; a context without ``params`` gets the
+    entry's defaults."""
     entry = get_entry(name)
     if entry.factory is None:
         raise ConfigError(
             f"controller {name!r} is an alias of {entry.base!r} + NOTC, not a factory"
         )
-    return entry.factory
+    if entry.params is None:
+        return entry.factory
+
+    def build(ctx: BuildContext):
+        if ctx.params is None:
+            ctx = replace(ctx, params=entry.params())
+        return entry.factory(ctx)
+
+    return build
 
 
 def resolve(name: str) -> tuple[str, dict | None]:
