@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from notc_pin.errors import ConfigError, check_vector
+from notc_pin.errors import ConfigError, check_positive, check_vector
 from notc_pin.sim import Result
 
 
@@ -46,7 +46,7 @@ class Windows:
         """The windows of a run shortened or lengthened to ``duration`` [s]: windows that still fit
         are kept, the others become the run's last 0.5 s; dwell_after is always the last 0.5 s
         when the old one no longer fits."""
-        d = float(duration)
+        d = check_positive("duration [s]", duration)
         end = (max(0.0, d - 0.5), d)
         if all(t1 <= d + 1e-9 for _, (_, t1) in self.items()):
             return self

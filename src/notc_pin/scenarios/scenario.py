@@ -21,7 +21,13 @@ from notc_pin.control import (
     parse_inputs,
     resolve,
 )
-from notc_pin.errors import ConfigError, check_finite, check_positive, check_vector
+from notc_pin.errors import (
+    ConfigError,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    check_vector,
+)
 from notc_pin.models import (
     PAPER_GEARS,
     PAPER_URDF,
@@ -80,11 +86,11 @@ class NOTCConfig:
     min_range: float = 0.1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.hidden, int) or self.hidden < 1:
+        if isinstance(self.hidden, bool) or not isinstance(self.hidden, int) or self.hidden < 1:
             raise ConfigError(f"NOTCConfig.hidden must be an integer >= 1, got {self.hidden!r}")
         check_positive("NOTCConfig.learning_rate", self.learning_rate)
         check_positive("NOTCConfig.init_range", self.init_range)
-        if not isinstance(self.seed, int):
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"NOTCConfig.seed must be an integer, got {self.seed!r}")
         try:
             parse_inputs(self.inputs)
@@ -157,6 +163,18 @@ class FrictionSpec:
     viscous: tuple[float, ...]
     coulomb: tuple[float, ...]
     smoothing: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("viscous", "coulomb"):
+            vals = check_vector(f"FrictionSpec.{name}", getattr(self, name))
+            for k, x in enumerate(vals):
+                check_nonnegative(f"FrictionSpec.{name}[{k}]", x)
+            object.__setattr__(self, name, vals)
+        if len(self.viscous) != len(self.coulomb):
+            raise ConfigError("FrictionSpec.viscous and .coulomb must have the same size")
+        object.__setattr__(
+            self, "smoothing", check_positive("FrictionSpec.smoothing [rad/s]", self.smoothing)
+        )
 
     def build(self, nv: int) -> JointFriction:
         f = JointFriction(self.viscous, self.coulomb, self.smoothing)
