@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 from notc_pin.analysis.metrics import payload_metrics, standard_metrics
 from notc_pin.scenarios.scenario import Scenario, build
@@ -12,12 +13,15 @@ from notc_pin.sim import Result, simulate
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:
     """Build and simulate a scenario; the result carries its configuration and metrics."""
     b = build(scenario)
+    described = scenario.describe()
+    if b.robot.urdf_path is not None:  # where the robot was found, for viewers in other folders
+        described["robot"]["urdf_resolved"] = str(Path(b.robot.urdf_path).resolve())
     result = simulate(
         b.plant,
         b.controller,
         b.reference,
         b.settings,
-        config={"scenario": scenario.describe()},
+        config={"scenario": described},
         progress=progress,
         noise=scenario.noise,
     )
