@@ -28,8 +28,13 @@ class Controller(ABC):
     scalar_signal_names: tuple[str, ...] = ()
     compensation_signals: tuple[str, ...] = ()
 
-    def __init__(self) -> None:
+    def __init__(self, nv: int | None = None) -> None:
+        """With ``nv`` (joints), set ``self.nv`` and allocate ``self.signals``: one zero array of
+        shape (nv,) per name of ``signal_names`` and of shape (1,) per ``scalar_signal_names``."""
         self.signals: dict[str, np.ndarray] = {}
+        if nv is not None:
+            self.nv = int(nv)
+            self._init_signals()
 
     def _init_signals(self) -> None:
         self.signals = {name: np.zeros(self.nv) for name in self.signal_names}
