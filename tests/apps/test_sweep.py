@@ -163,3 +163,11 @@ def test_bench_smoke():
     assert [r["nv"] for r in rows] == [2, 6, 7]
     assert all(r["floor_s"] > 0 for r in rows)
     assert any("run / floor" in line for line in lines)
+
+
+def test_sweep_sets_controller_parameters_and_names_a_bad_one():
+    spec = SweepSpec({"set": {"controller": "pid"}, "grid": {"controller.omega_i": [30.0, 60.0]}})
+    rates = [dict(scenario_for(p).controller_params)["omega_i"] for p in spec.points()]
+    assert sorted(rates) == [30.0, 60.0]
+    with pytest.raises(ConfigError, match=r"no parameter 'omega'.*valid keys"):
+        SweepSpec({"set": {"controller": "pid"}, "grid": {"controller.omega": [30.0]}})
