@@ -1,28 +1,30 @@
 """Simulation: the plant (a Pinocchio arm driven by DC motors), its integrators, external torques, the
-closed loop and its result."""
+closed loop and its result. A plant backend implements :class:`PlantBackend` and :class:`Stepper`."""
 
 from notc_pin.sim.disturbances import (  # noqa: F401
     ExternalTorque,
     NoTorque,
+    PiecewiseConstantTorque,
     SineTorque,
     StepTorque,
     SumTorque,
 )
+from notc_pin.sim.friction import JointFriction  # noqa: F401
 from notc_pin.sim.loop import (  # noqa: F401
     MeasurementNoise,
     SimulationSettings,
     simulate,
 )
-from notc_pin.sim.plant import (  # noqa: F401
-    JointFriction,
-    ManifoldStepper,
-    Plant,
-    RK4Stepper,
-    block_for,
-    check_steps,
-)
+from notc_pin.sim.plant import Plant  # noqa: F401
+from notc_pin.sim.protocols import PlantBackend, Stepper  # noqa: F401
 from notc_pin.sim.results import (  # noqa: F401
     FORMAT_VERSION,
     SIGNAL_UNITS,
     Result,
+)
+from notc_pin.sim.steppers import (  # noqa: F401
+    ManifoldStepper,
+    RK4Stepper,
+    block_for,
+    check_steps,
 )

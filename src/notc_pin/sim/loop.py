@@ -11,8 +11,9 @@ import numpy as np
 from notc_pin.control import Controller
 from notc_pin.errors import ConfigError, SimulationDiverged, check_positive
 from notc_pin.models import Reference
-from notc_pin.sim.plant import Plant, check_steps
+from notc_pin.sim.protocols import PlantBackend
 from notc_pin.sim.results import Result
+from notc_pin.sim.steppers import check_steps
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ class MeasurementNoise:
 
 
 def simulate(
-    plant: Plant,
+    plant: PlantBackend,
     controller: Controller,
     reference: Reference,
     settings: SimulationSettings,
@@ -93,8 +94,10 @@ def simulate(
 
     The controller's ``prepare(times)`` is called once with the control grid; at each control
     instant ``step(t, q, v)`` gets views of the logged state row: it must not modify them.
-    The plant is advanced by :class:`~notc_pin.sim.plant.RK4Stepper`. Bounds are checked on blocks of
-    logged rows; the log ends at the first row out of bounds, as if checked at every step.
+    The plant is advanced by its ``stepper`` (:class:`~notc_pin.sim.protocols.Stepper`); the
+    signals that are functions of the logged rows come from its ``derived_signals``. Bounds are
+    checked on blocks of logged rows; the log ends at the first row out of bounds, as if checked
+    at every step.
 
     Args:
         progress: called with the fraction of the run done, about 100 times per run.
@@ -110,17 +113,14 @@ def simulate(
     Ts, h = settings.Ts, settings.h
     times = np.arange(N + 1) * Ts
     q_des, dq_des, _, _ = reference.sample_grid(times)
-    # continuous joints (nq != nv): log joint angles, pin.difference from the neutral configuration
-    angle = None if plant.nq == nv else _angle_map(plant.model)
     controller.prepare(times)  # work along the whole control grid, done once
 
     q_start = q_des[0].copy() if q0 is None else np.asarray(q0, dtype=float)
     x = plant.make_state(q_start, np.zeros(nv))
     controller.reset()
-    _, v0, _ = plant.split(x)
-    V0 = np.array(controller.step(0.0, x[:nq].copy(), v0.copy()))
+    V0 = np.array(controller.step(0.0, x[:nq].copy(), x[nq : nq + nv].copy()))
     controller.reset()
-    x = plant.make_state(q_start, np.zeros(nv), V0 / plant.motors.R)
+    x = plant.initial_state(q_start, V0)
     stepper = plant.stepper(h, m)
     stepper.set_state(x)
 
@@ -182,23 +182,14 @@ def simulate(
         progress(1.0)
     sl = slice(0, last + 1)
     S, Vs = states[sl], voltages[sl]
-    qs, vs = S[:, :nq], S[:, nq : nq + nv]
-    if angle is not None:  # continuous joints: log angles, one per velocity dimension
-        qs = np.stack([angle(row) for row in qs])
-        q_des = np.stack([angle(row) for row in q_des])
+    vs = S[:, nq : nq + nv]
+    # joint angles, one per velocity dimension (continuous joints: not the configuration)
+    qs, q_des = plant.joint_angles(S[:, :nq]), plant.joint_angles(q_des)
     # the last row was not stepped from (end of run, or the row that left the bounds)
     accelerations[last] = plant.acceleration(last * Ts, S[-1], Vs[-1])
-    acc = accelerations[sl]
     n = np.array(plant.motors.n)
-    comp_gain = np.array(plant.motors.K_m / plant.motors.R)
-    current = S[:, nq + nv :] if plant.electrical else (Vs - plant._kbn * vs) / plant._R
-    motor_torque = plant._gain * current - plant._visc * vs
-    # (M + A) q'' + h = tau_motor + tau_ext + tau_f, so M q'' + h - tau_ext - tau_f = tau_motor - A q''
-    tau_load = motor_torque - np.array(plant.model.armature) * acc
-    # (torque() may return a reused buffer: copy each row)
-    tau_ext = np.array([plant.disturbance.torque(k * Ts).copy() for k in range(last + 1)])
-    tau_ext = tau_ext.reshape(-1, nv)
     comp = sum(ctrl_log[c][sl] for c in controller.compensation_signals)
+    derived = plant.derived_signals(times[sl], S, Vs, accelerations[sl], comp)
     signals = {
         "q_des": q_des[sl],
         "q": qs,
@@ -208,11 +199,10 @@ def simulate(
         "thm": qs * n,
     }
     signals.update({name: arr[sl] for name, arr in ctrl_log.items()})
-    signals["current"] = current
+    signals["current"] = derived["current"]
     signals["voltage"] = Vs
-    signals["tau_ext"] = tau_ext
-    signals["tau_load"] = tau_load
-    signals["dist_motor"] = comp_gain * comp - tau_load / n
+    for name in ("tau_ext", "tau_load", "dist_motor"):
+        signals[name] = derived[name]
     if q_meas is not None:
         signals["q_meas"] = q_meas[sl]
     signals.update({name: arr[sl] for name, arr in scal_log.items()})
@@ -228,18 +218,11 @@ def simulate(
     return Result(
         times[sl],
         signals,
-        tuple(plant.model.names[1:]),
+        tuple(plant.joint_names),
         config=run_config,
         status=status,
         message=message,
     )
-
-
-def _angle_map(model):
-    import pinocchio as pin
-
-    q0 = pin.neutral(model)
-    return lambda q: pin.difference(model, q0, q)
 
 
 def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
@@ -255,10 +238,14 @@ def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
     return None if idx.size == 0 else k0 + int(idx[0])
 
 
-def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: SimulationSettings):
-    q, v, i = plant.split(x)
+def _check_bounds(
+    t: float, x: np.ndarray, V: np.ndarray, plant: PlantBackend, s: SimulationSettings
+) -> None:
+    nq, nv, names = plant.nq, plant.nv, plant.joint_names
+    v = x[nq : nq + nv]
+    i = x[nq + nv :] if plant.electrical else None
     if not (math.isfinite(float(x.sum())) and math.isfinite(float(V.sum()))):
-        bad = [plant.model.names[j + 1] for j in range(plant.nv) if not np.isfinite(v[j])]
+        bad = [names[j] for j in range(nv) if not np.isfinite(v[j])]
         raise SimulationDiverged(f"non-finite state or voltage at t={t:.4f} s (joints {bad})")
     checks = [(v, s.max_speed, "joint '{}' speed", "rad/s", "max_speed")]
     checks.append((V, s.max_voltage, "motor of joint '{}' voltage", "V", "max_voltage"))
@@ -269,6 +256,6 @@ def _check_bounds(t: float, x: np.ndarray, V: np.ndarray, plant: Plant, s: Simul
         if big.size:
             j = int(big[0])
             raise SimulationDiverged(
-                f"{what.format(plant.model.names[j + 1])} {values[j]:.3g} {unit} exceeds "
+                f"{what.format(names[j])} {values[j]:.3g} {unit} exceeds "
                 f"{field}={bound} {unit} at t={t:.4f} s"
             )
