@@ -214,4 +214,7 @@ class SumTorque(ExternalTorque):
         return self._out
 
     def constant_on(self, t0: float, t1: float) -> bool:
-        return all(p.constant_on(t0, t1) for p in self._terms)
+        terms = self._terms
+        if len(terms) == 1:
+            return terms[0].constant_on(t0, t1)
+        return all(p.constant_on(t0, t1) for p in terms)
