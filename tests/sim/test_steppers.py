@@ -178,5 +178,5 @@ def test_other_substep_counts_run(h):
     res = run(sc)
     assert res.status == "ok"
     ref = run(sc.with_(h=2e-4))
-    # h = 1 ms is coarse for the 0.69 ms electrical time constant (DESIGN.md s.1), still close
+    # h = 1 ms is coarse for the 0.69 ms electrical time constant, still close
     np.testing.assert_allclose(res["q"], ref["q"], atol=1e-5)
