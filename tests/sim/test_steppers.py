@@ -152,8 +152,13 @@ def test_measurement_noise_run_is_seeded():
     sc = PAPER_SCENARIOS["ct-disturbed"].with_(duration=10.0, noise=MeasurementNoise(1e-4, 3))
     a, b = run(sc), run(sc)
     np.testing.assert_array_equal(a["q_meas"], b["q_meas"])
-    np.testing.assert_allclose(a["q_meas"] - a["q"], a["q_meas"] - a["q"])
-    assert 0.5e-4 < np.std(a["q_meas"] - a["q"]) < 2e-4
+    # the noise is exactly the seeded draw N(0, 1e-4^2) of numpy's default generator, one row per
+    # control instant: q_meas = q + noise in floating point, so q_meas - q equals the draw to
+    # within one rounding of q (|q| <= 0.2 rad: 2.8e-17 rad)
+    draw = np.random.default_rng(3).normal(0.0, 1e-4, size=a["q"].shape)
+    np.testing.assert_allclose(a["q_meas"] - a["q"], draw, rtol=0, atol=1e-16)
+    other = run(sc.with_(noise=MeasurementNoise(1e-4, 4)))
+    assert not np.array_equal(other["q_meas"] - other["q"], a["q_meas"] - a["q"])
 
 
 def test_stepper_block_sizes_agree():
@@ -169,14 +174,33 @@ def test_stepper_block_sizes_agree():
     np.testing.assert_allclose(out[0], out[1], rtol=1e-12, atol=1e-14)
 
 
-@pytest.mark.parametrize("h", [1e-3, 5e-4, 1e-4])
-def test_other_substep_counts_run(h):
+def _early_step_run(h: float):
+    """The paper's NOTC run for 0.3 s with the 2 N m step at 0.1 s (the arm is moved by it)."""
     from notc_pin.analysis.metrics import Windows
+    from notc_pin.scenarios.scenario import StepDisturbance
 
-    w = Windows((0.0, 0.25), (0.0, 0.25), (0.25, 0.5))
-    sc = PAPER_SCENARIOS["notc-disturbed"].with_(duration=0.5, windows=w, h=h)
-    res = run(sc)
-    assert res.status == "ok"
-    ref = run(sc.with_(h=2e-4))
-    # h = 1 ms is coarse for the 0.69 ms electrical time constant, still close
-    np.testing.assert_allclose(res["q"], ref["q"], atol=1e-5)
+    w = Windows((0.0, 0.1), (0.0, 0.1), (0.2, 0.3))
+    sc = PAPER_SCENARIOS["notc-disturbed"].with_(
+        duration=0.3, windows=w, h=h, disturbance=StepDisturbance(0.1, (-2.0, -2.0))
+    )
+    return run(sc)
+
+
+def test_substep_counts_converge_at_fourth_order():
+    """The voltage is held over each control period and h divides Ts, so every period is a smooth
+    ODE and RK4's global error is C h^4: halving h divides the error by 16. With errors measured
+    against h = Ts/40, the reference's own error is (1/8)^4 = 2.4e-4 of the coarsest error below,
+    far inside the accepted band [16/sqrt(2), 16 sqrt(2)] (order between 3.5 and 4.5)."""
+    ref = _early_step_run(2.5e-5)
+    # the step changes the motor currents by about tau / (n K_m) = 2 / (88 x 0.047) = 0.48 A:
+    # the comparison is not one of a resting state
+    assert np.abs(ref["current"] - ref["current"][0]).max() > 0.1
+    err = {}
+    for h in (1e-3, 5e-4, 2e-4, 1e-4, 5e-5):
+        res = _early_step_run(h)
+        assert res.status == "ok"
+        err[h] = np.abs(res["current"] - ref["current"]).max()
+    # h = 1 ms is coarse for the 0.69 ms electrical time constant: stable, larger error
+    assert err[1e-3] > err[5e-4] > err[2e-4] > err[1e-4] > err[5e-5] > 0
+    for coarse, fine in ((2e-4, 1e-4), (1e-4, 5e-5)):
+        assert 16 / np.sqrt(2) < err[coarse] / err[fine] < 16 * np.sqrt(2), (coarse, err)
