@@ -85,3 +85,21 @@ class PlantBackend(Protocol):
     ) -> dict[str, np.ndarray]:
         """Logged signals that are functions of the logged rows: ``current`` [A], ``tau_ext``,
         ``tau_load`` [N m, joint side] and ``dist_motor`` [N m, motor side], each (N, nv)."""
+
+
+class RK4Plant(PlantBackend, Protocol):
+    """What the RK4 steppers of :mod:`notc_pin.sim.steppers` need of a plant beyond
+    :class:`PlantBackend`: the external torque, the joint friction, the models in force and one
+    RK4 step (the Pinocchio :class:`~notc_pin.sim.plant.Plant` has them)."""
+
+    disturbance: object
+    friction: object
+
+    def model_at(self, t: float):
+        """(model, data) of the true arm in force at time t [s]."""
+
+    def constant_on(self, t0: float, t1: float) -> bool:
+        """True if the inputs are the same at every time in [t0, t1] [s]."""
+
+    def rk4_step(self, t: float, x: np.ndarray, voltage: np.ndarray, h: float) -> np.ndarray:
+        """One classical RK4 step of length h [s] from time t [s]."""

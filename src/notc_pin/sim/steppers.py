@@ -3,15 +3,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import pinocchio as pin
 
 from notc_pin.errors import ConfigError, check_positive
-
-if TYPE_CHECKING:
-    from notc_pin.sim.plant import Plant
+from notc_pin.sim.protocols import RK4Plant
 
 
 class RK4Stepper:
@@ -41,7 +37,7 @@ class RK4Stepper:
             where the maps stay small (:func:`block_for`).
     """
 
-    def __init__(self, plant: Plant, h: float, block: int | None = None) -> None:
+    def __init__(self, plant: RK4Plant, h: float, block: int | None = None) -> None:
         if plant.nq != plant.nv:
             raise ConfigError(
                 f"the RK4 stepper needs nq == nv (revolute/prismatic joints); "
@@ -168,7 +164,7 @@ class ManifoldStepper:
     :class:`RK4Stepper` (``x``, ``voltage``, ``set_state``, ``advance``,
     ``start_acceleration``). Slower than the linear-map stepper, which needs q + dq."""
 
-    def __init__(self, plant: Plant, h: float) -> None:
+    def __init__(self, plant: RK4Plant, h: float) -> None:
         self.plant = plant
         self.h = check_positive("h (integration step, s)", h)
         self.x = np.zeros(plant.nx)
