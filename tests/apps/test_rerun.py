@@ -9,6 +9,7 @@ def _run(argv):
     assert main(argv) == 0
 
 
+@pytest.mark.slow
 def test_rerun_paper_notc_is_byte_identical(tmp_path):
     _run(["run", "notc-disturbed", "--out", str(tmp_path / "a"), "--quiet"])
     _run(["rerun", str(tmp_path / "a" / "notc-disturbed.json"), "--out", str(tmp_path / "b")])

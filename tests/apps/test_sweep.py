@@ -82,6 +82,7 @@ def test_bad_spec_is_one_config_error(tmp_path, text, culprit):
         SweepSpec.load(p)
 
 
+@pytest.mark.slow
 def test_engines_give_identical_tables(spec, tmp_path):
     with InProcess() as e:
         rows = run_sweep(spec, tmp_path / "a", e, progress=False, log=_quiet)
@@ -114,6 +115,7 @@ def test_engines_give_identical_tables(spec, tmp_path):
     assert t.num_rows == 8
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_runs(spec, tmp_path):
     out = tmp_path / "r"
     with InProcess() as e:
@@ -140,6 +142,7 @@ def test_resume_refuses_another_spec(spec, tmp_path):
             run_sweep(other, tmp_path / "x", e, progress=False, log=_quiet)
 
 
+@pytest.mark.slow
 def test_sweep_cli_and_examples_parse(tmp_path, capsys):
     for p in (ROOT / "examples").glob("sweep_*.toml"):
         assert len(SweepSpec.load(p)) >= 1

@@ -7,6 +7,8 @@ import pytest
 from notc_pin.apps.runner import run
 from notc_pin.scenarios.scenario import endurance_scenario
 
+pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
+
 
 @pytest.mark.slow
 def test_600_s_of_moves_and_steps_stay_stable_with_bounded_weights():

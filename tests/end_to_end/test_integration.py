@@ -17,6 +17,8 @@ from notc_pin.models import (
 )
 from notc_pin.sim import Plant
 
+pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
+
 
 @pytest.fixture(scope="module")
 def plant() -> Plant:

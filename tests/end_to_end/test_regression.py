@@ -4,8 +4,12 @@ import json
 import math
 from pathlib import Path
 
+import pytest
+
 from notc_pin.apps.runner import run
 from notc_pin.scenarios.scenario import PAPER_SCENARIOS
+
+pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "notc_disturbed_metrics.json"
 

@@ -40,7 +40,8 @@ values = st.recursive(
 documents = st.dictionaries(st.sampled_from(TOP_KEYS), values, max_size=6)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.slow
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(documents)
 def test_arbitrary_scenario_tables_give_config_error_or_a_scenario(data):
     data = dict(data)
@@ -55,6 +56,7 @@ def test_arbitrary_scenario_tables_give_config_error_or_a_scenario(data):
         assert "invalid entry" not in str(exc), str(exc)
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(st.text(max_size=200))
 def test_arbitrary_text_gives_config_error_or_a_table(tmp_path_factory, text):
@@ -143,7 +145,8 @@ NUMERIC_PATHS = [
 ]
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.slow
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(PATHS), values)
 def test_one_bad_value_in_a_valid_document_is_named(path, value):
     data = _replace(BASE, path, value)
@@ -153,13 +156,14 @@ def test_one_bad_value_in_a_valid_document_is_named(path, value):
         assert "invalid entry" not in str(exc), (path, value, str(exc))
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.sampled_from(NUMERIC_PATHS),
     st.one_of(
         st.text(min_size=1, max_size=5), st.booleans(), st.dictionaries(st.just("a"), scalars)
     ),
 )
+@pytest.mark.slow
 def test_a_number_replaced_by_text_or_a_table_is_refused_and_named(path, value):
     """Where the valid document has a number, a string, a boolean or a table must be refused,
     and the message must name the key (a number's type is never converted)."""

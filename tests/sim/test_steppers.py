@@ -146,6 +146,7 @@ def test_network_update_is_eqs_1_to_4():
     np.testing.assert_array_equal(p[:6], net.W1.ravel())
 
 
+@pytest.mark.slow
 def test_measurement_noise_run_is_seeded():
     from notc_pin.sim import MeasurementNoise
 

@@ -447,6 +447,7 @@ def test_speed_scales_playback_time_not_the_readout(paper_run, tmp_path, capsys)
     assert [_digit_shown(anim, s, 5.0) for s in range(4)] == [1, 0, 0, 0]  # still reads 10.00 s
 
 
+@pytest.mark.slow
 def test_n_dof_robot_with_meshes(tmp_path):
     """UR5 of example-robot-data: .dae meshes through package:// paths, six joints."""
     try:
@@ -562,6 +563,7 @@ def _get(url: str) -> int:
         return -1
 
 
+@pytest.mark.slow
 def test_serve_plays_on_localhost_and_says_when_a_port_is_taken(paper_run, monkeypatch):
     result, _, _ = paper_run
     blocker = socket.socket()
@@ -609,6 +611,7 @@ def test_serve_plays_on_localhost_and_says_when_a_port_is_taken(paper_run, monke
         viewer.serve(result, zmq_url=f"tcp://127.0.0.1:{free}")
 
 
+@pytest.mark.slow
 def test_view_command_prints_url_and_stops_on_ctrl_c(paper_run):
     _, csv_path, _ = paper_run
     code = (
