@@ -156,6 +156,9 @@ def standard_metrics(
     m["rms_voltage_V"] = rms(r, "voltage").tolist()
     m["peak_voltage_V"] = np.abs(r["voltage"]).max(axis=0).tolist()
     m["peak_current_A"] = np.abs(r["current"]).max(axis=0).tolist()
+    supply = r.config.get("drive", {}).get("supply_voltage_V") if "v_cmd" in r else None
+    if supply is not None:
+        m["saturated_time_s"] = saturated_time_s(r, supply).tolist()
     if "nn_weight_norm" in r:
         m["nn_weight_norm_max"] = float(np.max(r["nn_weight_norm"]))
         m["nn_weight_norm_final"] = float(r["nn_weight_norm"][-1])
@@ -167,6 +170,21 @@ def standard_metrics(
             r, step_time, size, horizon=min(1.0, t_end - step_time)
         ).tolist()
     return m
+
+
+def saturated_time_s(result: Result, supply_voltage: float | Sequence[float]) -> np.ndarray:
+    """Time [s] per joint during which the command ``v_cmd`` exceeds the supply, |v_cmd| > V_s
+    [V] (one number or one per joint), so the drive clips it: the count of such samples times
+    the control period (each sample's command is held over one period)."""
+    cmd = result["v_cmd"]
+    nv = cmd.shape[1]
+    if isinstance(supply_voltage, list | tuple | np.ndarray):
+        vs = np.array(check_vector("supply_voltage [V]", supply_voltage, nv))
+    else:
+        vs = np.full(nv, check_positive("supply_voltage [V]", supply_voltage))
+    t = result.time
+    Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
+    return (np.abs(cmd) > vs).sum(axis=0) * Ts
 
 
 def rms_signal(x: np.ndarray) -> np.ndarray:

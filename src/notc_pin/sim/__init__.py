@@ -1,5 +1,5 @@
 """Simulation: the plant (a Pinocchio arm driven by DC motors), its integrators, external torques, the
-closed loop and its result. A plant backend implements :class:`PlantBackend` and :class:`Stepper`."""
+closed loop (with an optional drive and measurement chain) and its result. A plant backend implements :class:`PlantBackend` and :class:`Stepper`."""
 
 from notc_pin.sim.disturbances import (  # noqa: F401
     ExternalTorque,
@@ -9,6 +9,7 @@ from notc_pin.sim.disturbances import (  # noqa: F401
     StepTorque,
     SumTorque,
 )
+from notc_pin.sim.drive import Drive, DriveSpec  # noqa: F401
 from notc_pin.sim.friction import JointFriction  # noqa: F401
 from notc_pin.sim.loop import (  # noqa: F401
     MeasurementNoise,
@@ -21,6 +22,12 @@ from notc_pin.sim.results import (  # noqa: F401
     FORMAT_VERSION,
     SIGNAL_UNITS,
     Result,
+)
+from notc_pin.sim.sensors import (  # noqa: F401
+    CommandDelay,
+    Encoder,
+    SensorSpec,
+    VelocityFilter,
 )
 from notc_pin.sim.steppers import (  # noqa: F401
     ManifoldStepper,

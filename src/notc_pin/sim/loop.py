@@ -11,8 +11,10 @@ import numpy as np
 from notc_pin.control import Controller
 from notc_pin.errors import ConfigError, SimulationDiverged, check_positive
 from notc_pin.models import Reference
+from notc_pin.sim.drive import DriveSpec
 from notc_pin.sim.protocols import PlantBackend
 from notc_pin.sim.results import Result
+from notc_pin.sim.sensors import CommandDelay, Encoder, SensorSpec, VelocityFilter
 from notc_pin.sim.steppers import check_steps
 
 
@@ -85,6 +87,8 @@ def simulate(
     config: dict | None = None,
     progress: Callable[[float], None] | None = None,
     noise: MeasurementNoise | None = None,
+    drive: DriveSpec | None = None,
+    sensors: SensorSpec | None = None,
 ) -> Result:
     """Run the closed loop and log every control instant.
 
@@ -102,6 +106,18 @@ def simulate(
     Args:
         progress: called with the fraction of the run done, about 100 times per run.
         noise: noise on the measured joint angles (the log keeps the true ``q``, and ``q_meas``).
+        drive: the motor drive (:class:`~notc_pin.sim.drive.DriveSpec`); None: ideal, the
+            command is applied. With a drive (or a delay) the log has the controller's command
+            ``v_cmd`` and the applied ``voltage``; the bound ``max_voltage`` is checked on the
+            applied one. With a current limit the plant is advanced one sub-step at a time and
+            the drive acts at each sub-step start (``voltage`` logs the one at the control instant).
+        sensors: the measurement chain (:class:`~notc_pin.sim.sensors.SensorSpec`); None:
+            ideal. An encoder logs ``q_meas``, a velocity estimate ``dq_est`` (the controller
+            gets q_meas and dq_est, never the true v).
+
+    A controller with a method ``applied(voltage)`` gets, when a drive or a delay is
+    configured, the voltage [V] applied to the motors at each control instant, right after
+    ``step`` (for anti-windup or freezing an adaptation under saturation).
     """
     nv, nq = plant.nv, plant.nq
     if controller.nv != nv:
@@ -120,7 +136,10 @@ def simulate(
     controller.reset()
     V0 = np.array(controller.step(0.0, x[:nq].copy(), x[nq : nq + nv].copy()))
     controller.reset()
-    x = plant.initial_state(q_start, V0)
+    if drive is None:
+        x = plant.initial_state(q_start, V0)
+    else:  # at rest under the voltage the drive applies (i = V / R within the current limit)
+        x = plant.initial_state(q_start, drive.build(plant.motors).apply(V0, np.zeros(nv), None))
     stepper = plant.stepper(h, m)
     stepper.set_state(x)
 
@@ -141,6 +160,14 @@ def simulate(
         q_meas = np.zeros((N + 1, nv))
     else:
         q_noise = q_meas = None
+    chain = _Chain(plant, settings, drive, sensors, controller, V0, q_noise, N)
+    if chain.active:
+        q_meas = chain.q_meas
+        if chain.limits_current:
+            stepper = plant.stepper(h, 1)
+            stepper.set_state(x)
+    else:
+        chain = None
     status, message, last = "ok", "", N
     every = max(1, N // 100)
     check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_row
@@ -153,12 +180,15 @@ def simulate(
             row = states[k]
             row[...] = x_now
             q, v = row[:nq], row[nq : nq + nv]
-            if q_noise is None:
+            if chain is not None:
+                V = chain.control(k, t, q, v, row, step, voltages[k])
+            elif q_noise is None:
                 V = step(t, q, v)
+                voltages[k] = V
             else:
                 np.add(q, q_noise[k], out=q_meas[k])
                 V = step(t, q_meas[k], v)
-            voltages[k] = V
+                voltages[k] = V
             for dst, src in copies:
                 dst[k] = src
             if k == N or k - checked >= check_every:
@@ -173,8 +203,11 @@ def simulate(
                 checked = k
             if k == N:
                 break
-            V_in[...] = V
-            stepper.advance(t, m)
+            if chain is not None and chain.limits_current:
+                chain.advance(stepper, t, m, h, voltages[k])
+            else:
+                V_in[...] = voltages[k] if chain is not None else V
+                stepper.advance(t, m)
             accelerations[k] = stepper.start_acceleration
             if progress is not None and k % every == 0:
                 progress(k / N)
@@ -200,11 +233,15 @@ def simulate(
     }
     signals.update({name: arr[sl] for name, arr in ctrl_log.items()})
     signals["current"] = derived["current"]
+    if chain is not None and chain.logs_command:
+        signals["v_cmd"] = chain.v_cmd[sl]
     signals["voltage"] = Vs
     for name in ("tau_ext", "tau_load", "dist_motor"):
         signals[name] = derived[name]
     if q_meas is not None:
         signals["q_meas"] = q_meas[sl]
+    if chain is not None and chain.dq_est is not None:
+        signals["dq_est"] = chain.dq_est[sl]
     signals.update({name: arr[sl] for name, arr in scal_log.items()})
     run_config = {
         "settings": {"duration_s": settings.duration, "Ts_s": Ts, "h_s": h},
@@ -214,6 +251,10 @@ def simulate(
         if noise is None
         else {"q_std_rad": noise.q_std, "seed": noise.seed},
     }
+    if drive is not None:
+        run_config["drive"] = drive.describe()
+    if sensors is not None:
+        run_config["sensors"] = sensors.describe()
     run_config.update(config or {})
     return Result(
         times[sl],
@@ -223,6 +264,84 @@ def simulate(
         status=status,
         message=message,
     )
+
+
+class _Chain:
+    """Drive and sensing around the controller, for :func:`simulate` (inactive when both ideal)."""
+
+    def __init__(self, plant, settings, drive, sensors, controller, V0, q_noise, N) -> None:
+        nv, nq = plant.nv, plant.nq
+        self.nq, self.nv, self.electrical = nq, nv, plant.electrical
+        self.drive = None if drive is None else drive.build(plant.motors)
+        self.limits_current = drive is not None and drive.limits_current
+        s = sensors if sensors is not None else SensorSpec()
+        self.encoder = None
+        if s.counts_per_rev is not None:
+            if nq != nv:
+                raise ConfigError(
+                    f"SensorSpec.counts_per_rev needs revolute/prismatic joints (nq == nv), "
+                    f"the plant has nq={nq}, nv={nv}"
+                )
+            self.encoder = Encoder(s.counts_per_rev, np.array(plant.motors.n), s.encoder_side)
+        self.filter = (
+            None
+            if s.velocity_cutoff_hz is None
+            else VelocityFilter(s.velocity_cutoff_hz, settings.Ts, nv)
+        )
+        self.delay = None if s.delay_periods == 0 else CommandDelay(s.delay_periods, V0)
+        self.active = self.drive is not None or sensors is not None
+        self.logs_command = self.drive is not None or self.delay is not None
+        self.q_noise = q_noise
+        measured = self.encoder is not None or q_noise is not None
+        self.q_meas = np.zeros((N + 1, nv)) if measured else None
+        self.dq_est = None if self.filter is None else np.zeros((N + 1, nv))
+        self.v_cmd = np.zeros((N + 1, nv))
+        self.hook = getattr(controller, "applied", None)
+        self.command = np.zeros(nv)  # the (delayed) command the drive acts on [V]
+
+    def _current(self, x: np.ndarray) -> np.ndarray | None:
+        return x[self.nq + self.nv :] if self.electrical else None
+
+    def control(self, k, t, q, v, x, step, out) -> np.ndarray:
+        """Measure, call the controller, delay, drive: the applied voltage [V] into ``out``."""
+        if self.q_meas is not None:
+            qm = self.q_meas[k]
+            if self.encoder is not None:
+                self.encoder.measure(q, qm)
+            else:
+                qm[...] = q
+            if self.q_noise is not None:
+                qm += self.q_noise[k]
+        else:
+            qm = q
+        if self.filter is not None:
+            vm = self.dq_est[k]
+            vm[...] = self.filter.update(qm)
+        else:
+            vm = v
+        V = step(t, qm, vm)
+        self.v_cmd[k] = V
+        self.command[...] = V if self.delay is None else self.delay.push(V)
+        if self.drive is None:
+            out[...] = self.command
+        else:
+            out[...] = self.drive.apply(self.command, v, self._current(x))
+        if self.hook is not None:
+            self.hook(out)
+        return out
+
+    def advance(self, stepper, t, m, h, first) -> None:
+        """One control period as m sub-steps of h, the current limiter acting at each start
+        (``first``: the applied voltage at the control instant)."""
+        nq, nv = self.nq, self.nv
+        x, V_in = stepper.x, stepper.voltage
+        V_in[...] = first
+        stepper.advance(t, 1)
+        a0 = stepper.start_acceleration.copy()
+        for s in range(1, m):
+            V_in[...] = self.drive.apply(self.command, x[nq : nq + nv], self._current(x))
+            stepper.advance(t + s * h, 1)
+        stepper.start_acceleration[...] = a0
 
 
 def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:

@@ -1,0 +1,140 @@
+"""The motor drive between the controller and the motor: supply saturation, a current limiter
+and PWM/DAC voltage resolution (docs/drive-and-sensing.md).
+
+Applied voltage, per motor, from the command V_c [V]:
+
+1. saturation:      V = clip(V_c, -V_s, V_s)   (supply V_s [V]);
+2. current limit:   if |i| >= i_max and V pushes |i| further (sign(V - R i - K_b n q') = sign(i)),
+                    V = R i_max sign(i) + K_b n q'  (the voltage that holds i at the limit),
+                    clipped again to the supply; reduced model (L -> 0, i = (V - K_b n q') / R):
+                    V = clip(V, K_b n q' - R i_max, K_b n q' + R i_max);
+3. resolution:      V = round(V / dV) dV,  dV = 2 V_s / 2^b  (b bits).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from notc_pin.errors import ConfigError, check_vector
+from notc_pin.models import MotorBank
+
+
+def _per_motor(name: str, value, nv: int) -> np.ndarray:
+    """A positive value per motor from one number or one per motor."""
+    if isinstance(value, list | tuple | np.ndarray):
+        arr = np.array(check_vector(name, value, nv))
+    else:
+        arr = np.full(nv, check_vector(name, value, 1)[0])
+    if np.any(arr <= 0.0):
+        raise ConfigError(f"{name} must be > 0 for every motor, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class DriveSpec:
+    """A motor drive; every part is off when None.
+
+    Attributes:
+        supply_voltage: supply V_s [V] per motor (one number: the same for all); > 0.
+            The applied voltage satisfies |V| <= V_s.
+        current_limit: peak current i_max [A] per motor (one number: the same for all); > 0.
+            The limiter acts at every plant sub-step h (the loop then advances one sub-step at a
+            time), so the current exceeds i_max by at most one sub-step's rise.
+        bits: PWM/DAC resolution b >= 1 (needs ``supply_voltage``): the applied voltage is
+            rounded to the quantum 2 V_s / 2^b [V].
+    """
+
+    supply_voltage: float | tuple[float, ...] | None = None
+    current_limit: float | tuple[float, ...] | None = None
+    bits: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("supply_voltage", "current_limit"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            unit = "V" if name == "supply_voltage" else "A"
+            field = f"DriveSpec.{name} [{unit}]"
+            items = value if isinstance(value, list | tuple | np.ndarray) else [value]
+            arr = np.array(check_vector(field, items))
+            if arr.size == 0 or np.any(arr <= 0.0):
+                raise ConfigError(
+                    f"{field} must be > 0 (one number or one per motor), got {value!r}"
+                )
+            object.__setattr__(
+                self,
+                name,
+                tuple(arr.tolist())
+                if isinstance(value, list | tuple | np.ndarray)
+                else float(arr[0]),
+            )
+        if self.bits is not None:
+            if isinstance(self.bits, bool) or not isinstance(self.bits, int | np.integer):
+                raise ConfigError(f"DriveSpec.bits must be an integer >= 1, got {self.bits!r}")
+            if self.bits < 1:
+                raise ConfigError(f"DriveSpec.bits must be an integer >= 1, got {self.bits!r}")
+            if self.supply_voltage is None:
+                raise ConfigError(
+                    f"DriveSpec.bits={self.bits} needs supply_voltage (the quantum is 2 V_s / 2^b)"
+                )
+
+    @property
+    def limits_current(self) -> bool:
+        return self.current_limit is not None
+
+    def describe(self) -> dict:
+        return {
+            "supply_voltage_V": self.supply_voltage,
+            "current_limit_A": self.current_limit,
+            "bits": self.bits,
+        }
+
+    def build(self, motors: MotorBank) -> Drive:
+        """The drive of these motors (one per joint)."""
+        return Drive(self, motors)
+
+
+class Drive:
+    """A :class:`DriveSpec` applied to a bank of motors; :meth:`apply` is the drive's output."""
+
+    def __init__(self, spec: DriveSpec, motors: MotorBank) -> None:
+        nv = len(motors)
+        self.spec = spec
+        self.nv = nv
+        self.supply = (
+            None
+            if spec.supply_voltage is None
+            else _per_motor("DriveSpec.supply_voltage [V]", spec.supply_voltage, nv)
+        )
+        self.i_max = (
+            None
+            if spec.current_limit is None
+            else _per_motor("DriveSpec.current_limit [A]", spec.current_limit, nv)
+        )
+        self.quantum = None if spec.bits is None else 2.0 * self.supply / 2.0**spec.bits
+        self.R = np.array(motors.R)
+        self.kbn = np.array(motors.K_b * motors.n)  # back-EMF per joint speed [V s / rad]
+
+    def apply(self, command: np.ndarray, v: np.ndarray, current: np.ndarray | None) -> np.ndarray:
+        """Voltage applied to the motors [V] from the command [V], the joint speeds v [rad/s] and
+        the motor currents [A] (None: reduced model, i = (V - K_b n v) / R); see the module."""
+        V = np.array(command, dtype=float)
+        S = self.supply
+        if S is not None:
+            np.clip(V, -S, S, out=V)
+        if self.i_max is not None:
+            emf = self.kbn * v
+            hold = self.R * self.i_max
+            if current is None:
+                np.clip(V, emf - hold, emf + hold, out=V)
+            else:
+                s = np.sign(current)
+                push = (np.abs(current) >= self.i_max) & ((V - self.R * current - emf) * s > 0.0)
+                V = np.where(push, hold * s + emf, V)
+            if S is not None:
+                np.clip(V, -S, S, out=V)
+        if self.quantum is not None:
+            V = np.round(V / self.quantum) * self.quantum
+        return V

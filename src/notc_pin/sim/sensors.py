@@ -1,0 +1,140 @@
+"""The measurement chain between the plant and the controller: an incremental encoder, a velocity
+estimate and a computation delay (docs/drive-and-sensing.md).
+
+Order at each control instant t_k: true joint angle -> encoder quantisation -> + seeded Gaussian
+noise (:class:`~notc_pin.sim.MeasurementNoise`) = q_meas; velocity estimate from q_meas; the
+controller's command computed at t_k is applied from t_{k+d}.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from notc_pin.errors import ConfigError, check_positive
+
+ENCODER_SIDES = ("motor", "joint")
+
+
+def _check_int(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """The controller's sensors; every part is off (ideal) when None / 0.
+
+    Attributes:
+        counts_per_rev: encoder counts per revolution N >= 1 (None: no quantisation).
+        encoder_side: "motor": on the motor shaft, theta_m = n q is measured as
+            floor(theta_m / D) D with D = 2 pi / N, so q_meas lies on the grid 2 pi / (N n);
+            "joint": on the joint, q_meas = floor(q / D) D.
+        velocity_cutoff_hz: cut-off f_c [Hz] > 0 of the velocity estimate (None: the controller
+            gets the true joint velocity): backward difference of q_meas through a first-order
+            low-pass discretised exactly for Ts, w_k = a w_{k-1} + (1 - a) (y_k - y_{k-1}) / Ts,
+            a = exp(-2 pi f_c Ts).
+        delay_periods: computation delay d >= 0 [control periods]: the command computed from the
+            measurement at t_k is applied from t_{k+d}; before t_d the initial command.
+    """
+
+    counts_per_rev: int | None = None
+    encoder_side: str = "motor"
+    velocity_cutoff_hz: float | None = None
+    delay_periods: int = 0
+
+    def __post_init__(self) -> None:
+        if self.counts_per_rev is not None:
+            _check_int("SensorSpec.counts_per_rev", self.counts_per_rev, 1)
+        if self.encoder_side not in ENCODER_SIDES:
+            raise ConfigError(
+                f"SensorSpec.encoder_side must be one of {ENCODER_SIDES}, got {self.encoder_side!r}"
+            )
+        if self.velocity_cutoff_hz is not None:
+            object.__setattr__(
+                self,
+                "velocity_cutoff_hz",
+                check_positive("SensorSpec.velocity_cutoff_hz [Hz]", self.velocity_cutoff_hz),
+            )
+        _check_int("SensorSpec.delay_periods", self.delay_periods, 0)
+
+    def describe(self) -> dict:
+        return {
+            "counts_per_rev": self.counts_per_rev,
+            "encoder_side": self.encoder_side,
+            "velocity_cutoff_hz": self.velocity_cutoff_hz,
+            "delay_periods": self.delay_periods,
+        }
+
+    def joint_quantum(self, gear_ratios: np.ndarray) -> np.ndarray | None:
+        """Grid step of q_meas [rad, joint side] per joint: 2 pi / (N n) or 2 pi / N."""
+        if self.counts_per_rev is None:
+            return None
+        d = 2.0 * math.pi / self.counts_per_rev
+        n = np.asarray(gear_ratios, dtype=float)
+        return d / n if self.encoder_side == "motor" else np.full(n.shape, d)
+
+
+class Encoder:
+    """Incremental encoder, counts taken by rounding down (an edge is counted once passed):
+    measured angle = floor(angle / D) D, D = 2 pi / N on its side (motor or joint)."""
+
+    def __init__(self, counts_per_rev: int, gear_ratios: np.ndarray, side: str = "motor") -> None:
+        self.N = _check_int("counts_per_rev", counts_per_rev, 1)
+        self.D = 2.0 * math.pi / self.N
+        n = np.asarray(gear_ratios, dtype=float)
+        self.n = n if side == "motor" else np.ones_like(n)
+
+    def measure(self, q: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Measured joint angles [rad] of true joint angles q [rad], into ``out``."""
+        np.multiply(q, self.n, out=out)  # angle on the encoder's shaft
+        np.floor(out / self.D, out=out)
+        out *= self.D
+        out /= self.n
+        return out
+
+
+class VelocityFilter:
+    """Backward difference of the measured position through an exactly discretised first-order
+    low-pass: w_k = a w_{k-1} + (1 - a) (y_k - y_{k-1}) / Ts, a = exp(-2 pi f_c Ts) [rad/s].
+
+    The first call (k = 0) takes y_{-1} = y_0 and w_{-1} = 0 (the arm starts at rest)."""
+
+    def __init__(self, cutoff_hz: float, Ts: float, nv: int) -> None:
+        f = check_positive("velocity_cutoff_hz [Hz]", cutoff_hz)
+        self.Ts = check_positive("Ts [s]", Ts)
+        self.a = math.exp(-2.0 * math.pi * f * self.Ts)
+        self.w = np.zeros(nv)
+        self.y = None
+
+    def update(self, y: np.ndarray) -> np.ndarray:
+        """Estimate [rad/s] after the measured position y [rad]; returns the internal state."""
+        if self.y is None:
+            self.y = np.array(y, dtype=float)
+        d = (y - self.y) / self.Ts
+        self.w *= self.a
+        self.w += (1.0 - self.a) * d
+        self.y[...] = y
+        return self.w
+
+
+class CommandDelay:
+    """A delay of d control periods: :meth:`push` returns the command pushed d calls earlier
+    (the initial command for the first d calls)."""
+
+    def __init__(self, d: int, initial: np.ndarray) -> None:
+        self.d = _check_int("delay_periods", d, 0)
+        self.buf = np.tile(np.asarray(initial, dtype=float), (max(self.d, 1), 1))
+        self.k = 0
+
+    def push(self, command: np.ndarray) -> np.ndarray:
+        if self.d == 0:
+            return np.array(command, dtype=float)
+        j = self.k % self.d
+        out = self.buf[j].copy()
+        self.buf[j] = command
+        self.k += 1
+        return out
