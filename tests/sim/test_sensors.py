@@ -1,0 +1,182 @@
+"""The measurement chain: encoder grid, velocity estimate and its error bound, command delay,
+composition with the seeded noise, and every switch off = the ideal loop."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from notc_pin.errors import ConfigError
+from notc_pin.scenarios.scenario import PAPER_SCENARIOS, build
+from notc_pin.sim import (
+    DriveSpec,
+    Encoder,
+    MeasurementNoise,
+    SensorSpec,
+    VelocityFilter,
+    simulate,
+)
+
+TS = 1e-3
+# The paper's shoulder D gain (5 V s/rad on the motor speed) damps the motor in about one control
+# period: any lag in the speed it is given (a filter, one period of delay) makes that loop
+# unstable. The measurement chain is tested on the paper arm with a D gain of 1 V s/rad.
+KD = (1.0, 0.2)
+
+
+def _setup(duration=1.0):
+    b = build(PAPER_SCENARIOS["ct-structured"].with_(kd=KD))
+    return b.plant, b.controller, b.reference, replace(b.settings, duration=duration)
+
+
+def _run(sensors=None, noise=None, drive=None, record=False):
+    plant, ctrl, ref, settings = _setup()
+    seen = []
+    if record:  # what the controller is given
+        step = ctrl.step
+
+        def spy(t, q, v):
+            seen.append((np.array(q), np.array(v)))
+            return step(t, q, v)
+
+        ctrl.step = spy
+    r = simulate(plant, ctrl, ref, settings, noise=noise, drive=drive, sensors=sensors)
+    return plant, r, seen[1:]  # the first call is the initial command's, before the loop
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"counts_per_rev": 0}, "counts_per_rev"),
+        ({"counts_per_rev": -500}, "counts_per_rev"),
+        ({"counts_per_rev": 500.5}, "counts_per_rev"),
+        ({"counts_per_rev": True}, "counts_per_rev"),
+        ({"encoder_side": "wheel"}, "encoder_side"),
+        ({"velocity_cutoff_hz": 0.0}, "velocity_cutoff_hz"),
+        ({"velocity_cutoff_hz": -10.0}, "velocity_cutoff_hz"),
+        ({"velocity_cutoff_hz": math.nan}, "velocity_cutoff_hz"),
+        ({"delay_periods": -1}, "delay_periods"),
+        ({"delay_periods": 1.5}, "delay_periods"),
+        ({"delay_periods": 2.0}, "delay_periods"),
+    ],
+)
+def test_bad_sensors_are_one_line_config_errors(kwargs, field):
+    with pytest.raises(ConfigError, match=field) as info:
+        SensorSpec(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def _same(a, b):
+    assert a.status == b.status and list(a.signals) == list(b.signals)
+    for k in a.signals:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_sensors_switched_off_are_the_ideal_loop():
+    _, ideal, _ = _run()
+    _, off, _ = _run(SensorSpec())
+    _same(ideal, off)
+    _, off, _ = _run(SensorSpec(delay_periods=0), drive=None)
+    _same(ideal, off)
+
+
+def test_seeded_noise_is_unchanged_by_ideal_sensors():
+    noise = MeasurementNoise(q_std=1e-4, seed=7)
+    _, alone, _ = _run(noise=noise)
+    _, with_spec, _ = _run(SensorSpec(), noise=noise)
+    _same(alone, with_spec)
+    draws = np.random.default_rng(7).normal(0.0, 1e-4, size=(alone.time.size, 2))
+    np.testing.assert_array_equal(alone["q_meas"], alone["q"] + draws)
+
+
+@pytest.mark.parametrize("side", ["motor", "joint"])
+def test_measured_angles_lie_on_the_encoder_grid(side):
+    N = 500 if side == "motor" else 2**16  # the arm moves a few mrad in this second
+    plant, r, seen = _run(SensorSpec(counts_per_rev=N, encoder_side=side), record=True)
+    n = np.array(plant.motors.n) if side == "motor" else np.ones(2)
+    step = 2 * math.pi / (N * n)  # joint-side grid
+    counts = r["q_meas"] / step
+    # on the grid to rounding (|counts| < 1e3 here, so 1e-9 is a million ulps of slack at most)
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-9)
+    # rounded down: 0 <= q - q_meas < one count
+    e = r["q"] - r["q_meas"]
+    assert np.all(e >= -1e-15) and np.all(e < step * (1 + 1e-12))
+    assert len(np.unique(r["q_meas"][:, 0])) > 3  # the arm crosses several counts
+    # the controller is given the measured angle, and (no velocity estimate) the true speed
+    np.testing.assert_array_equal(np.array([q for q, _ in seen]), r["q_meas"])
+    np.testing.assert_array_equal(np.array([v for _, v in seen]), r["dq"])
+
+
+def test_noise_is_added_after_the_encoder():
+    N, std, seed = 500, 2e-5, 3
+    plant, r, _ = _run(SensorSpec(counts_per_rev=N), noise=MeasurementNoise(q_std=std, seed=seed))
+    D, n = 2 * math.pi / N, np.array(plant.motors.n)
+    grid = np.floor(r["q"] * n / D) * D / n
+    draws = np.random.default_rng(seed).normal(0.0, std, size=(r.time.size, 2))
+    np.testing.assert_allclose(r["q_meas"], grid + draws, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_delay_shifts_the_applied_command_by_d_rows(d):
+    _, r, _ = _run(SensorSpec(delay_periods=d))
+    V, cmd = r["voltage"], r["v_cmd"]
+    np.testing.assert_array_equal(V[d:], cmd[:-d])
+    # before t_d the initial command: the controller's at t = 0 (the measurement is exact)
+    np.testing.assert_array_equal(V[:d], np.tile(cmd[0], (d, 1)))
+    # with a drive the shifted command is then clipped
+    _, r, _ = _run(SensorSpec(delay_periods=d), drive=DriveSpec(supply_voltage=8.0))
+    np.testing.assert_array_equal(r["voltage"][d:], np.clip(r["v_cmd"][:-d], -8.0, 8.0))
+
+
+def test_loop_velocity_estimate_is_the_filtered_difference_of_q_meas():
+    """Against an independent implementation (scipy lfilter of the backward difference)."""
+    fc = 50.0
+    _, r, seen = _run(SensorSpec(counts_per_rev=2000, velocity_cutoff_hz=fc), record=True)
+    a = math.exp(-2 * math.pi * fc * TS)
+    y = r["q_meas"]
+    d = np.vstack([np.zeros((1, 2)), np.diff(y, axis=0) / TS])
+    w = lfilter([1 - a], [1.0, -a], d, axis=0)
+    np.testing.assert_allclose(r["dq_est"], w, rtol=1e-9, atol=1e-12)
+    # the controller gets the estimate, never the true speed
+    np.testing.assert_array_equal(np.array([v for _, v in seen]), r["dq_est"])
+    assert r.status == "ok" and np.abs(r["dq_est"] - r["dq"]).max() > 0
+
+
+def _bound(A, f, Ts, fc, quantum, k):
+    """|w_k - theta'(k Ts)| <= A w |G - 1| + quantum / Ts + a^k A w |G| (docs/drive-and-sensing.md):
+    G = [(1 - z^-1) / (j w Ts)] (1 - a) / (1 - a z^-1) at z = e^{j w Ts} is the steady-state gain
+    from theta' to the estimate; floor quantisation errors in [0, quantum) differ by less than
+    a quantum, and the filter's impulse response is positive with sum 1; the start (w = 0 at
+    rest) decays as a^k."""
+    w = 2 * math.pi * f
+    a = math.exp(-2 * math.pi * fc * Ts)
+    z1 = np.exp(-1j * w * Ts)
+    G = (1 - z1) / (1j * w * Ts) * (1 - a) / (1 - a * z1)
+    return A * w * abs(G - 1) + quantum / Ts + a**k * A * w * abs(G), A * w * abs(G - 1)
+
+
+@pytest.mark.parametrize("counts", [None, 1024])
+def test_velocity_estimate_error_on_a_sine_within_the_stated_bound(counts):
+    A, f, fc, n = 0.5, 2.0, 50.0, 88.0
+    k = np.arange(3001)
+    t = k * TS
+    theta = A * np.sin(2 * math.pi * f * t)
+    y = theta.copy()[:, None]
+    if counts is not None:
+        enc = Encoder(counts, np.array([n]), "motor")
+        y = np.array([enc.measure(row, np.empty(1)) for row in y])
+    vf = VelocityFilter(fc, TS, 1)
+    est = np.array([vf.update(row).copy() for row in y])[:, 0]
+    err = np.abs(est - A * 2 * math.pi * f * np.cos(2 * math.pi * f * t))
+    quantum = 0.0 if counts is None else 2 * math.pi / (counts * n)
+    bound, steady = _bound(A, f, TS, fc, quantum, k)
+    assert np.all(err <= bound * (1 + 1e-9))  # 1e-9: rounding of the recursion
+    # the bound is the steady-state error itself once the start has decayed: sampled 500 times
+    # a period, the sampled peak of the error sine is within (pi/500)^2/2 = 2e-5 of it
+    late = k >= 2000
+    if counts is None:
+        assert err[late].max() >= steady * (1 - 1e-4)
+    else:
+        assert err[late].max() >= steady * (1 - 1e-4) - quantum / TS
