@@ -327,7 +327,7 @@ class _Chain:
         else:
             out[...] = self.drive.apply(self.command, v, self._current(x))
         if self.hook is not None:
-            self.hook(out)
+            self.hook(out.copy())
         return out
 
     def advance(self, stepper, t, m, h, first) -> None:
