@@ -15,6 +15,7 @@ from notc_pin.sim import (
     Encoder,
     MeasurementNoise,
     SensorSpec,
+    TrackingObserver,
     VelocityFilter,
     simulate,
 )
@@ -57,6 +58,9 @@ def _run(sensors=None, noise=None, drive=None, record=False):
         ({"velocity_cutoff_hz": 0.0}, "velocity_cutoff_hz"),
         ({"velocity_cutoff_hz": -10.0}, "velocity_cutoff_hz"),
         ({"velocity_cutoff_hz": math.nan}, "velocity_cutoff_hz"),
+        ({"velocity_observer_bandwidth": 0.0}, "velocity_observer_bandwidth"),
+        ({"velocity_observer_bandwidth": -5.0}, "velocity_observer_bandwidth"),
+        ({"velocity_observer_bandwidth": 100.0, "velocity_cutoff_hz": 50.0}, "exclude"),
         ({"delay_periods": -1}, "delay_periods"),
         ({"delay_periods": 1.5}, "delay_periods"),
         ({"delay_periods": 2.0}, "delay_periods"),
@@ -180,3 +184,56 @@ def test_velocity_estimate_error_on_a_sine_within_the_stated_bound(counts):
         assert err[late].max() >= steady * (1 - 1e-4)
     else:
         assert err[late].max() >= steady * (1 - 1e-4) - quantum / TS
+
+
+def _observer_tf(wo, Ts):
+    """Transfer function y -> v of the tracking observer, derived by hand from its equations:
+    with u = 1 - z^-1, E / Y = u^2 / D, W / Y = (beta / Ts) u / D, D = u^2 + z^-1 (alpha u + beta),
+    so V / Y = (beta u + alpha u^2) / (Ts D): b = (alpha + beta, -(2 alpha + beta), alpha) / Ts,
+    a = (1, alpha + beta - 2, 1 - alpha)."""
+    r = math.exp(-wo * Ts)
+    al, be = 1 - r * r, (1 - r) ** 2
+    b = np.array([al + be, -(2 * al + be), al]) / Ts
+    return b, np.array([1.0, al + be - 2.0, 1.0 - al]), r
+
+
+def test_loop_observer_is_its_transfer_function():
+    """The observer started at rest (p = y_0, w = 0) is the LTI filter of y - y_0 from zero state
+    (a constant y keeps w = 0); the transfer function is derived independently in the test."""
+    wo = 300.0
+    _, r, seen = _run(SensorSpec(counts_per_rev=2000, velocity_observer_bandwidth=wo), record=True)
+    b, a, _ = _observer_tf(wo, TS)
+    y = r["q_meas"]
+    np.testing.assert_allclose(r["dq_est"], lfilter(b, a, y - y[0], axis=0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(np.array([v for _, v in seen]), r["dq_est"])
+    assert r.config["sensors"]["velocity_observer_bandwidth_rad_s"] == wo
+
+
+@pytest.mark.parametrize("counts", [None, 1024])
+def test_observer_error_on_a_sine_within_the_stated_bound(counts):
+    """|w_k - theta'| <= A w |G - 1| + Delta ||h||_1 once the start has decayed, G = H(e^{jwTs})/(jw)
+    with H the transfer function y -> w, ||h||_1 the l1 norm of its impulse response (the floor
+    errors lie in [0, Delta)). The start decays as (k+1) r^k (double pole r): read from the K
+    with (K+1) r^K < 1e-12, where it is below 1e-9 A w (the slack added)."""
+    A, f, wo, n = 0.5, 2.0, 100.0, 88.0
+    w = 2 * math.pi * f
+    k = np.arange(4001)
+    t = k * TS
+    y = (A * np.sin(w * t))[:, None]
+    if counts is not None:
+        enc = Encoder(counts, np.array([n]), "motor")
+        y = np.array([enc.measure(row, np.empty(1)) for row in y])
+    obs = TrackingObserver(wo, TS, 1)
+    est = np.array([obs.update(row).copy() for row in y])[:, 0]
+    err = np.abs(est - A * w * np.cos(w * t))
+    b, a, r = _observer_tf(wo, TS)
+    z1 = np.exp(-1j * w * TS)
+    G = (b[0] + b[1] * z1 + b[2] * z1**2) / (a[0] + a[1] * z1 + a[2] * z1**2) / (1j * w)
+    impulse = lfilter(b, a, np.r_[1.0, np.zeros(5000)])  # r^5000 (5000) ~ 0: the whole norm
+    quantum = 0.0 if counts is None else 2 * math.pi / (counts * n)
+    steady = A * w * abs(G - 1)
+    bound = steady + quantum * np.abs(impulse).sum() + 1e-9 * A * w
+    K = next(j for j in range(10_000) if (j + 1) * r**j < 1e-12)
+    late = k >= K
+    assert np.all(err[late] <= bound * (1 + 1e-9))
+    assert err[k >= 3000].max() >= steady * (1 - 1e-4) - quantum * np.abs(impulse).sum()

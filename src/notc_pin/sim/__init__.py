@@ -27,6 +27,7 @@ from notc_pin.sim.sensors import (  # noqa: F401
     CommandDelay,
     Encoder,
     SensorSpec,
+    TrackingObserver,
     VelocityFilter,
 )
 from notc_pin.sim.steppers import (  # noqa: F401

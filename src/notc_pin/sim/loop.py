@@ -14,7 +14,13 @@ from notc_pin.models import Reference
 from notc_pin.sim.drive import DriveSpec
 from notc_pin.sim.protocols import PlantBackend
 from notc_pin.sim.results import Result
-from notc_pin.sim.sensors import CommandDelay, Encoder, SensorSpec, VelocityFilter
+from notc_pin.sim.sensors import (
+    CommandDelay,
+    Encoder,
+    SensorSpec,
+    TrackingObserver,
+    VelocityFilter,
+)
 from notc_pin.sim.steppers import check_steps
 
 
@@ -112,7 +118,7 @@ def simulate(
             applied one. With a current limit the plant is advanced one sub-step at a time and
             the drive acts at each sub-step start (``voltage`` logs the one at the control instant).
         sensors: the measurement chain (:class:`~notc_pin.sim.sensors.SensorSpec`); None:
-            ideal. An encoder logs ``q_meas``, a velocity estimate ``dq_est`` (the controller
+            ideal. An encoder logs ``q_meas``, a velocity estimate (filter or tracking observer) ``dq_est`` (the controller
             gets q_meas and dq_est, never the true v).
 
     A controller with a method ``applied(voltage)`` gets, when a drive or a delay is
@@ -283,11 +289,11 @@ class _Chain:
                     f"the plant has nq={nq}, nv={nv}"
                 )
             self.encoder = Encoder(s.counts_per_rev, np.array(plant.motors.n), s.encoder_side)
-        self.filter = (
-            None
-            if s.velocity_cutoff_hz is None
-            else VelocityFilter(s.velocity_cutoff_hz, settings.Ts, nv)
-        )
+        self.filter = None
+        if s.velocity_cutoff_hz is not None:
+            self.filter = VelocityFilter(s.velocity_cutoff_hz, settings.Ts, nv)
+        elif s.velocity_observer_bandwidth is not None:
+            self.filter = TrackingObserver(s.velocity_observer_bandwidth, settings.Ts, nv)
         self.delay = None if s.delay_periods == 0 else CommandDelay(s.delay_periods, V0)
         self.active = self.drive is not None or sensors is not None
         self.logs_command = self.drive is not None or self.delay is not None

@@ -37,6 +37,9 @@ class SensorSpec:
             gets the true joint velocity): backward difference of q_meas through a first-order
             low-pass discretised exactly for Ts, w_k = a w_{k-1} + (1 - a) (y_k - y_{k-1}) / Ts,
             a = exp(-2 pi f_c Ts).
+        velocity_observer_bandwidth: bandwidth w_o [rad/s] > 0 of a tracking observer of the
+            measured position (None: not used; exclusive with ``velocity_cutoff_hz``), see
+            :class:`TrackingObserver`.
         delay_periods: computation delay d >= 0 [control periods]: the command computed from the
             measurement at t_k is applied from t_{k+d}; before t_d the initial command.
     """
@@ -44,6 +47,7 @@ class SensorSpec:
     counts_per_rev: int | None = None
     encoder_side: str = "motor"
     velocity_cutoff_hz: float | None = None
+    velocity_observer_bandwidth: float | None = None
     delay_periods: int = 0
 
     def __post_init__(self) -> None:
@@ -59,6 +63,20 @@ class SensorSpec:
                 "velocity_cutoff_hz",
                 check_positive("SensorSpec.velocity_cutoff_hz [Hz]", self.velocity_cutoff_hz),
             )
+        if self.velocity_observer_bandwidth is not None:
+            object.__setattr__(
+                self,
+                "velocity_observer_bandwidth",
+                check_positive(
+                    "SensorSpec.velocity_observer_bandwidth [rad/s]",
+                    self.velocity_observer_bandwidth,
+                ),
+            )
+            if self.velocity_cutoff_hz is not None:
+                raise ConfigError(
+                    "SensorSpec.velocity_observer_bandwidth and velocity_cutoff_hz exclude each "
+                    f"other, got {self.velocity_observer_bandwidth!r} and {self.velocity_cutoff_hz!r}"
+                )
         _check_int("SensorSpec.delay_periods", self.delay_periods, 0)
 
     def describe(self) -> dict:
@@ -66,6 +84,7 @@ class SensorSpec:
             "counts_per_rev": self.counts_per_rev,
             "encoder_side": self.encoder_side,
             "velocity_cutoff_hz": self.velocity_cutoff_hz,
+            "velocity_observer_bandwidth_rad_s": self.velocity_observer_bandwidth,
             "delay_periods": self.delay_periods,
         }
 
@@ -119,6 +138,41 @@ class VelocityFilter:
         self.w += (1.0 - self.a) * d
         self.y[...] = y
         return self.w
+
+
+class TrackingObserver:
+    """Second-order (PLL-type) tracking observer of the measured position y [rad]: predict with
+    the integrator's speed w, correct with the error e_k = y_k - (p_{k-1} + Ts w_{k-1}), and give
+    the PI output as the estimate v_k [rad/s]:
+
+        p_k = p_{k-1} + Ts w_{k-1} + alpha e_k,   w_k = w_{k-1} + (beta / Ts) e_k,
+        v_k = w_k + (alpha / Ts) e_k,
+
+    alpha = 1 - r^2, beta = (1 - r)^2, r = exp(-w_o Ts): the characteristic polynomial
+    z^2 - (2 - alpha - beta) z + (1 - alpha) = (z - r)^2 has the double pole r, the exact image of
+    the critically damped continuous pair s = -w_o. Type 2: a ramp is tracked without error.
+    The first call takes p_{-1} = y_0, w_{-1} = 0 (the arm starts at rest)."""
+
+    def __init__(self, bandwidth: float, Ts: float, nv: int) -> None:
+        wo = check_positive("velocity_observer_bandwidth [rad/s]", bandwidth)
+        self.Ts = check_positive("Ts [s]", Ts)
+        self.r = r = math.exp(-wo * self.Ts)
+        self.alpha, self.beta = 1.0 - r * r, (1.0 - r) ** 2
+        self.w = np.zeros(nv)
+        self.v = np.zeros(nv)
+        self.p = None
+
+    def update(self, y: np.ndarray) -> np.ndarray:
+        """Estimate v [rad/s] after the measured position y [rad]; returns the internal buffer."""
+        if self.p is None:
+            self.p = np.array(y, dtype=float)
+        self.p += self.Ts * self.w  # prediction
+        e = y - self.p
+        self.p += self.alpha * e
+        self.w += (self.beta / self.Ts) * e
+        np.multiply(self.alpha / self.Ts, e, out=self.v)
+        self.v += self.w
+        return self.v
 
 
 class CommandDelay:
