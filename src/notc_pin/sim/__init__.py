@@ -9,7 +9,14 @@ from notc_pin.sim.disturbances import (  # noqa: F401
     StepTorque,
     SumTorque,
 )
-from notc_pin.sim.friction import JointFriction  # noqa: F401
+from notc_pin.sim.friction import (  # noqa: F401
+    Backlash,
+    JointElasticity,
+    JointFriction,
+    LuGreFriction,
+    StribeckFriction,
+    deadzone,
+)
 from notc_pin.sim.loop import (  # noqa: F401
     MeasurementNoise,
     SimulationSettings,

@@ -1,12 +1,23 @@
 """The true plant: a Pinocchio model driven through geared DC motors, integrated by fixed-step RK4
 (the Pinocchio :class:`~notc_pin.sim.protocols.PlantBackend`).
 
-State ``x = (q, v, i)``: joint positions q [rad] (nq), joint velocities v [rad/s] (nv) and motor
-currents i [A] (nv; absent in the reduced model L -> 0, where i = (V - K_b n v) / R).
+State ``x = (q, v, i, q_m, w_m, z)``: joint positions q [rad] (nq), joint velocities v [rad/s]
+(nv), motor currents i [A] (nv; absent in the reduced model L -> 0, where i = (V - K_b n w) / R),
+then only with elastic joints the rotor angle q_m = theta_m / n [rad] and speed
+w_m = omega_m / n [rad/s] (joint side, nv each), then only with LuGre friction the bristle
+deflections z [rad] (nv).
 
-Dynamics (joint side), with A = diag(n^2 J_m) carried by ``model.armature``:
-    (M(q) + A) q'' + h(q, q') = n K_m i - n^2 B_m q' + tau_ext(t) + tau_f(q')   (solved by ABA)
+Rigid gears (A = diag(n^2 J_m) carried by ``model.armature``), joint side:
+    (M(q) + A) q'' + h(q, q') = n K_m i - n^2 B_m q' + tau_ext(t) + tau_f   (solved by ABA)
     L di/dt = V - R i - K_b n q'
+
+Elastic joints (``model.armature`` = 0; J_r = n^2 J_m is the rotor's own inertia), joint side:
+    M(q) q'' + h(q, q') = tau_s + tau_ext(t) + tau_f                         (solved by ABA)
+    J_r w_m' = n K_m i - n^2 B_m w_m - tau_s
+    L di/dt = V - R i - K_b n w_m
+    tau_s = k dz(q_m - q) + d (w_m - q') c,  dz = dead zone of the backlash (identity without),
+    c = 1 in contact, 0 inside the gap (always 1 without backlash).
+Joint friction tau_f acts on the link speed q'.
 """
 
 from __future__ import annotations
@@ -17,10 +28,28 @@ import pinocchio as pin
 from notc_pin.errors import ConfigError
 from notc_pin.models import MotorBank
 from notc_pin.sim.disturbances import ExternalTorque, NoTorque
-from notc_pin.sim.friction import JointFriction
+from notc_pin.sim.friction import (
+    Backlash,
+    JointElasticity,
+    JointFriction,
+    LuGreFriction,
+    StribeckFriction,
+    deadzone,
+)
 from notc_pin.sim.steppers import ManifoldStepper, RK4Stepper, block_for, check_steps
 
-__all__ = ["JointFriction", "ManifoldStepper", "Plant", "RK4Stepper", "block_for", "check_steps"]
+__all__ = [
+    "Backlash",
+    "JointElasticity",
+    "JointFriction",
+    "LuGreFriction",
+    "ManifoldStepper",
+    "Plant",
+    "RK4Stepper",
+    "StribeckFriction",
+    "block_for",
+    "check_steps",
+]
 
 
 class Plant:
@@ -34,6 +63,14 @@ class Plant:
         friction: unmodelled joint friction of the true arm, or None.
         model_changes: (time [s], model) pairs: from each time on, the true arm is that model
             (e.g. a payload attached mid-run); times must increase.
+        friction_model: a :class:`StribeckFriction` or :class:`LuGreFriction` joint friction
+            instead of ``friction`` (not both), or None.
+        elasticity: elastic joints (the rotor angle becomes a state), or None (rigid gears).
+        backlash: a dead zone in the transmission; needs ``elasticity``.
+
+    Rigid gears with no or static friction use the linear-map :class:`RK4Stepper`; elastic
+    joints and LuGre friction the general :class:`ManifoldStepper` (one Python-level
+    :meth:`rk4_step` per sub-step).
     """
 
     def __init__(
@@ -44,9 +81,20 @@ class Plant:
         electrical: bool = True,
         friction: JointFriction | None = None,
         model_changes: tuple[tuple[float, pin.Model], ...] = (),
+        friction_model: StribeckFriction | LuGreFriction | None = None,
+        elasticity: JointElasticity | None = None,
+        backlash: Backlash | None = None,
     ) -> None:
         motors.check_size(model.nv, "true model")
-        self.models = [self._with_armature(model, motors)]
+        self._check_mechanics(model.nv, friction, friction_model, elasticity, backlash)
+        self.elasticity = elasticity
+        self.backlash = backlash
+        self.lugre = friction_model if isinstance(friction_model, LuGreFriction) else None
+        if isinstance(friction_model, StribeckFriction):
+            friction = friction_model  # static: same path as JointFriction
+        self.elastic = elasticity is not None
+        armature = np.zeros(model.nv) if self.elastic else motors.armature
+        self.models = [self._with_armature(model, armature)]
         self.change_times: list[float] = []
         for t_change, m in model_changes:
             if m.nv != model.nv or m.nq != model.nq:
@@ -54,12 +102,13 @@ class Plant:
             if self.change_times and t_change <= self.change_times[-1]:
                 raise ConfigError("model change times must increase")
             self.change_times.append(float(t_change))
-            self.models.append(self._with_armature(m, motors))
+            self.models.append(self._with_armature(m, armature))
         self.datas = [m.createData() for m in self.models]
         self.model, self.data = self.models[0], self.datas[0]
-        if friction is not None and friction.viscous.size != model.nv:
+        if friction is not None and np.size(friction.viscous) != model.nv:
             raise ConfigError(
-                f"JointFriction has {friction.viscous.size} joints, the model has {model.nv}"
+                f"{type(friction).__name__} has {np.size(friction.viscous)} joints, "
+                f"the model has {model.nv}"
             )
         self.friction = friction
         self.motors = motors
@@ -67,6 +116,18 @@ class Plant:
         self.electrical = bool(electrical)
         self.nq, self.nv = model.nq, model.nv
         self.nx = self.nq + self.nv + (self.nv if self.electrical else 0)
+        self.extended = self.elastic or self.lugre is not None
+        if self.elastic:
+            self._iqm = slice(self.nx, self.nx + self.nv)  # q_m = theta_m / n [rad]
+            self._iwm = slice(self.nx + self.nv, self.nx + 2 * self.nv)  # w_m [rad/s]
+            self.nx += 2 * self.nv
+            self._k = np.array(elasticity.stiffness)
+            self._d = np.array(elasticity.damping)
+            self._Jr = np.array(motors.armature)  # rotor inertia n^2 J_m [kg m^2, joint side]
+            self._half_gap = None if backlash is None else 0.5 * np.array(backlash.width)
+        if self.lugre is not None:
+            self._iz = slice(self.nx, self.nx + self.nv)  # bristle deflection z [rad]
+            self.nx += self.nv
         self._n = np.array(motors.n)
         self._gain = np.array(motors.torque_gain)  # n K_m [N m / A]
         self._visc = np.array(motors.viscous)  # n^2 B_m [N m s / rad]
@@ -75,10 +136,34 @@ class Plant:
         self._kbn = np.array(motors.K_b * motors.n)  # back-EMF per joint speed [V s / rad]
 
     @staticmethod
-    def _with_armature(model: pin.Model, motors: MotorBank) -> pin.Model:
+    def _with_armature(model: pin.Model, armature: np.ndarray) -> pin.Model:
         m = pin.Model(model)
-        m.armature = np.array(motors.armature, dtype=float)
+        m.armature = np.array(armature, dtype=float)
         return m
+
+    @staticmethod
+    def _check_mechanics(nv, friction, friction_model, elasticity, backlash) -> None:
+        if friction is not None and friction_model is not None:
+            raise ConfigError("give either friction or friction_model to the Plant, not both")
+        if friction_model is not None and not isinstance(
+            friction_model, StribeckFriction | LuGreFriction
+        ):
+            raise ConfigError(
+                "friction_model must be a StribeckFriction or LuGreFriction, "
+                f"got {type(friction_model).__name__}"
+            )
+        if backlash is not None and elasticity is None:
+            raise ConfigError(
+                "backlash needs elasticity: a gap in a rigid gear transmits no defined "
+                "torque, give a JointElasticity (a stiff spring if the gear is stiff)"
+            )
+        for name, obj in (
+            ("friction_model", friction_model),
+            ("elasticity", elasticity),
+            ("backlash", backlash),
+        ):
+            if obj is not None and obj.nv != nv:
+                raise ConfigError(f"{name} has {obj.nv} joints, the model has {nv}")
 
     def model_at(self, t: float) -> tuple[pin.Model, pin.Data]:
         """The true model (and its data) in force at time t [s]."""
@@ -104,25 +189,60 @@ class Plant:
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Views (q, v, i) into state ``x``; i is None for the reduced model."""
         nq, nv = self.nq, self.nv
-        return x[:nq], x[nq : nq + nv], (x[nq + nv :] if self.electrical else None)
+        i = x[nq + nv : nq + 2 * nv] if self.electrical else None
+        return x[:nq], x[nq : nq + nv], i
 
-    def make_state(self, q, v=None, current=None) -> np.ndarray:
-        """A state vector from q [rad], v [rad/s] (default 0) and motor currents [A] (default 0)."""
+    def rotor(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Views (q_m, w_m) of the rotor angle theta_m / n [rad] and speed omega_m / n [rad/s]
+        (joint side) in state ``x``; for rigid gears (q, v) themselves."""
+        if self.elastic:
+            return x[self._iqm], x[self._iwm]
+        return x[: self.nq], x[self.nq : self.nq + self.nv]
+
+    def bristle(self, x: np.ndarray) -> np.ndarray | None:
+        """View of the LuGre bristle deflections z [rad] in state ``x`` (None without LuGre)."""
+        return x[self._iz] if self.lugre is not None else None
+
+    def make_state(
+        self, q, v=None, current=None, *, motor_angle=None, motor_speed=None, bristle=None
+    ) -> np.ndarray:
+        """A state vector from q [rad], v [rad/s] (default 0) and motor currents [A] (default 0);
+        with elastic joints the rotor angle theta_m / n [rad] and speed omega_m / n [rad/s]
+        (joint side; default q and v: spring relaxed), with LuGre the bristle deflections z
+        [rad] (default 0)."""
         x = np.zeros(self.nx)
         q = np.asarray(q, dtype=float)
         if q.shape != (self.nq,):
             raise ConfigError(f"initial q must have {self.nq} entries, got shape {q.shape}")
-        x[: self.nq] = q
+        nq, nv = self.nq, self.nv
+        x[:nq] = q
         if v is not None:
-            x[self.nq : self.nq + self.nv] = v
+            x[nq : nq + nv] = v
         if self.electrical and current is not None:
-            x[self.nq + self.nv :] = current
+            x[nq + nv : nq + 2 * nv] = current
+        if self.elastic:
+            x[self._iqm] = q if motor_angle is None else motor_angle
+            x[self._iwm] = x[nq : nq + nv] if motor_speed is None else motor_speed
+        if self.lugre is not None and bristle is not None:
+            x[self._iz] = bristle
         return x
 
     def initial_state(self, q, voltage) -> np.ndarray:
         """The arm at rest at q [rad] with the motor currents at their steady value V / R [A]
-        under motor voltages V (none in the reduced model)."""
-        return self.make_state(q, np.zeros(self.nv), np.asarray(voltage) / self.motors.R)
+        under motor voltages V (none in the reduced model). With elastic joints the rotor is at
+        rest too, its angle deflecting the spring by k dz(delta) = g(q) (the gravity torque,
+        beyond the backlash gap): the link starts in equilibrium."""
+        current = np.asarray(voltage) / self.motors.R
+        if not self.elastic:
+            return self.make_state(q, np.zeros(self.nv), current)
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise ConfigError(f"initial q must have {self.nq} entries, got shape {q.shape}")
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        delta = g / self._k
+        if self._half_gap is not None:
+            delta = delta + np.sign(g) * self._half_gap
+        return self.make_state(q, np.zeros(self.nv), current, motor_angle=q + delta)
 
     def joint_angles(self, q: np.ndarray) -> np.ndarray:
         """Configurations q, shape (N, nq), as joint angles [rad], shape (N, nv): q itself for
@@ -133,16 +253,28 @@ class Plant:
         return np.stack([pin.difference(self.model, q0, row) for row in q])
 
     def current(self, x: np.ndarray, voltage: np.ndarray) -> np.ndarray:
-        """Motor currents [A]: the state's, or the reduced model's (V - K_b n v)/R."""
-        _, v, i = self.split(x)
+        """Motor currents [A]: the state's, or the reduced model's (V - K_b n w_m)/R (w_m = v
+        for rigid gears)."""
+        i = self.split(x)[2]
         if i is not None:
             return i.copy()
-        return (voltage - self._kbn * v) / self._R
+        return (voltage - self._kbn * self.rotor(x)[1]) / self._R
 
     def motor_torque(self, x: np.ndarray, voltage: np.ndarray) -> np.ndarray:
-        """Joint-side torque from the motors [N m]: n K_m i - n^2 B_m v."""
-        v = self.split(x)[1]
-        return self._gain * self.current(x, voltage) - self._visc * v
+        """Joint-side torque from the motors on the rotor [N m]: n K_m i - n^2 B_m w_m (w_m = v
+        for rigid gears)."""
+        return self._gain * self.current(x, voltage) - self._visc * self.rotor(x)[1]
+
+    def spring_torque(self, q, v, q_m, w_m) -> np.ndarray:
+        """Torque the elastic transmission applies to the link [N m, joint side]:
+        k dz(q_m - q) + d (w_m - v) in contact, 0 inside the backlash gap (arrays of any
+        matching shape, last axis the joints)."""
+        delta = q_m - q
+        rate = w_m - v
+        if self._half_gap is None:
+            return self._k * delta + self._d * rate
+        spring = deadzone(delta, self._half_gap)
+        return self._k * spring + self._d * rate * (spring != 0.0)
 
     # --- dynamics ------------------------------------------------------------------------
     def acceleration(
@@ -152,6 +284,8 @@ class Plant:
 
         ``substep_start`` [s] (default t) is the start of the RK4 sub-step that t lies in:
         switches (steps, model changes) are taken there, smooth torques at t."""
+        if self.extended:
+            return self._extended_derivative(t, x, voltage, substep_start)[self.nv : 2 * self.nv]
         q, v, _ = self.split(x)
         t0 = t if substep_start is None else substep_start
         tau = self.motor_torque(x, voltage) + self.disturbance.stage_torque(t0, t)
@@ -163,14 +297,50 @@ class Plant:
     def derivative(
         self, t: float, x: np.ndarray, voltage: np.ndarray, substep_start: float | None = None
     ) -> np.ndarray:
-        """Time derivative of the state in tangent coordinates: (v, q'', di/dt); see
-        :meth:`acceleration` for ``substep_start``."""
+        """Time derivative of the state in tangent coordinates: (v, q'', di/dt, w_m, w_m', z');
+        see :meth:`acceleration` for ``substep_start``."""
+        if self.extended:
+            return self._extended_derivative(t, x, voltage, substep_start)
         q, v, i = self.split(x)
         dx = np.empty(self.nv * (3 if self.electrical else 2))
         dx[: self.nv] = v
         dx[self.nv : 2 * self.nv] = self.acceleration(t, x, voltage, substep_start)
         if i is not None:
             dx[2 * self.nv :] = (voltage - self._R * i - self._kbn * v) / self._L
+        return dx
+
+    def _extended_derivative(
+        self, t: float, x: np.ndarray, voltage: np.ndarray, substep_start: float | None
+    ) -> np.ndarray:
+        """:meth:`derivative` with elastic joints and/or LuGre friction."""
+        nq, nv = self.nq, self.nv
+        q, v, i = self.split(x)
+        t0 = t if substep_start is None else substep_start
+        dx = np.empty(nv + self.nx - nq)
+        dx[:nv] = v
+        q_m, w_m = self.rotor(x)
+        current = i if i is not None else (voltage - self._kbn * w_m) / self._R
+        tau_motor = self._gain * current - self._visc * w_m
+        if self.elastic:
+            tau_s = self.spring_torque(q, v, q_m, w_m)
+            tau = tau_s + self.disturbance.stage_torque(t0, t)
+            j = self._iqm.start - nq + nv  # tangent offset of q_m
+            dx[j : j + nv] = w_m
+            dx[j + nv : j + 2 * nv] = (tau_motor - tau_s) / self._Jr
+        else:
+            tau = tau_motor + self.disturbance.stage_torque(t0, t)
+        if self.lugre is not None:
+            z = x[self._iz]
+            z_rate = self.lugre.bristle_rate(v, z)
+            tau += self.lugre.torque(v, z, z_rate)
+            j = self._iz.start - nq + nv
+            dx[j : j + nv] = z_rate
+        elif self.friction is not None:
+            tau += self.friction.torque(v)
+        if i is not None:
+            dx[2 * nv : 3 * nv] = (voltage - self._R * i - self._kbn * w_m) / self._L
+        model, data = self.model_at(t0) if self.change_times else (self.model, self.data)
+        dx[nv : 2 * nv] = pin.aba(model, data, q, v, tau)
         return dx
 
     def _advance(self, x: np.ndarray, dx: np.ndarray, dt: float) -> np.ndarray:
@@ -203,7 +373,10 @@ class Plant:
         model, data = self.model_at(t)
         tau = pin.rnea(model, data, q, v, acceleration)
         tau = tau - model.armature * acceleration - self.disturbance.torque(t)
-        if self.friction is not None:
+        if self.lugre is not None:
+            z = self.bristle(x)
+            tau -= self.lugre.torque(v, z, self.lugre.bristle_rate(v, z))
+        elif self.friction is not None:
             tau -= self.friction.torque(v)
         return tau
 
@@ -224,15 +397,38 @@ class Plant:
           tau_m = n K_m i - n^2 B_m v;
         - ``dist_motor`` [N m, motor side]: (K_m / R) V_comp - tau_load / n, the torque the
           compensation voltages V_comp [V] (``compensation``, their sum) must cancel.
+
+        With elastic joints ``tau_load`` is the transmitted torque tau_s (the same
+        M q'' + h - tau_ext - tau_f, as the link has no armature), the currents follow the rotor
+        speed, and there are also ``q_motor`` = theta_m / n [rad, joint side], ``dq_motor`` =
+        omega_m / n [rad/s, joint side], ``thm`` = theta_m [rad, motor side] (the real rotor
+        angle) and ``tau_spring`` = tau_s [N m]; with LuGre friction ``z_bristle`` [rad].
         """
         nq, nv = self.nq, self.nv
         vs = states[:, nq : nq + nv]
-        if self.electrical:
-            current = states[:, nq + nv :]
+        extra = {}
+        if self.elastic:
+            q_m, w_m = states[:, self._iqm], states[:, self._iwm]
+            speed = w_m
         else:
-            current = (voltages - self._kbn * vs) / self._R
-        motor_torque = self._gain * current - self._visc * vs
-        tau_load = motor_torque - np.array(self.model.armature) * accelerations
+            speed = vs
+        if self.electrical:
+            current = states[:, nq + nv : nq + 2 * nv]
+        else:
+            current = (voltages - self._kbn * speed) / self._R
+        if self.elastic:
+            tau_load = self.spring_torque(states[:, :nq], vs, q_m, w_m)
+            extra = {
+                "q_motor": q_m,
+                "dq_motor": w_m,
+                "thm": q_m * self._n,
+                "tau_spring": tau_load,
+            }
+        else:
+            motor_torque = self._gain * current - self._visc * vs
+            tau_load = motor_torque - np.array(self.model.armature) * accelerations
+        if self.lugre is not None:
+            extra["z_bristle"] = states[:, self._iz]
         # (torque() may return a reused buffer: copy each row)
         tau_ext = np.array([self.disturbance.torque(t).copy() for t in times]).reshape(-1, nv)
         comp_gain = np.array(self.motors.K_m / self.motors.R)
@@ -241,18 +437,28 @@ class Plant:
             "tau_ext": tau_ext,
             "tau_load": tau_load,
             "dist_motor": comp_gain * compensation - tau_load / self._n,
+            **extra,
         }
 
     def stepper(self, h: float, substeps: int = 1) -> RK4Stepper | ManifoldStepper:
         """The fast RK4 integrator of this plant with step h [s], for ``substeps`` sub-steps per
-        control period (see :class:`RK4Stepper`, :func:`block_for`)."""
-        if self.nq != self.nv:
+        control period (see :class:`RK4Stepper`, :func:`block_for`); elastic joints, LuGre
+        friction and continuous joints take the general :class:`ManifoldStepper`."""
+        if self.nq != self.nv or self.extended:
             return ManifoldStepper(self, h)
         return RK4Stepper(self, h, block_for(self.nv, substeps))
 
     def energy(self, x: np.ndarray) -> float:
-        """Mechanical energy [J]: arm kinetic + potential + rotor kinetic (armature) energy."""
+        """Mechanical energy [J]: arm kinetic + potential + rotor kinetic (armature) energy;
+        with elastic joints the rotor's 1/2 J_r w_m^2 and the spring's 1/2 k dz(q_m - q)^2."""
         q, v, _ = self.split(x)
         ke = pin.computeKineticEnergy(self.model, self.data, q, v)
         pe = pin.computePotentialEnergy(self.model, self.data, q)
-        return float(ke + pe + 0.5 * np.dot(self.model.armature * v, v))
+        if not self.elastic:
+            return float(ke + pe + 0.5 * np.dot(self.model.armature * v, v))
+        q_m, w_m = self.rotor(x)
+        delta = q_m - q
+        if self._half_gap is not None:
+            delta = deadzone(delta, self._half_gap)
+        rotor = 0.5 * np.dot(self._Jr * w_m, w_m)
+        return float(ke + pe + rotor + 0.5 * np.dot(self._k * delta, delta))
