@@ -256,3 +256,38 @@ def test_backlash_needs_elasticity():
         JointElasticity((0.0,), (0.0,))
     with pytest.raises(ConfigError, match=r"Backlash.width\[1\]"):
         Backlash((0.01, -0.01))
+
+
+@pytest.mark.parametrize("electrical", [True, False])
+def test_elastic_joints_on_the_linear_map_stepper(electrical):
+    """Elastic joints are linear but for the ABA: the linear-map stepper serves them and equals
+    Plant.rk4_step (the general path, which calls the derivative directly) to rounding."""
+    f = StribeckFriction.from_dict(
+        {"coulomb": 0.1, "static": 0.2, "stribeck_velocity": 0.02, "viscous": 0.05}, nv=2
+    )
+    p = Plant(
+        arm(2, vertical_plane=True),
+        motors(2),
+        electrical=electrical,
+        friction_model=f,
+        elasticity=JointElasticity((300.0, 200.0), (0.2, 0.1)),
+    )
+    st = p.stepper(2e-4, 5)
+    assert isinstance(st, RK4Stepper)
+    V = np.array([2.0, -1.0])
+    x0 = p.make_state(
+        np.array([0.3, -0.2]),
+        np.array([0.5, 1.0]),
+        np.array([0.2, -0.1]),
+        motor_angle=np.array([0.31, -0.25]),
+        motor_speed=np.array([-0.4, 2.0]),
+    )
+    st.set_state(x0)
+    st.voltage[:] = V
+    st.advance(0.0, 5)
+    x = x0
+    for s in range(5):
+        x = p.rk4_step(s * 2e-4, x, V, 2e-4)
+    np.testing.assert_allclose(st.x, x, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(x, x0)
+    np.testing.assert_allclose(st.start_acceleration, p.acceleration(0.0, x0, V), rtol=1e-12)

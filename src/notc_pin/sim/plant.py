@@ -68,9 +68,9 @@ class Plant:
         elasticity: elastic joints (the rotor angle becomes a state), or None (rigid gears).
         backlash: a dead zone in the transmission; needs ``elasticity``.
 
-    Rigid gears with no or static friction use the linear-map :class:`RK4Stepper`; elastic
-    joints and LuGre friction the general :class:`ManifoldStepper` (one Python-level
-    :meth:`rk4_step` per sub-step).
+    With no or static friction and no backlash (rigid or elastic joints) the plant uses the
+    linear-map :class:`RK4Stepper`; LuGre friction and backlash the general
+    :class:`ManifoldStepper` (one Python-level :meth:`rk4_step` per sub-step).
     """
 
     def __init__(
@@ -343,6 +343,56 @@ class Plant:
         dx[nv : 2 * nv] = pin.aba(model, data, q, v, tau)
         return dx
 
+    def linear_part(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The parts of the dynamics linear in the state x and the voltage V (nq == nv, no LuGre,
+        no backlash): the tangent derivative is D x + DV V with the link accelerations added to
+        the v rows, and the ABA input torque is T x + TV V + tau_ext (+ static friction).
+        Shapes (nx, nx), (nx, nv), (nv, nx), (nv, nv)."""
+        nv, nx = self.nv, self.nx
+        if self.nq != nv or self.lugre is not None or self.backlash is not None:
+            raise ConfigError("linear_part needs nq == nv, no LuGre friction and no backlash")
+        I = np.eye(nv)
+        vr, ir = slice(nv, 2 * nv), slice(2 * nv, 3 * nv)
+        m = self.motors
+        R, L = np.array(m.R), np.array(m.L)
+        kbn = np.array(m.K_b * m.n)  # back-EMF per joint speed [V s / rad]
+        D = np.zeros((nx, nx))
+        DV = np.zeros((nx, nv))
+        T = np.zeros((nv, nx))
+        TV = np.zeros((nv, nv))
+        D[:nv, vr] = I
+        if not self.elastic:
+            if self.electrical:
+                D[ir, vr] = np.diag(-kbn / L)
+                D[ir, ir] = np.diag(-R / L)
+                DV[ir, :] = np.diag(1.0 / L)
+                T[:, ir] = np.diag(m.torque_gain)
+                T[:, vr] = np.diag(-m.viscous)
+            else:
+                T[:, vr] = np.diag(-(m.viscous + m.torque_gain * kbn / R))
+                TV[:, :] = np.diag(m.torque_gain / R)
+            return D, DV, T, TV
+        qr, qm, wm = slice(0, nv), self._iqm, self._iwm
+        Jr, k, d = self._Jr, self._k, self._d
+        D[qm, wm] = I
+        # rotor: J_r w_m' = n K_m i - n^2 B_m w_m - tau_s, tau_s = k (q_m - q) + d (w_m - v)
+        if self.electrical:
+            D[ir, wm] = np.diag(-kbn / L)
+            D[ir, ir] = np.diag(-R / L)
+            DV[ir, :] = np.diag(1.0 / L)
+            D[wm, ir] = np.diag(m.torque_gain / Jr)
+            D[wm, wm] = np.diag(-m.viscous / Jr)
+        else:
+            D[wm, wm] = np.diag(-(m.viscous + m.torque_gain * kbn / R) / Jr)
+            DV[wm, :] = np.diag(m.torque_gain / R / Jr)
+        D[wm, qm] += np.diag(-k / Jr)
+        D[wm, qr] += np.diag(k / Jr)
+        D[wm, wm] += np.diag(-d / Jr)
+        D[wm, vr] += np.diag(d / Jr)
+        T[:, qm], T[:, qr] = np.diag(k), np.diag(-k)
+        T[:, wm], T[:, vr] = np.diag(d), np.diag(-d)
+        return D, DV, T, TV
+
     def _advance(self, x: np.ndarray, dx: np.ndarray, dt: float) -> np.ndarray:
         """x (+) dt * dx, with q moved on the configuration manifold by ``pin.integrate``."""
         out = np.empty_like(x)
@@ -442,9 +492,9 @@ class Plant:
 
     def stepper(self, h: float, substeps: int = 1) -> RK4Stepper | ManifoldStepper:
         """The fast RK4 integrator of this plant with step h [s], for ``substeps`` sub-steps per
-        control period (see :class:`RK4Stepper`, :func:`block_for`); elastic joints, LuGre
-        friction and continuous joints take the general :class:`ManifoldStepper`."""
-        if self.nq != self.nv or self.extended:
+        control period (see :class:`RK4Stepper`, :func:`block_for`); LuGre friction, backlash
+        and continuous joints take the general :class:`ManifoldStepper`."""
+        if self.nq != self.nv or self.lugre is not None or self.backlash is not None:
             return ManifoldStepper(self, h)
         return RK4Stepper(self, h, block_for(self.nv, substeps))
 

@@ -3,8 +3,10 @@
 A plant backend is one class satisfying :class:`PlantBackend` whose ``stepper`` returns an object
 satisfying :class:`Stepper`; :class:`~notc_pin.sim.Plant` (Pinocchio) is the reference one.
 
-State layout, shared by every backend: ``x = (q, v, i)`` with joint positions q [rad] (nq),
-joint velocities v [rad/s] (nv) and motor currents i [A] (nv, present only if ``electrical``).
+State layout, shared by every backend: ``x = (q, v, i, ...)`` with joint positions q [rad] (nq),
+joint velocities v [rad/s] (nv) and motor currents i [A] (nv, present only if ``electrical``),
+then any states of the backend's own (the Pinocchio plant's rotor angles and speeds of elastic
+joints, LuGre bristle deflections).
 """
 
 from __future__ import annotations
@@ -103,3 +105,7 @@ class RK4Plant(PlantBackend, Protocol):
 
     def rk4_step(self, t: float, x: np.ndarray, voltage: np.ndarray, h: float) -> np.ndarray:
         """One classical RK4 step of length h [s] from time t [s]."""
+
+    def linear_part(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(D, DV, T, TV): tangent derivative D x + DV V (+ accelerations on the v rows), ABA
+        input torque T x + TV V (+ external torque and static friction)."""

@@ -14,8 +14,10 @@ class RK4Stepper:
     """Classical RK4 of a :class:`~notc_pin.sim.plant.Plant` with the voltage held, at one Python-level cost per stage.
 
     Everything in the state derivative except the accelerations is linear in the state, the held
-    voltage V and the external torque: q' = v, L i' = V - R i - K_b n v, and the ABA input torque
-    tau = n K_m i - n^2 B_m v + tau_ext (reduced model: i = (V - K_b n v) / R). So the inputs of
+    voltage V and the external torque (:meth:`Plant.linear_part`): q' = v, L i' = V - R i - K_b n v,
+    and the ABA input torque tau = n K_m i - n^2 B_m v + tau_ext (reduced model:
+    i = (V - K_b n v) / R); with elastic joints also the rotor's J_r w_m' = n K_m i - n^2 B_m w_m
+    - tau_s and tau = tau_s + tau_ext, tau_s = k (q_m - q) + d (w_m - v). So the inputs of
     every RK4 stage (q_j, v_j, tau_j) of a block of ``block`` sub-steps, and the state after the
     block, are *fixed* linear maps of one work vector
 
@@ -30,7 +32,7 @@ class RK4Stepper:
 
     Args:
         plant: the plant (needs nq == nv: revolute/prismatic joints, where ``pin.integrate`` is
-            q + dq).
+            q + dq; no LuGre friction, no backlash: they are not linear).
         h: RK4 step [s].
         block: sub-steps folded into one set of maps (default 1); ``advance`` needs a multiple
             of it. Folding a control period's sub-steps saves one product per sub-step, worth it
@@ -60,25 +62,8 @@ class RK4Stepper:
         self.tau_ext = self.z[iE:iA].reshape(S, nv)  # per stage
         self.accelerations = self.z[iA:].reshape(S, nv)  # a_1 .. a_S of the last block
         I = np.eye(nv)
-        vr, ir = slice(nv, 2 * nv), slice(2 * nv, nx)
-        m = plant.motors
-        R, L = np.array(m.R), np.array(m.L)
-        kbn = np.array(m.K_b * m.n)  # back-EMF per joint speed [V s / rad]
-        # state derivative without accelerations, K = D x + DV V, and the ABA torque T x + TV V
-        D = np.zeros((nx, nx))
-        DV = np.zeros((nx, nv))
-        T = np.zeros((nv, nx))
-        TV = np.zeros((nv, nv))
-        D[:nv, vr] = I
-        if plant.electrical:
-            D[ir, vr] = np.diag(-kbn / L)
-            D[ir, ir] = np.diag(-R / L)
-            DV[ir, :] = np.diag(1.0 / L)
-            T[:, ir] = np.diag(m.torque_gain)
-            T[:, vr] = np.diag(-m.viscous)
-        else:
-            T[:, vr] = np.diag(-(m.viscous + m.torque_gain * kbn / R))
-            TV[:, :] = np.diag(m.torque_gain / R)
+        vr = slice(nv, 2 * nv)
+        D, DV, T, TV = plant.linear_part()
 
         def select(start: int, rows: int) -> np.ndarray:
             P = np.zeros((rows, nz))
