@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mech_helpers import arm, motors
-from scipy.integrate import solve_ivp
+from mech_helpers import arm, link_inertia, motors
+from scipy.integrate import simpson, solve_ivp
 
 from notc_pin.errors import ConfigError
 from notc_pin.sim import JointFriction, LuGreFriction, Plant, RK4Stepper, StribeckFriction
@@ -193,3 +193,37 @@ def test_plant_refuses_bad_friction_combinations():
         Plant(model, mb, friction_model=LuGreFriction.from_dict(GOOD, nv=3))
     with pytest.raises(ConfigError, match="friction_model must be"):
         Plant(model, mb, friction_model=JointFriction([0.1, 0.1], [0.1, 0.1]))
+
+
+def lugre_energy_residual(h: float) -> tuple[float, float]:
+    """E(T) - E(0) minus the integral of the net power, for a horizontal one-link arm with LuGre
+    friction spun up from rest by a constant voltage (v > 0 after t = 0: |v| stays smooth)."""
+    sigma0, sigma1, fc, fs, vs, fv = 50.0, 0.2, 0.2, 0.3, 0.05, 0.05
+    f = LuGreFriction((sigma0,), (sigma1,), (fc,), (fs,), (vs,), (fv,))
+    mb = motors(1)
+    p = Plant(arm(1, vertical_plane=False), mb, friction_model=f)
+    V = np.array([2.0])
+    steps = round(0.5 / h)
+    xs = np.empty((steps + 1, p.nx))
+    xs[0] = x = p.initial_state(np.zeros(1), np.zeros(1))
+    for s in range(steps):
+        xs[s + 1] = x = p.rk4_step(s * h, x, V, h)
+    q, v, i, z = xs.T
+    J = link_inertia(0) + mb.armature[0]
+    E = 0.5 * J * v**2  # horizontal: no potential energy; kinetic of link and rotor
+    g = fc + (fs - fc) * np.exp(-((v / vs) ** 2))
+    zdot = v - sigma0 * np.abs(v) * z / g
+    tau_f = -(sigma0 * z + sigma1 * zdot + fv * v)  # by hand
+    P = mb.torque_gain[0] * i * v - mb.viscous[0] * v**2 + v * tau_f
+    assert np.all(v[1:] > 0.0)
+    return E[-1] - E[0] - simpson(P, dx=h), float(np.abs(P).sum() * h)
+
+
+def test_energy_balance_with_lugre():
+    """Kinetic energy gained = motor work - B_m dissipation + work of the LuGre torque on the
+    link. RK4 and Simpson's rule are fourth order: the residual must fall > 10x when h halves
+    (16x expected); a wrong friction term leaves a residual that does not fall with h."""
+    r1, scale = lugre_energy_residual(1e-3)
+    r2, _ = lugre_energy_residual(5e-4)
+    assert abs(r2) < abs(r1) / 10.0
+    assert abs(r1) < 1e-3 * scale
