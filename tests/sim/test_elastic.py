@@ -291,3 +291,15 @@ def test_elastic_joints_on_the_linear_map_stepper(electrical):
     np.testing.assert_allclose(st.x, x, rtol=1e-12, atol=1e-14)
     assert not np.allclose(x, x0)
     np.testing.assert_allclose(st.start_acceleration, p.acceleration(0.0, x0, V), rtol=1e-12)
+
+
+def test_zero_backlash_is_no_backlash():
+    """A gap of width 0 changes nothing: the same RK4 steps, bit for bit, as without backlash."""
+    model, mb = arm(2, vertical_plane=True), motors(2)
+    el = JointElasticity((300.0, 200.0), (0.2, 0.1))
+    plain = Plant(model, mb, elasticity=el)
+    gap0 = Plant(model, mb, elasticity=el, backlash=Backlash((0.0, 0.0)))
+    V = np.array([2.0, -1.0])
+    x0 = plain.initial_state(np.array([0.3, -0.2]), V)
+    np.testing.assert_array_equal(x0, gap0.initial_state(np.array([0.3, -0.2]), V))
+    np.testing.assert_array_equal(run(plain, x0, V, 2e-4, 50), run(gap0, x0, V, 2e-4, 50))

@@ -273,8 +273,8 @@ class Plant:
         rate = w_m - v
         if self._half_gap is None:
             return self._k * delta + self._d * rate
-        spring = deadzone(delta, self._half_gap)
-        return self._k * spring + self._d * rate * (spring != 0.0)
+        contact = np.abs(delta) >= self._half_gap  # always for a zero width
+        return self._k * deadzone(delta, self._half_gap) + self._d * rate * contact
 
     # --- dynamics ------------------------------------------------------------------------
     def acceleration(
