@@ -269,4 +269,4 @@ class Backlash:
 
 def deadzone(delta: np.ndarray, half_width: np.ndarray) -> np.ndarray:
     """delta - b/2 above b/2, delta + b/2 below -b/2, 0 in between [rad]."""
-    return delta - np.clip(delta, -half_width, half_width)
+    return np.maximum(delta - half_width, 0.0) + np.minimum(delta + half_width, 0.0)
