@@ -4,6 +4,7 @@ no torque inside the backlash gap, and each switch off giving today's plant."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from mech_helpers import arm, link_inertia, motors
 from scipy.integrate import simpson
@@ -68,8 +69,6 @@ def power_terms(p: Plant, xs: np.ndarray, V: np.ndarray, fric) -> tuple[np.ndarr
     nv = p.nv
     k, d = np.array(p.elasticity.stiffness), np.array(p.elasticity.damping)
     E, P = np.empty(len(xs)), np.empty(len(xs))
-    import pinocchio as pin
-
     data = p.model.createData()
     for r, x in enumerate(xs):
         q, v, i = x[:nv], x[nv : 2 * nv], x[2 * nv : 3 * nv]
@@ -252,6 +251,11 @@ def test_general_stepper_for_elastic_and_lugre():
 def test_backlash_needs_elasticity():
     with pytest.raises(ConfigError, match="backlash needs elasticity"):
         Plant(arm(1, vertical_plane=False), motors(1), backlash=Backlash((0.01,)))
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")  # continuous: nq = 2
+    model.appendBodyToJoint(1, pin.Inertia.FromCylinder(1.0, 0.1, 0.05), pin.SE3.Identity())
+    with pytest.raises(ConfigError, match="nq == nv"):
+        Plant(model, motors(1), elasticity=JointElasticity((100.0,), (0.0,)))
     with pytest.raises(ConfigError, match=r"JointElasticity.stiffness\[0\]"):
         JointElasticity((0.0,), (0.0,))
     with pytest.raises(ConfigError, match=r"Backlash.width\[1\]"):

@@ -87,6 +87,11 @@ class Plant:
     ) -> None:
         motors.check_size(model.nv, "true model")
         self._check_mechanics(model.nv, friction, friction_model, elasticity, backlash)
+        if elasticity is not None and model.nq != model.nv:
+            raise ConfigError(
+                f"elastic joints need revolute/prismatic joints (nq == nv); the model has "
+                f"nq={model.nq}, nv={model.nv}"
+            )
         self.elasticity = elasticity
         self.backlash = backlash
         self.lugre = friction_model if isinstance(friction_model, LuGreFriction) else None
