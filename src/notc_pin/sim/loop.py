@@ -244,6 +244,10 @@ def simulate(
     signals["voltage"] = Vs
     for name in ("tau_ext", "tau_load", "dist_motor"):
         signals[name] = derived[name]
+    # mechanics with states of their own (elastic joints: the rotor; LuGre: the bristles)
+    for name in ("thm", "q_motor", "dq_motor", "tau_spring", "z_bristle"):
+        if name in derived:
+            signals[name] = derived[name]
     if q_meas is not None:
         signals["q_meas"] = q_meas[sl]
     if chain is not None and chain.dq_est is not None:
@@ -306,7 +310,7 @@ class _Chain:
         self.command = np.zeros(nv)  # the (delayed) command the drive acts on [V]
 
     def _current(self, x: np.ndarray) -> np.ndarray | None:
-        return x[self.nq + self.nv :] if self.electrical else None
+        return x[self.nq + self.nv : self.nq + 2 * self.nv] if self.electrical else None
 
     def control(self, k, t, q, v, x, step, out) -> np.ndarray:
         """Measure, call the controller, delay, drive: the applied voltage [V] into ``out``."""
@@ -358,7 +362,7 @@ def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
     bad |= (np.abs(S[:, nq : nq + nv]) > s.max_speed).any(axis=1)
     bad |= (np.abs(V) > s.max_voltage).any(axis=1)
     if plant.electrical:
-        bad |= (np.abs(S[:, nq + nv :]) > s.max_current).any(axis=1)
+        bad |= (np.abs(S[:, nq + nv : nq + 2 * nv]) > s.max_current).any(axis=1)
     idx = np.flatnonzero(bad)
     return None if idx.size == 0 else k0 + int(idx[0])
 
@@ -368,7 +372,7 @@ def _check_bounds(
 ) -> None:
     nq, nv, names = plant.nq, plant.nv, plant.joint_names
     v = x[nq : nq + nv]
-    i = x[nq + nv :] if plant.electrical else None
+    i = x[nq + nv : nq + 2 * nv] if plant.electrical else None
     if not (math.isfinite(float(x.sum())) and math.isfinite(float(V.sum()))):
         bad = [names[j] for j in range(nv) if not np.isfinite(v[j])]
         raise SimulationDiverged(f"non-finite state or voltage at t={t:.4f} s (joints {bad})")
