@@ -5,20 +5,32 @@ from notc_pin.control.base import (  # noqa: F401
     Controller,
 )
 from notc_pin.control.baselines import (  # noqa: F401
-    PAPER_ALPHA,
     ClassicCT,
     MotorMap,
     MotorPID,
     SlotineLi,
     SlotineLiRegressor,
-    baseline_gains,
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
-    pd_bandwidth,
     register_slotine_li,
-    slotine_li_gamma_rule,
     true_parameters,
+)
+from notc_pin.control.design import (  # noqa: F401
+    GAIN_MARGIN_SCALES,
+    PAPER_ALPHA,
+    analyse_gains,
+    baseline_gains,
+    design_joint_gains,
+    gains_for_inertia,
+    joint_inertia,
+    joint_model,
+    pd_bandwidth,
+    pd_gains_for_bandwidth,
+    sampled_check,
+    sampled_joint_radius,
+    slotine_li_gamma_rule,
+    zoh,
 )
 from notc_pin.control.network import (  # noqa: F401
     TwoLayerPerceptron,
@@ -31,7 +43,6 @@ from notc_pin.control.notc import (  # noqa: F401
 )
 from notc_pin.control.paper_law import (  # noqa: F401
     IndependentJointCT,
-    pd_gains_for_bandwidth,
 )
 from notc_pin.control.registry import (  # noqa: F401
     CONTROLLERS,

@@ -50,6 +50,14 @@ class Controller(ABC):
 
         The returned array may be reused by the next call; q and v must not be modified."""
 
+    def get_state(self) -> np.ndarray:
+        """The internal state that carries over between steps (integrators, weights,
+        estimates) as one flat array (a copy); empty for a static law."""
+        return np.zeros(0)
+
+    def set_state(self, state: np.ndarray) -> None:  # noqa: B027 (static law: nothing to set)
+        """Restore a state of :meth:`get_state`."""
+
     def describe(self) -> dict:
         """JSON-friendly description of the controller and its parameters."""
         return {"type": type(self).__name__}

@@ -14,7 +14,7 @@ model (reduced, L -> 0; DESIGN.md s.2):
 with the estimated rotor inertia n^2 J^ carried in the controller model's ``armature``, so RNEA,
 CRBA and the regressor include it consistently.
 
-Gains follow one documented rule (:func:`pd_bandwidth`): the closed loop of every model-based
+Gains follow one documented rule (:func:`notc_pin.control.design.baseline_gains`): the closed loop of every model-based
 baseline has a double pole at -omega_n per joint, where omega_n is the natural frequency of the
 scenario's motor-side PD loop, sqrt(n^2 K^ Kp / (R^ D^_jj)), D^ = M^(q0) + n^2 J^. Equal omega_n
 means equal static stiffness against a constant load, M^ omega_n^2 = n^2 K^ Kp / R^ (N m/rad),
@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from notc_pin.control.base import Controller
+from notc_pin.control.design import PAPER_ALPHA, baseline_gains, slotine_li_gamma_rule  # noqa: F401
 from notc_pin.control.paper_law import IndependentJointCT
 from notc_pin.control.registry import BuildContext, register_controller
 from notc_pin.errors import ConfigError, check_nonnegative, check_positive, check_vector
@@ -44,21 +45,6 @@ def model_with_armature(model: pin.Model, motors: MotorBank) -> pin.Model:
     m = pin.Model(model)
     m.armature = np.array(motors.armature, dtype=float)
     return m
-
-
-def pd_bandwidth(
-    model_hat: pin.Model, motors_hat: MotorBank, kp: Sequence[float], q0: Sequence[float]
-) -> np.ndarray:
-    """Natural frequency omega_n [rad/s] per joint of the motor-side PD loop, controller's view.
-
-    omega_n^2 = n^2 K_m^ Kp / (R^ D^_jj), D^ = M^(q0) + diag(n^2 J^) (joint side, kg m^2):
-    the PD's static stiffness n^2 K^ Kp / R^ [N m/rad] divided by the joint's inertia.
-    """
-    kp = np.array(check_vector("kp [V/rad]", kp, model_hat.nv))
-    m = model_with_armature(model_hat, motors_hat)
-    D = pin.crba(m, m.createData(), np.asarray(q0, dtype=float))
-    stiff = motors_hat.n**2 * motors_hat.K_m * kp / motors_hat.R
-    return np.sqrt(stiff / np.diag(D))
 
 
 class MotorMap:
@@ -141,6 +127,13 @@ class MotorPID(IndependentJointCT):
     def reset(self) -> None:
         super().reset()
         self._t_prev = None
+
+    def get_state(self) -> np.ndarray:
+        """The integrator V_i [V]."""
+        return self.signals["v_i"].copy()
+
+    def set_state(self, state) -> None:
+        self.signals["v_i"][:] = state
 
     def step(self, t, q, v):
         V = super().step(t, q, v)  # V_pd + V_ffc + V_ct; signals filled
@@ -424,6 +417,13 @@ class SlotineLi(Controller):
         self._t_prev = None
         self._log_theta()
 
+    def get_state(self) -> np.ndarray:
+        """The estimate theta^."""
+        return self.theta_hat.copy()
+
+    def set_state(self, state) -> None:
+        self.theta_hat[:] = state
+
     def _log_theta(self) -> None:
         if self.theta_true is not None:
             err = (self.theta_hat - self.theta_true) / self.scale
@@ -471,30 +471,6 @@ class SlotineLi(Controller):
 # ---------------------------------------------------------------------------------------------
 # registration: Scenario(controller="pid" | "pid-noct" | "ctc" | "slotine-li" | ...)
 
-PAPER_ALPHA = 0.045  # NOTC learning rate of the paper at Ts = 1 ms (DESIGN.md s.1)
-
-
-def baseline_gains(ctx: BuildContext) -> dict:
-    """The documented gain rule, from the scenario's PD gains and the controller's model only.
-
-    omega_n [rad/s] = :func:`pd_bandwidth` at q_d(0); classic CT: Kp = omega_n^2, Kd = 2 omega_n
-    (double pole at -omega_n); Slotine-Li: Lambda = omega_n, K_D = D^_jj omega_n (double pole at
-    -omega_n with the exact model); PID: omega_i = 2 alpha / Ts (NOTC's output-bias rate).
-    """
-    sc = ctx.scenario
-    q0 = ctx.reference.sample(0.0)[0]
-    wn = pd_bandwidth(ctx.robot.model, ctx.model_motors, sc.kp, q0)
-    m = model_with_armature(ctx.robot.model, ctx.model_motors)
-    D = np.diag(pin.crba(m, m.createData(), q0))
-    return {
-        "omega_n": wn,
-        "ctc_kp": wn**2,
-        "ctc_kd": 2.0 * wn,
-        "sl_lambda": wn,
-        "sl_kd": D * wn,
-        "omega_i": 2.0 * PAPER_ALPHA / sc.Ts,
-    }
-
 
 def _pid(ctx: BuildContext, computed_torque: bool) -> Controller:
     sc = ctx.scenario
@@ -536,41 +512,6 @@ def true_parameters(ctx: BuildContext) -> np.ndarray:
     sc = ctx.scenario
     true_model = apply_perturbation(ctx.robot.model, sc.perturbation)
     return SlotineLiRegressor(true_model).parameters(true_model, MotorBank(sc.true_motors))
-
-
-def slotine_li_gamma_rule(ctx: BuildContext) -> float:
-    """Adaptation gain [1/(N m rad)] that makes Slotine-Li integrate like the PID's integrator.
-
-    At rest, s = -Lambda e and the update theta^' = -Gamma Y^T s changes the torque at the rate
-    Y Gamma Y^T Lambda e: an integral gain [N m/(rad s)]. The PID's integral gain, joint side, is
-    omega_i n^2 K^ Kp / R^ = omega_i D^_jj omega_n^2. With Gamma = gamma diag(scale^2) and Y the
-    gravity regressor at q_d(0), gamma is the largest value for which no joint's adaptive
-    integral gain exceeds the PID's: gamma = min_j omega_i D^_jj omega_n_j / (Y Gamma_1 Y^T)_jj
-    (joints without gravity load are skipped). One gain per robot, independent of the scenario.
-
-    Known limit: the rule looks at gravity at rest only. Along fast motions the inertial and
-    viscous columns raise the adaptation rate; on the UR5's fast trajectory the rule's 88
-    diverges at 1.5 s, soon after the sines' 1 s fade-in ends (checked by hand: 40 diverges at
-    2.2 s, 20 stays stable over 4 s), while on the paper arm it is stable in every scenario. A
-    trajectory-aware rule (the same bound along the reference) gave 0.5-1.2 on the earlier
-    (1 - cos) fast trajectory, far below what is stable.
-    """
-    g = baseline_gains(ctx)
-    reg = SlotineLiRegressor(ctx.robot.model)
-    theta0 = reg.parameters(ctx.robot.model, ctx.model_motors)
-    probe = SlotineLi(
-        ctx.robot.model, ctx.model_motors, g["sl_lambda"], g["sl_kd"], ctx.reference, gamma=0.0
-    )
-    q0 = ctx.reference.sample(0.0)[0]
-    z = np.zeros(reg.nv)
-    Y = reg(q0, z, z, z)
-    ygy = np.einsum("ip,p,ip->i", Y, probe._scales(theta0) ** 2, Y)
-    m = model_with_armature(ctx.robot.model, ctx.model_motors)
-    D = np.diag(pin.crba(m, m.createData(), q0))
-    loaded = ygy > 1e-9 * ygy.max()
-    if not np.any(loaded):
-        raise ConfigError("Slotine-Li gain rule: no joint carries gravity load at q_d(0)")
-    return float(np.min(g["omega_i"] * D[loaded] * g["omega_n"][loaded] / ygy[loaded]))
 
 
 def register_slotine_li(name: str, gamma: float | None = None, projection: bool = True) -> None:

@@ -106,6 +106,15 @@ class NOTC(Controller):
         self.signals["v_nn"][:] = 0.0
         self.signals["nn_weight_norm"][0] = self.network.weight_norm()
 
+    def get_state(self) -> np.ndarray:
+        """The base controller's state, then the network's weights and biases."""
+        return np.concatenate([self.base.get_state(), self.network._theta])
+
+    def set_state(self, state) -> None:
+        k = self.base.get_state().size
+        self.base.set_state(state[:k])
+        self.network._theta[:] = state[k:]
+
     def _input(self, t, q, v) -> np.ndarray:
         if self.input_names == ("q",):
             return q

@@ -159,34 +159,6 @@ class IndependentJointCT(Controller):
         }
 
 
-def pd_gains_for_bandwidth(
-    model_hat: pin.Model,
-    motors_hat: MotorBank,
-    q: np.ndarray,
-    bandwidth: float,
-    damping: float = 1.0,
-) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Default PD gains (Kp [V/rad], Kd [V s/rad], on motor position) that give every joint,
-    seen alone with the controller's model, a second-order error response of natural frequency
-    ``bandwidth`` [rad/s] and damping ratio ``damping``.
-
-    Joint j: inertia I = M^(q)[j, j] + n^2 J_m^ (CRBA at ``q``), stiffness n^2 K_m^ Kp / R^,
-    damping n^2 (K_m^ (Kd + K_b^) / R^ + B_m^) (back-EMF and rotor friction included), so
-    Kp = w^2 I R^ / (n^2 K_m^) and Kd = max(0, 2 zeta w I R^ / (n^2 K_m^) - K_b^ - R^ B_m^ / K_m^).
-    """
-    from notc_pin.errors import check_positive
-
-    w = check_positive("bandwidth [rad/s]", bandwidth)
-    z = check_positive("damping ratio", damping)
-    M = pin.crba(model_hat, model_hat.createData(), np.asarray(q, dtype=float))
-    m = motors_hat
-    inertia = np.diag(M) + m.n**2 * m.J_m
-    per = m.n**2 * m.K_m / m.R  # joint torque per volt of V_pd per (rad / n)
-    kp = w**2 * inertia / per
-    kd = np.maximum(0.0, 2 * z * w * inertia / per - m.K_b - m.R * m.B_m / m.K_m)
-    return tuple(float(x) for x in kp), tuple(float(x) for x in kd)
-
-
 @register_controller("ct")
 def _ct(ctx: BuildContext) -> Controller:
     sc = ctx.scenario

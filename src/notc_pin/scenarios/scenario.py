@@ -206,6 +206,8 @@ class Scenario:
             ``reference_spec`` is set.
         reference_spec: an n-joint reference built from the robot model (within its limits).
         ct_inductance: the "ct" controller also feeds forward L^ d(tau_ct)/dt (not in the paper).
+        setup: the robot set-up the scenario was built from (per-joint table and stability
+            check, :meth:`notc_pin.scenarios.setup.RobotSetup.to_dict`), for the record.
     """
 
     name: str
@@ -231,6 +233,7 @@ class Scenario:
     reference: Callable[[], Reference] = paper_reference
     reference_spec: ReferenceSpec | None = None
     ct_inductance: bool = False
+    setup: dict | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "torques", tuple(self.torques))
@@ -291,6 +294,7 @@ class Scenario:
             "electrical_model": self.electrical,
             "windows_s": asdict(self.windows),
             "reference_spec": None if self.reference_spec is None else asdict(self.reference_spec),
+            "setup": self.setup,
         }
 
 
@@ -344,6 +348,20 @@ def build(scenario: Scenario) -> Built:
         reference = scenario.reference_spec.build(robot.model)
     else:
         reference = scenario.reference()
+    controller = build_controller(scenario, robot, model_motors, reference)
+    return Built(robot, true_model, plant, controller, reference, scenario.settings())
+
+
+def build_controller(
+    scenario: Scenario,
+    robot: RobotModel,
+    model_motors: MotorBank,
+    reference: Reference,
+    run_reference: Reference | None = None,
+) -> Controller:
+    """The scenario's controller (registry factory, wrapped in NOTC if configured) following
+    ``reference``; NOTC's input normalisation uses ``run_reference`` (default: ``reference``)."""
+    nv = robot.nv
     controller = get_factory(scenario.controller)(
         BuildContext(scenario, robot, model_motors, reference)
     )
@@ -353,7 +371,9 @@ def build(scenario: Scenario) -> Built:
         n_in = input_size(names, robot.nq, nv)
         offset, scale = None, None
         if cfg.normalise == "reference":
-            offset, scale = _normalisation(names, reference, scenario, cfg.min_range)
+            offset, scale = _normalisation(
+                names, run_reference or reference, scenario, cfg.min_range
+            )
         net = TwoLayerPerceptron(
             n_in,
             cfg.hidden,
@@ -367,7 +387,7 @@ def build(scenario: Scenario) -> Built:
         controller = NOTC(
             controller, net, teaching="v_pd", inputs=cfg.inputs, reference=reference, nq=robot.nq
         )
-    return Built(robot, true_model, plant, controller, reference, scenario.settings())
+    return controller
 
 
 def _normalisation(names, reference: Reference, scenario: Scenario, min_range: float):

@@ -8,6 +8,10 @@ from notc_pin.sim.disturbances import (  # noqa: F401
     StepTorque,
     SumTorque,
 )
+from notc_pin.sim.linearize import (  # noqa: F401
+    Linearisation,
+    linearise,
+)
 from notc_pin.sim.loop import (  # noqa: F401
     MeasurementNoise,
     SimulationSettings,

@@ -1,0 +1,230 @@
+"""Gain design: every gain rule of the package in one place, its inverse analysis, and the
+sampled per-joint check.
+
+Joint j seen alone, motor side, with the controller's model (joint inertia I = M^_jj + n^2 J_m^,
+kg m^2): a PD V = Kp e_m + Kd e_m' (e_m = n e, V/rad and V s/rad) closes the loop
+    I e'' + n^2 (K^ (Kd + K_b^) / R^ + B^) e' + n^2 K^ Kp / R^ e = 0      (L -> 0),
+so omega_n^2 = n^2 K^ Kp / (R^ I) and 2 zeta omega_n = n^2 (K^ (Kd + K_b^) / R^ + B^) / I.
+The sampled loop (period Ts, zero-order hold, current i with L di/dt = V - R i - K_b n q') is
+the third-order model of :func:`joint_model` discretised exactly (matrix exponential).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import expm
+
+from notc_pin.errors import ConfigError, check_positive, check_vector
+from notc_pin.models import DCMotor, MotorBank
+
+PAPER_ALPHA = 0.045  # NOTC learning rate of the paper at Ts = 1 ms
+
+# ---------------------------------------------------------------------------------------------
+# closed-form rule and its inverse
+
+
+def joint_inertia(model_hat: pin.Model, motors_hat: MotorBank, q) -> np.ndarray:
+    """I_j = M^(q)_jj + n_j^2 J_m^ [kg m^2], joint side (CRBA of the controller's model at q)."""
+    M = pin.crba(model_hat, model_hat.createData(), np.asarray(q, dtype=float))
+    return np.diag(M) + motors_hat.n**2 * motors_hat.J_m
+
+
+def gains_for_inertia(inertia, motors_hat: MotorBank, bandwidth, damping):
+    """Kp [V/rad], Kd [V s/rad] (motor side) for natural frequency ``bandwidth`` [rad/s] and
+    damping ratio ``damping`` of the joint loop of inertia ``inertia`` [kg m^2]:
+    Kp = w^2 I R^ / (n^2 K^), Kd = max(0, 2 zeta w I R^ / (n^2 K^) - K_b^ - R^ B^ / K^)."""
+    m = motors_hat
+    w = np.broadcast_to(np.asarray(bandwidth, dtype=float), m.n.shape)
+    z = np.broadcast_to(np.asarray(damping, dtype=float), m.n.shape)
+    if np.any(w <= 0) or np.any(z <= 0):
+        raise ConfigError(f"bandwidth and damping must be > 0, got {bandwidth!r}, {damping!r}")
+    per = m.n**2 * m.K_m / m.R  # joint torque [N m] per volt of V_pd per (rad / n)
+    kp = w**2 * np.asarray(inertia) / per
+    kd = np.maximum(0.0, 2 * z * w * np.asarray(inertia) / per - m.K_b - m.R * m.B_m / m.K_m)
+    return kp, kd
+
+
+def analyse_gains(inertia, motors_hat: MotorBank, kp, kd) -> tuple[np.ndarray, np.ndarray]:
+    """(omega_n [rad/s], zeta) per joint of the continuous PD loop (L -> 0) of inertia
+    ``inertia`` [kg m^2]: the inverse of :func:`gains_for_inertia`."""
+    m = motors_hat
+    inertia = np.asarray(inertia, dtype=float)
+    wn = np.sqrt(m.n**2 * m.K_m * np.asarray(kp, dtype=float) / (m.R * inertia))
+    c = m.n**2 * (m.K_m * (np.asarray(kd, dtype=float) + m.K_b) / m.R + m.B_m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = np.where(wn > 0, c / (2.0 * wn * inertia), np.inf)
+    return wn, zeta
+
+
+def pd_gains_for_bandwidth(
+    model_hat: pin.Model,
+    motors_hat: MotorBank,
+    q: np.ndarray,
+    bandwidth: float,
+    damping: float = 1.0,
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """PD gains (Kp [V/rad], Kd [V s/rad], motor side) that give every joint, seen alone with
+    the controller's model at configuration ``q``, natural frequency ``bandwidth`` [rad/s] and
+    damping ratio ``damping`` (:func:`gains_for_inertia` with :func:`joint_inertia`)."""
+    w = check_positive("bandwidth [rad/s]", bandwidth)
+    z = check_positive("damping ratio", damping)
+    kp, kd = gains_for_inertia(joint_inertia(model_hat, motors_hat, q), motors_hat, w, z)
+    return tuple(float(x) for x in kp), tuple(float(x) for x in kd)
+
+
+def pd_bandwidth(
+    model_hat: pin.Model, motors_hat: MotorBank, kp: Sequence[float], q0: Sequence[float]
+) -> np.ndarray:
+    """Natural frequency omega_n [rad/s] per joint of the motor-side PD loop, controller's view:
+    omega_n^2 = n^2 K_m^ Kp / (R^ D^_jj), D^ = M^(q0) + diag(n^2 J^)."""
+    kp = np.array(check_vector("kp [V/rad]", kp, model_hat.nv))
+    return analyse_gains(joint_inertia(model_hat, motors_hat, q0), motors_hat, kp, kp)[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# the sampled joint loop
+
+
+def joint_model(inertia: float, motor: DCMotor, torque_scale: float = 1.0):
+    """Continuous joint + motor, state (q [rad], q' [rad/s], i [A]), input V [V]:
+        I q'' = n s K i - n^2 B q',   L i' = V - R i - K_b n q'
+    (``torque_scale`` s multiplies the torque constant only: the gain-margin test). (A, B)."""
+    n, R, L, K, Kb, B = motor.n, motor.R, motor.L, motor.K_m, motor.K_b, motor.B_m
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0],
+            [0.0, -(n**2) * B / inertia, n * torque_scale * K / inertia],
+            [0.0, -Kb * n / L, -R / L],
+        ]
+    )
+    return A, np.array([[0.0], [0.0], [1.0 / L]])
+
+
+def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation: (e^(A Ts), int_0^Ts e^(A s) ds B)."""
+    n, m = B.shape
+    E = np.zeros((n + m, n + m))
+    E[:n, :n], E[:n, n:] = A, B
+    F = expm(E * Ts)
+    return F[:n, :n], F[:n, n:]
+
+
+def sampled_joint_radius(
+    inertia: float, motor: DCMotor, kp: float, kd: float, Ts: float, torque_scale: float = 1.0
+) -> float:
+    """Spectral radius of the sampled PD loop of one joint: x_{k+1} = (Phi - Gamma K) x_k with
+    V_k = -(Kp n q_k + Kd n q'_k) held over Ts (error about a rest reference)."""
+    Phi, Gam = zoh(*joint_model(inertia, motor, torque_scale), Ts)
+    Kx = np.array([[kp * motor.n, kd * motor.n, 0.0]])
+    return float(np.max(np.abs(np.linalg.eigvals(Phi - Gam @ Kx))))
+
+
+GAIN_MARGIN_SCALES = (0.5, 1.0, 2.0)
+"""Torque-constant scales of the stability check: a 6 dB gain margin either way."""
+
+
+def sampled_check(inertias, motors_hat: MotorBank, kp, kd, Ts, scales=GAIN_MARGIN_SCALES):
+    """Largest sampled-loop spectral radius per joint over the inertias (rows: configurations)
+    and the torque-constant ``scales``; < 1 means stable."""
+    inertias = np.atleast_2d(np.asarray(inertias, dtype=float))
+    out = np.zeros(inertias.shape[1])
+    for j, m in enumerate(motors_hat.motors):
+        out[j] = max(
+            sampled_joint_radius(I, m, kp[j], kd[j], Ts, s) for I in inertias[:, j] for s in scales
+        )
+    return out
+
+
+def design_joint_gains(
+    inertias,
+    motors_hat: MotorBank,
+    bandwidth: float,
+    damping: float,
+    Ts: float,
+    radius_limit: float = 1.0,
+    derate: float = 0.8,
+    min_bandwidth: float = 0.5,
+):
+    """Per joint: gains from :func:`gains_for_inertia` at the largest inertia over
+    ``inertias`` (rows: configurations) for ``bandwidth`` [rad/s], ``damping``; then, while
+    the sampled loop (:func:`sampled_check`) has a radius >= ``radius_limit`` at any inertia and
+    torque-constant scale, the joint's bandwidth is multiplied by ``derate``. Returns
+    (kp, kd, bandwidth per joint, radius per joint); ConfigError below ``min_bandwidth``."""
+    inertias = np.atleast_2d(np.asarray(inertias, dtype=float))
+    I_max = inertias.max(axis=0)
+    nv = I_max.size
+    w = np.full(nv, float(bandwidth))
+    kp, kd = np.zeros(nv), np.zeros(nv)
+    radius = np.zeros(nv)
+    for j, m in enumerate(motors_hat.motors):
+        bank = MotorBank([m])
+        while True:
+            p, d = gains_for_inertia(I_max[j : j + 1], bank, w[j], damping)
+            r = sampled_check(inertias[:, j : j + 1], bank, p, d, Ts)[0]
+            if r < radius_limit:
+                break
+            w[j] *= derate
+            if w[j] < min_bandwidth:
+                raise ConfigError(
+                    f"joint {j}: no PD bandwidth >= {min_bandwidth} rad/s gives a stable sampled "
+                    f"loop at Ts = {Ts} s (radius {r:.3f})"
+                )
+        kp[j], kd[j], radius[j] = p[0], d[0], r
+    return kp, kd, w, radius
+
+
+# ---------------------------------------------------------------------------------------------
+# baseline rules (from the scenario's PD gains and the controller's model only)
+
+
+def baseline_gains(ctx) -> dict:
+    """The gain rule of the baselines, from the scenario's PD gains and the controller's model.
+
+    omega_n [rad/s] = :func:`pd_bandwidth` at q_d(0); classic CT: Kp = omega_n^2, Kd = 2 omega_n
+    (double pole at -omega_n); Slotine-Li: Lambda = omega_n, K_D = D^_jj omega_n (double pole at
+    -omega_n with the exact model); PID: omega_i = 2 alpha / Ts (NOTC's output-bias rate).
+    """
+    sc = ctx.scenario
+    q0 = ctx.reference.sample(0.0)[0]
+    wn = pd_bandwidth(ctx.robot.model, ctx.model_motors, sc.kp, q0)
+    D = joint_inertia(ctx.robot.model, ctx.model_motors, q0)
+    return {
+        "omega_n": wn,
+        "ctc_kp": wn**2,
+        "ctc_kd": 2.0 * wn,
+        "sl_lambda": wn,
+        "sl_kd": D * wn,
+        "omega_i": 2.0 * PAPER_ALPHA / sc.Ts,
+    }
+
+
+def slotine_li_gamma_rule(ctx) -> float:
+    """Adaptation gain [1/(N m rad)] that makes Slotine-Li integrate like the PID's integrator.
+
+    At rest, s = -Lambda e and the update theta^' = -Gamma Y^T s changes the torque at the rate
+    Y Gamma Y^T Lambda e: an integral gain [N m/(rad s)]. The PID's integral gain, joint side, is
+    omega_i n^2 K^ Kp / R^ = omega_i D^_jj omega_n^2. With Gamma = gamma diag(scale^2) and Y the
+    gravity regressor at q_d(0), gamma is the largest value for which no joint's adaptive
+    integral gain exceeds the PID's: gamma = min_j omega_i D^_jj omega_n_j / (Y Gamma_1 Y^T)_jj
+    (joints without gravity load are skipped). It looks at gravity at rest only.
+    """
+    from notc_pin.control.baselines import SlotineLi, SlotineLiRegressor
+
+    g = baseline_gains(ctx)
+    reg = SlotineLiRegressor(ctx.robot.model)
+    theta0 = reg.parameters(ctx.robot.model, ctx.model_motors)
+    probe = SlotineLi(
+        ctx.robot.model, ctx.model_motors, g["sl_lambda"], g["sl_kd"], ctx.reference, gamma=0.0
+    )
+    q0 = ctx.reference.sample(0.0)[0]
+    z = np.zeros(reg.nv)
+    Y = reg(q0, z, z, z)
+    ygy = np.einsum("ip,p,ip->i", Y, probe._scales(theta0) ** 2, Y)
+    D = joint_inertia(ctx.robot.model, ctx.model_motors, q0)
+    loaded = ygy > 1e-9 * ygy.max()
+    if not np.any(loaded):
+        raise ConfigError("Slotine-Li gain rule: no joint carries gravity load at q_d(0)")
+    return float(np.min(g["omega_i"] * D[loaded] * g["omega_n"][loaded] / ygy[loaded]))

@@ -1,0 +1,660 @@
+"""One robot set-up for every command: gears, motors, PD gains (designed for the sampled loop and
+checked on the linearised sampled closed loop of every controller), the true arm's perturbation,
+payload, friction, step load, reference, timing and the default NOTC configuration.
+
+Two constructors: :func:`paper_setup` (the paper's values exactly, gains given and only checked)
+and :func:`urdf_setup` (any fixed-base arm, by the rules below); :func:`setup_for` picks one.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from notc_pin.control import (
+    GAIN_MARGIN_SCALES,
+    analyse_gains,
+    design_joint_gains,
+    joint_inertia,
+    sampled_check,
+)
+from notc_pin.errors import ConfigError
+from notc_pin.models import (
+    ERD_ROBOTS,
+    PAPER_GEARS,
+    PAPER_URDF,
+    DCMotor,
+    LinkPerturbation,
+    MotorBank,
+    Move,
+    Payload,
+    Perturbation,
+    RampDwellReference,
+    Reference,
+    ReferenceSpec,
+    SumOfSines,
+    attach_payload,
+    load_robot,
+    paper_motor,
+    paper_motor_spec,
+    paper_perturbation,
+    paper_reference,
+    size_gears,
+)
+from notc_pin.scenarios.scenario import FrictionSpec, NOTCConfig, Scenario
+
+PAPER_NOTC = NOTCConfig()
+"""The paper's compensator: 2-3-2 network on q, alpha = 0.045."""
+NDOF_NOTC = NOTCConfig(
+    hidden=20, learning_rate=0.003, inputs="q,dq,q_des,dq_des,ddq_des", normalise="reference"
+)
+"""The n-DOF default compensator (derated by the stability check if needed)."""
+
+CHECK_CONTROLLERS = ("ct", "notc", "pid", "ctc", "slotine-li")
+MARGIN_CONTROLLERS = ("ct", "notc", "pid")
+"""Controllers whose gains the set-up designs (the PD law): they must keep the 6 dB margin. The
+ctc and slotine-li gains follow their own rules from omega_n; their upward margin is limited by
+their friction compensation n^2 B^ q' (over-compensated when the true torque constant is twice
+the model's: on the UR5's wrist, 2.5 N m s/rad against a damping of 0.84), which a lower
+bandwidth cannot fix; their margin is reported, their nominal stability required."""
+URDF_BANDWIDTH = 20.0  # rad/s, requested PD natural frequency of every joint (URDF arms)
+URDF_DAMPING = 2.0  # requested damping ratio (with 1, NOTC on the UR5 oscillates at ~90 Hz)
+RUN_DURATION = 10.0  # s, the run length the reference, gears and normalisation are sized for
+
+# 'fast' reference: sines centred at the start, 0.2 rad at 0.5 Hz + 0.1 rad at 1 Hz, 1 s fade-in
+FAST_AMPLITUDES = (0.2, 0.1)
+FAST_FREQUENCIES = (0.5, 1.0)
+FAST_RAMP = 1.0
+
+
+@dataclass(frozen=True)
+class ReferenceFactory:
+    """A picklable reference factory: ``kind`` "paper" (the paper's ramps), "spec" (``spec``
+    built on ``urdf``), or "sines" (the 'fast' sines centred at ``q0``, within ``lower``,
+    ``upper`` [rad])."""
+
+    kind: str
+    q0: tuple[float, ...] = ()
+    lower: tuple[float, ...] | None = None
+    upper: tuple[float, ...] | None = None
+    spec: ReferenceSpec | None = None
+    urdf: str = ""
+
+    def __call__(self) -> Reference:
+        if self.kind == "paper":
+            return paper_reference()
+        if self.kind == "spec":
+            return self.spec.build(load_robot(self.urdf, with_visuals=False).model)
+        if self.kind == "sines":
+            return SumOfSines(
+                self.q0,
+                [FAST_AMPLITUDES for _ in self.q0],
+                FAST_FREQUENCIES,
+                ramp=FAST_RAMP,
+                lower=self.lower,
+                upper=self.upper,
+            )
+        if self.kind == "ramp":  # the paper's ramp shape from q0 (any joint count)
+            v = tuple(-0.048 for _ in self.q0)
+            return RampDwellReference(self.q0, (Move(1.5, 1.5, v, 0.05), Move(6.5, 1.5, v, 0.05)))
+        raise ConfigError(f"ReferenceFactory.kind must be paper/spec/sines/ramp, got {self.kind!r}")
+
+
+@dataclass(frozen=True)
+class JointSetup:
+    """One joint: gear n [-], true and model motor, Kp [V/rad], Kd [V s/rad] (motor side), and
+    what :func:`notc_pin.control.analyse_gains` says of them at the largest and smallest model
+    inertia along the reference: natural frequency [rad/s] and damping ratio; the sampled
+    per-joint loop's spectral radius (worst over inertias and torque-constant scales)."""
+
+    name: str
+    gear: float
+    true_motor: DCMotor
+    model_motor: DCMotor
+    kp: float
+    kd: float
+    inertia: tuple[float, float]  # (min, max) of M^_jj + n^2 J^ [kg m^2]
+    bandwidth: tuple[float, float]  # at (max, min) inertia [rad/s]
+    damping: tuple[float, float]
+    sampled_radius: float
+
+
+@dataclass(frozen=True)
+class StabilityCheck:
+    """The linearised sampled closed loop (:func:`notc_pin.sim.linearise`) of each controller:
+    the largest spectral radius over the configurations and torque-constant scales (neutral
+    directions excluded); stable when every radius < 1."""
+
+    radius: tuple[tuple[str, float], ...]
+    nominal: tuple[tuple[str, float], ...]
+    scales: tuple[float, ...]
+    configurations: int
+    notes: str = ""
+
+    @property
+    def stable(self) -> bool:
+        """Every controller stable with the nominal torque constant."""
+        return all(r < 1.0 for _, r in self.nominal)
+
+    @property
+    def margin(self) -> bool:
+        """The PD-law controllers (:data:`MARGIN_CONTROLLERS`) stable at every scale."""
+        return all(r < 1.0 for k, r in self.radius if k in MARGIN_CONTROLLERS)
+
+    def failing(self) -> list[str]:
+        """Controllers unstable at the nominal torque constant, or PD-law controllers unstable
+        at a scale of the margin."""
+        nom = [k for k, r in self.nominal if r >= 1.0]
+        mar = [k for k, r in self.radius if k in MARGIN_CONTROLLERS and r >= 1.0]
+        return nom + [k for k in mar if k not in nom]
+
+    def to_dict(self) -> dict:
+        return {
+            "stable": self.stable,
+            "gain_margin_ok": self.margin,
+            "radius_nominal": dict(self.nominal),
+            "radius": dict(self.radius),
+            "torque_constant_scales": list(self.scales),
+            "configurations": self.configurations,
+            "notes": self.notes,
+        }
+
+
+@dataclass(frozen=True)
+class RobotSetup:
+    """What every command runs on one robot.
+
+    Attributes:
+        name, urdf: label, and the controller's model (URDF path or example-robot-data name).
+        joints: per joint, :class:`JointSetup`.
+        perturbation: nominal -> true arm.
+        payload, payload_time: mass on a frame of the true arm, attached at payload_time [s].
+        friction: unmodelled joint friction of the true arm.
+        step_torque: the step load per joint [N m] (at ``step_time`` [s]).
+        reference: desired motion factory; fast: the 'fast' sines.
+        q0: the reference at t = 0 [rad].
+        Ts, h: control period, integration step [s].
+        notc: the default compensator for this arm.
+        check: the stability check of every controller, or None (not run).
+        design: the requested design (rule, bandwidth, damping) and what was derated.
+    """
+
+    name: str
+    urdf: str
+    joints: tuple[JointSetup, ...]
+    perturbation: Perturbation
+    payload: Payload
+    payload_time: float
+    friction: FrictionSpec
+    step_torque: tuple[float, ...]
+    step_time: float
+    reference: ReferenceFactory
+    fast: ReferenceFactory
+    q0: tuple[float, ...]
+    Ts: float = 1e-3
+    h: float = 2e-4
+    notc: NOTCConfig = PAPER_NOTC
+    reference_spec: ReferenceSpec | None = None
+    check: StabilityCheck | None = None
+    design: dict = field(default_factory=dict, hash=False, compare=False)
+
+    @property
+    def gears(self) -> tuple[float, ...]:
+        return tuple(j.gear for j in self.joints)
+
+    @property
+    def true_motors(self) -> tuple[DCMotor, ...]:
+        return tuple(j.true_motor for j in self.joints)
+
+    @property
+    def model_motors(self) -> tuple[DCMotor, ...]:
+        return tuple(j.model_motor for j in self.joints)
+
+    @property
+    def kp(self) -> tuple[float, ...]:
+        return tuple(j.kp for j in self.joints)
+
+    @property
+    def kd(self) -> tuple[float, ...]:
+        return tuple(j.kd for j in self.joints)
+
+    def scenario(self, name: str, description: str = "", **changes) -> Scenario:
+        """A :class:`Scenario` on this set-up (robot, motors, gains, timing, reference, record);
+        ``changes`` set any further field (disturbance, payload, friction, notc, ...)."""
+        base = {
+            "urdf": self.urdf,
+            "perturbation": self.perturbation,
+            "true_motors": self.true_motors,
+            "model_motors": self.model_motors,
+            "kp": self.kp,
+            "kd": self.kd,
+            "Ts": self.Ts,
+            "h": self.h,
+            "setup": self.to_dict(),
+        }
+        if self.reference_spec is not None:
+            base["reference_spec"] = self.reference_spec
+        else:
+            base["reference"] = self.reference
+        base.update(changes)
+        return Scenario(name, description, **base)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly record: per-joint table, design, stability check."""
+        return {
+            "name": self.name,
+            "urdf": self.urdf,
+            "Ts_s": self.Ts,
+            "h_s": self.h,
+            "joints": [
+                {
+                    "name": j.name,
+                    "gear": j.gear,
+                    "kp_V_per_rad": j.kp,
+                    "kd_Vs_per_rad": j.kd,
+                    "inertia_kgm2": list(j.inertia),
+                    "bandwidth_rad_per_s": list(j.bandwidth),
+                    "damping": list(j.damping),
+                    "sampled_radius": j.sampled_radius,
+                    "true_motor": asdict(j.true_motor),
+                    "model_motor": asdict(j.model_motor),
+                }
+                for j in self.joints
+            ],
+            "notc": asdict(self.notc),
+            "design": dict(self.design),
+            "check": None if self.check is None else self.check.to_dict(),
+        }
+
+    def lines(self) -> list[str]:
+        """Compact printout: one line per joint, one for the check."""
+        out = [f"set-up '{self.name}' ({self.design.get('rule', '')}), Ts {self.Ts * 1e3:g} ms:"]
+        for j in self.joints:
+            m = j.true_motor
+            out.append(
+                f"  {j.name:>18s}: n {j.gear:7.4g}  motor R {m.R:g} ohm K {m.K_m:g}  "
+                f"Kp {j.kp:8.4g} V/rad  Kd {j.kd:8.4g} V s/rad  "
+                f"w {j.bandwidth[1]:6.1f}-{j.bandwidth[0]:6.1f} rad/s  "
+                f"zeta {min(j.damping):5.2f}-{max(j.damping):5.2f}  sampled |z| {j.sampled_radius:.4f}"
+            )
+        if self.check is not None:
+            c = self.check
+            rad = ", ".join(
+                f"{k} {r0:.4f}/{r:.4f}" for (k, r0), (_, r) in zip(c.nominal, c.radius, strict=True)
+            )
+            verdict = "stable" if c.stable else "UNSTABLE"
+            verdict += ", 6 dB margin (ct/notc/pid)" if c.margin else ", margin short"
+            out.append(
+                f"  check ({verdict}): spectral radius of the linearised sampled loop, nominal/"
+                f"worst of K x {'/'.join(f'{s:g}' for s in c.scales)} at {c.configurations} "
+                f"configurations: {rad}" + (f"; {c.notes}" if c.notes else "")
+            )
+        return out
+
+
+# ---------------------------------------------------------------------------------------------
+# joints table
+
+
+def _joints(
+    robot, true_m, model_m, kp, kd, reference: Reference, Ts: float, duration: float
+) -> tuple[JointSetup, ...]:
+    bank = MotorBank(model_m)
+    inertias = _inertias(robot.model, bank, reference, duration)
+    lo, hi = inertias.min(axis=0), inertias.max(axis=0)
+    w_hi, z_hi = analyse_gains(hi, bank, kp, kd)
+    w_lo, z_lo = analyse_gains(lo, bank, kp, kd)
+    radius = sampled_check(inertias, bank, kp, kd, Ts)
+    return tuple(
+        JointSetup(
+            robot.joint_names[j],
+            float(model_m[j].n),
+            true_m[j],
+            model_m[j],
+            float(kp[j]),
+            float(kd[j]),
+            (float(lo[j]), float(hi[j])),
+            (float(w_hi[j]), float(w_lo[j])),
+            (float(z_hi[j]), float(z_lo[j])),
+            float(radius[j]),
+        )
+        for j in range(robot.nv)
+    )
+
+
+def _inertias(model, bank: MotorBank, reference: Reference, duration: float) -> np.ndarray:
+    """M^_jj + n^2 J^ at 41 configurations along the reference over [0, duration] (rows)."""
+    t = np.linspace(0.0, duration, 41)
+    q = reference.sample_grid(t)[0]
+    return np.array([joint_inertia(model, bank, qk) for qk in q])
+
+
+def _check_configurations(reference: Reference, duration: float) -> np.ndarray:
+    """Configurations of the linearised check: the reference at 0, 1/3 and 2/3 of the run."""
+    return reference.sample_grid(np.array([0.0, duration / 3, 2 * duration / 3]))[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper arm
+
+
+def paper_setup(check: bool = True) -> RobotSetup:
+    """The paper's arm exactly: gears 88/210, Table I motors accurate in the plant and
+    inaccurate in the controller, Kp (7.45, 9.40) V/rad, Kd (5.0, 0.20) V s/rad, Ts 1 ms,
+    h 0.2 ms, the paper perturbation and reference; payload 0.5 kg on 'tool' at 5 s, step
+    -2 N m at 5 s, friction Coulomb 2 % and viscous 1 % (per rad/s) of the effort limits (20,
+    10 N m). The gains are given: the check reports, never derates."""
+    return _paper_setup_cached(bool(check))
+
+
+@functools.lru_cache(maxsize=4)
+def _paper_setup_cached(check: bool) -> RobotSetup:
+    robot = load_robot(str(PAPER_URDF), with_visuals=False)
+    true_m = tuple(paper_motor(True, n) for n in PAPER_GEARS)
+    model_m = tuple(paper_motor(False, n) for n in PAPER_GEARS)
+    kp, kd = (7.45, 9.40), (5.0, 0.20)
+    ref = paper_reference()
+    lo, hi = _limits(robot.model)
+    setup = RobotSetup(
+        name="paper",
+        urdf=str(PAPER_URDF),
+        joints=_joints(robot, true_m, model_m, kp, kd, ref, 1e-3, RUN_DURATION),
+        perturbation=paper_perturbation(),
+        payload=Payload("tool", 0.5),
+        payload_time=5.0,
+        friction=FrictionSpec(viscous=(0.2, 0.1), coulomb=(0.4, 0.2)),
+        step_torque=(-2.0, -2.0),
+        step_time=5.0,
+        reference=ReferenceFactory("paper"),
+        fast=ReferenceFactory("sines", (0.0, 0.0), lo, hi),
+        q0=(0.0, 0.0),
+        notc=PAPER_NOTC,
+        design={"rule": "paper values (given)"},
+    )
+    if check:
+        setup = replace(setup, check=stability_check(setup, RUN_DURATION))
+    return setup
+
+
+def _limits(model):
+    from notc_pin.models.trajectories import _tangent_limits
+
+    lo, hi = _tangent_limits(model)
+    return tuple(float(x) for x in lo), tuple(float(x) for x in hi)
+
+
+# ---------------------------------------------------------------------------------------------
+# any URDF arm
+
+
+def urdf_setup(
+    robot: str | Path,
+    *,
+    reference: ReferenceSpec | None = None,
+    payload_mass: float = 1.0,
+    payload_frame: str | None = None,
+    payload_time: float = 5.0,
+    bandwidth: float = URDF_BANDWIDTH,
+    damping: float = URDF_DAMPING,
+    motors=None,
+    Ts: float = 1e-3,
+    h: float = 2e-4,
+    check: bool = True,
+) -> RobotSetup:
+    """The default set-up of a fixed-base arm (example-robot-data name or URDF path):
+
+    * motors: Table I (accurate in the plant, inaccurate in the controller), or ``motors``
+      (a :class:`~notc_pin.models.MotorSpec`);
+    * gears: the URDF transmission reduction where given and > 1 (1 is a placeholder, e.g. the
+      UR description), else :func:`~notc_pin.models.size_gears` for the peak RNEA torque of the
+      reference over 10 s on the nominal model carrying the payload (50 % of stall at 24 V,
+      n >= 50);
+    * reference: the quintic point-to-point :class:`~notc_pin.models.ReferenceSpec` inside the
+      joint limits; 'fast': sines centred at its start;
+    * PD gains: per joint, natural frequency ``bandwidth`` and damping ``damping`` at the
+      largest model inertia M^_jj + n^2 J^ along the reference
+      (:func:`~notc_pin.control.design_joint_gains`), the bandwidth lowered while the sampled
+      joint loop (ZOH, L/R pole, back-EMF) is unstable at any inertia along the reference with
+      the torque constant x 0.5, 1 or 2; then the linearised check of every controller, lowering
+      all bandwidths (and NOTC's learning rate) until it passes;
+    * true arm: every moving link 20 % heavier; payload ``payload_mass`` [kg] on the
+      end-effector frame at ``payload_time`` [s]; step -2 N m per joint at 5 s; friction
+      Coulomb 2 % and viscous 1 % (per rad/s) of the URDF effort limit;
+    * NOTC: hidden 20, alpha 0.003, inputs q, dq, q_des, dq_des, ddq_des, normalised.
+
+    ConfigError (one line) when the URDF is unusable: continuous joints (nq != nv), a joint
+    without an effort limit.
+    """
+    key = (
+        str(robot),
+        reference,
+        payload_mass,
+        payload_frame,
+        payload_time,
+        bandwidth,
+        damping,
+        repr(motors),
+        Ts,
+        h,
+        bool(check),
+    )
+    return _urdf_setup_cached(key, motors)
+
+
+@functools.lru_cache(maxsize=16)
+def _urdf_setup_cached(key, motors) -> RobotSetup:
+    robot, reference, payload_mass, payload_frame, payload_time, bandwidth, damping = key[:7]
+    Ts, h, check = key[8], key[9], key[10]
+    loaded = load_robot(robot, with_visuals=False)
+    model, nv = loaded.model, loaded.nv
+    if model.nq != nv:
+        raise ConfigError(
+            f"robot {robot!r} has continuous joints (nq = {model.nq}, nv = {nv}); the set-up's "
+            "controllers (ctc, slotine-li, the check) need revolute/prismatic joints (nq == nv)"
+        )
+    effort = np.asarray(model.effortLimit, dtype=float)
+    bad = [
+        loaded.joint_names[j] for j in range(nv) if not (np.isfinite(effort[j]) and effort[j] > 0)
+    ]
+    if bad:
+        raise ConfigError(
+            f"robot {robot!r}: joints {bad} have no effort limit > 0; the friction rule needs one"
+        )
+    ref_spec = reference or ReferenceSpec()
+    ref = ref_spec.build(model)
+    payload = Payload(payload_frame or loaded.end_effector_frame, payload_mass)
+    from notc_pin.scenarios.config import reference_peak_torque
+
+    peak = reference_peak_torque(attach_payload(model, payload), ref, RUN_DURATION)
+    spec = motors or paper_motor_spec()
+    names = loaded.joint_names
+    true_tables, _ = spec.tables(names)
+    for k, t in enumerate(true_tables):
+        if "K_m" not in t or "R" not in t:
+            raise ConfigError(f"motor of joint '{names[k]}' needs K_m and R")
+    given = list(spec.given_gears(names))
+    for j in range(nv):
+        g = loaded.gear_ratios[j] if j < len(loaded.gear_ratios) else None
+        if given[j] is None and g is not None and g > 1:
+            given[j] = float(g)
+    sizing = size_gears(
+        true_tables, peak, spec.supply_voltage, spec.torque_fraction, spec.min_gear, names, given
+    )
+    true_m, model_m = spec.motors(names, sizing.gear_ratios)
+    bank = MotorBank(model_m)
+    inertias = _inertias(model, bank, ref, RUN_DURATION)
+    kp, kd, w, _ = design_joint_gains(inertias, bank, bandwidth, damping, Ts)
+    q0 = tuple(float(x) for x in ref.sample(0.0)[0])
+    lo, hi = _limits(model)
+    links = Perturbation(default=LinkPerturbation(mass_scale=1.2))
+    setup = RobotSetup(
+        name=loaded.name,
+        urdf=str(robot),
+        joints=_joints(loaded, true_m, model_m, kp, kd, ref, Ts, RUN_DURATION),
+        perturbation=links,
+        payload=payload,
+        payload_time=payload_time,
+        friction=FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort)),
+        step_torque=tuple(-2.0 for _ in range(nv)),
+        step_time=5.0,
+        reference=ReferenceFactory("spec", spec=ref_spec, urdf=str(robot)),
+        fast=ReferenceFactory("sines", q0, lo, hi),
+        q0=q0,
+        Ts=Ts,
+        h=h,
+        notc=NDOF_NOTC,
+        reference_spec=ref_spec,
+        design={
+            "rule": f"URDF default: w {bandwidth:g} rad/s, zeta {damping:g}",
+            "requested_bandwidth_rad_per_s": bandwidth,
+            "requested_damping": damping,
+            "sampled_bandwidth_rad_per_s": [float(x) for x in w],
+            "gear_sizing": sizing.explanation,
+        },
+    )
+    if check:
+        setup = _checked(setup)
+    return setup
+
+
+def _checked(setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8) -> RobotSetup:
+    """Run the linearised check; while a PD-based controller fails lower every joint's
+    bandwidth by ``derate`` (gains scaled: Kp by derate^2, the damping kept), while only NOTC
+    fails halve its learning rate; ConfigError after ``max_rounds``."""
+    notes = []
+    for _ in range(max_rounds):
+        chk = stability_check(setup, RUN_DURATION)
+        bad = chk.failing()
+        if not bad:
+            return replace(setup, check=replace(chk, notes="; ".join(notes)))
+        if bad == ["notc"]:
+            lr = setup.notc.learning_rate / 2
+            notes.append(f"NOTC learning rate -> {lr:g}")
+            setup = replace(setup, notc=replace(setup.notc, learning_rate=lr))
+            continue
+        setup = _derated(setup, derate)
+        notes.append(f"bandwidth x {derate:g} ({', '.join(bad)} unstable)")
+    raise ConfigError(
+        f"robot {setup.name!r}: no stable set-up after {max_rounds} derating rounds "
+        f"({'; '.join(notes)}); radius {dict(chk.radius)}"
+    )
+
+
+def _derated(setup: RobotSetup, f: float) -> RobotSetup:
+    robot = load_robot(setup.urdf, with_visuals=False)
+    bank = MotorBank(setup.model_motors)
+    inertias = _inertias(robot.model, bank, setup.reference(), RUN_DURATION)
+    w = np.array(setup.design["sampled_bandwidth_rad_per_s"]) * f
+    kp, kd = _gains_at(inertias.max(axis=0), bank, w, setup.design["requested_damping"])
+    joints = _joints(
+        robot,
+        setup.true_motors,
+        setup.model_motors,
+        kp,
+        kd,
+        setup.reference(),
+        setup.Ts,
+        RUN_DURATION,
+    )
+    design = dict(setup.design, sampled_bandwidth_rad_per_s=[float(x) for x in w])
+    return replace(setup, joints=joints, design=design)
+
+
+def _gains_at(inertia, bank, w, zeta):
+    from notc_pin.control import gains_for_inertia
+
+    return gains_for_inertia(inertia, bank, w, zeta)
+
+
+# ---------------------------------------------------------------------------------------------
+# the check
+
+
+class _Probe(Reference):
+    """The run's reference at t = 0 (what the gain rules read), constant at ``q`` after."""
+
+    def __init__(self, reference: Reference, q) -> None:
+        self.nq = reference.nq
+        self._start = reference.sample(0.0)
+        z = np.zeros(self.nq)
+        self._hold = (np.asarray(q, dtype=float), z, z, z)
+
+    def sample(self, t):
+        if np.ndim(t) == 0:
+            src = self._start if float(t) == 0.0 else self._hold
+            return tuple(np.array(x) for x in src)
+        t = np.asarray(t, dtype=float)
+        out = [np.tile(x, (t.size, 1)) for x in self._hold]
+        for k in np.flatnonzero(t == 0.0):
+            for a, x in zip(out, self._start, strict=True):
+                a[k] = x
+        return tuple(out)
+
+
+def stability_check(
+    setup: RobotSetup,
+    duration: float = RUN_DURATION,
+    controllers=CHECK_CONTROLLERS,
+    scales=GAIN_MARGIN_SCALES,
+) -> StabilityCheck:
+    """Linearised sampled closed loop (:func:`notc_pin.sim.linearise`) of each controller at
+    rest on a constant reference at three configurations along the set-up's reference, with
+    the controller's model and motors as the plant (torque constant x each of ``scales``);
+    the largest spectral radius per controller, neutral directions excluded."""
+    from notc_pin.control import controller_names
+    from notc_pin.scenarios.scenario import build_controller
+    from notc_pin.sim import Plant, linearise
+
+    robot = load_robot(setup.urdf, with_visuals=False)
+    ref = setup.reference()
+    configs = _check_configurations(ref, duration)
+    worst, nominal = [], []
+    for name in controllers:
+        if name == "notc":
+            sc = setup.scenario("check", controller="ct", notc=setup.notc, duration=duration)
+        else:
+            if name not in controller_names():
+                raise ConfigError(f"stability check: unknown controller {name!r}")
+            sc = setup.scenario("check", controller=name, duration=duration)
+        r_max = r_nom = 0.0
+        for q in configs:
+            probe = _Probe(ref, q)
+            plants = [
+                Plant(
+                    robot.model, MotorBank([replace(m, K_m=m.K_m * s) for m in setup.model_motors])
+                )
+                for s in scales
+            ]
+            ctl = build_controller(sc, robot, MotorBank(setup.model_motors), probe, ref)
+            lins = linearise(plants, ctl, q, setup.Ts, setup.h, t0=setup.Ts)
+            for s, lin in zip(scales, lins, strict=True):
+                r = lin.radius()
+                r = r if math.isfinite(r) else math.inf
+                r_max = max(r_max, r)
+                if s == 1.0:
+                    r_nom = max(r_nom, r)
+        worst.append((name, float(r_max)))
+        nominal.append((name, float(r_nom)))
+    return StabilityCheck(
+        tuple(worst), tuple(nominal), tuple(float(s) for s in scales), len(configs)
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def setup_for(robot: str, check: bool = True) -> RobotSetup:
+    """``"paper"``, a name of :data:`notc_pin.models.ERD_ROBOTS` or a URDF path."""
+    if robot == "paper":
+        return paper_setup(check)
+    p = Path(robot)
+    if robot in ERD_ROBOTS or p.suffix.lower() == ".urdf" or p.is_file():
+        return urdf_setup(robot, check=check)
+    raise ConfigError(
+        f"robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
+        f"or a URDF file, got {robot!r}"
+    )
