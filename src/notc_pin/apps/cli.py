@@ -51,8 +51,9 @@ def cmd_reproduce(args) -> int:
 
 def _base_scenario(args):
     """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
-    or (with --robot) the default n-DOF set-up of :func:`notc_pin.scenarios.config.ndof_scenario`."""
-    from notc_pin.scenarios.scenario import NOTCConfig, paper_scenario
+    or (with --robot) the robot's set-up (:func:`notc_pin.scenarios.setup.setup_for`: the
+    paper arm for 'paper', else :func:`notc_pin.scenarios.config.ndof_scenario`)."""
+    from notc_pin.scenarios.catalogue import paper_scenario
 
     name = args.scenario
     robot = getattr(args, "robot", None)
@@ -60,18 +61,19 @@ def _base_scenario(args):
         from notc_pin.scenarios.config import load_scenario_toml
 
         return load_scenario_toml(name, robot=robot, log=_log).scenario
-    if robot is not None:
+    if robot is not None and robot != "paper":
         from notc_pin.scenarios.config import ndof_scenario
 
-        notc = NOTCConfig(hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference")
         use_notc = name is not None and name.startswith("notc")
-        return ndof_scenario(robot, notc=notc if use_notc else None, log=_log).scenario
+        return ndof_scenario(robot, notc="default" if use_notc else None, log=_log).scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
-    return paper_scenario(name)
+    sc = paper_scenario(name)
+    if sc.setup is not None:
+        from notc_pin.scenarios.setup import paper_setup
 
-
-NDOF_INPUTS = "q,dq,q_des,dq_des,ddq_des"
+        _log("\n".join(paper_setup().lines()))
+    return sc
 
 
 def _scenario_from_args(args):
@@ -110,10 +112,8 @@ def _scenario_from_args(args):
     }
     if args.notc or (notc_changes and sc.notc is not None):
         default = NOTCConfig()
-        if sc.notc is None and len(sc.kp) != 2:  # n-DOF default (see README)
-            default = NOTCConfig(
-                hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference"
-            )
+        if sc.notc is None and sc.setup is not None:  # the set-up's compensator
+            default = NOTCConfig(**sc.setup["notc"])
         changes["notc"] = replace(sc.notc or default, **notc_changes)
     elif notc_changes:
         raise ConfigError(
@@ -182,15 +182,18 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from notc_pin.apps.compare import compare
+    from notc_pin.apps.compare import compare, diverged_summary
+    from notc_pin.scenarios.setup import setup_for
 
     if args.adaptation_gain is not None:
         from notc_pin.control import register_slotine_li
 
         register_slotine_li("slotine-li", args.adaptation_gain)
     t0 = time.perf_counter()
+    setup = setup_for(args.robot)
+    _log("\n".join(setup.lines()))
     rows = compare(
-        robot=args.robot,
+        robot=setup,
         scenarios=args.scenarios,
         controllers=args.controllers,
         out=args.out,
@@ -201,13 +204,16 @@ def cmd_compare(args) -> int:
     )
     print((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
-    return 0 if all(r["status"] == "ok" for r in rows) else 1
+    bad = diverged_summary(rows)
+    if bad:
+        _log(bad.rstrip())
+    return 0 if not bad or args.allow_diverged else 1
 
 
 def cmd_bench(args) -> int:
     from notc_pin.apps.bench import bench
 
-    bench(args.cases, repeats=args.repeats, duration=args.duration)
+    bench(args.cases, repeats=args.repeats, duration=args.duration, setup_log=_log)
     return 0
 
 
@@ -324,6 +330,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
     )
     c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
+    c.add_argument(
+        "--allow-diverged",
+        action="store_true",
+        help="exit 0 even when a run diverged (by default such a run makes the exit status 1)",
+    )
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_compare)
     b = sub.add_parser(

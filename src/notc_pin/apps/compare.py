@@ -4,11 +4,10 @@
 ``DIR/compare.csv``, ``DIR/compare.md`` and ``DIR/<scenario>.png`` (|q_d - q| and voltage of every
 controller, per joint).
 
-Robots: ``paper`` (the 2-DOF arm of the paper, DESIGN.md s.1), an example-robot-data name
-(``ur5``, ``panda``, ...: :func:`notc_pin.models.robots.load_robot`) or a path to a fixed-base URDF.
-For a URDF robot the set-up follows documented rules (:func:`urdf_setup`): Table I motors,
-gears from the effort limits, PD gains with the paper's elbow loop dynamics, a 20 % heavier
-true robot.
+Robots: ``paper`` (the 2-DOF arm of the paper), an example-robot-data name (``ur5``, ``panda``,
+...: :func:`notc_pin.models.load_robot`) or a path to a fixed-base URDF; gears, motors, gains,
+payload, friction and reference come from the one set-up of every command
+(:func:`notc_pin.scenarios.setup.setup_for`).
 """
 
 from __future__ import annotations
@@ -17,229 +16,38 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from notc_pin.analysis.metrics import Windows, standard_metrics
-from notc_pin.control import Controller, pd_bandwidth, pd_gains_for_bandwidth
+from notc_pin.control import Controller
 from notc_pin.errors import ConfigError
-from notc_pin.models import DCMotor, MotorBank, paper_motor, paper_motors
-from notc_pin.models.robots import (
-    ERD_ROBOTS,
-    PAPER_URDF,
-    LinkPerturbation,
-    Payload,
-    Perturbation,
-    _child_link_name,
-    load_robot,
-    paper_arm,
-    paper_perturbation,
-)
-from notc_pin.models.trajectories import (
-    Move,
-    RampDwellReference,
-    Reference,
-    SumOfSines,
-    _tangent_limits,
-    paper_reference,
-)
 from notc_pin.scenarios.scenario import (
-    FrictionSpec,
     NOTCConfig,
     PayloadEvent,
     Scenario,
     StepDisturbance,
     build,
 )
+from notc_pin.scenarios.setup import (  # noqa: F401 (re-exported)
+    FAST_AMPLITUDES,
+    FAST_FREQUENCIES,
+    FAST_RAMP,
+    ReferenceFactory,
+    RobotSetup,
+    paper_setup,
+    setup_for,
+    urdf_setup,
+)
 from notc_pin.sim import MeasurementNoise, simulate
 from notc_pin.sim.results import Result, _atomic_write_text
 
 # ---------------------------------------------------------------------------------------------
-# references
+# robots: the one set-up of notc_pin.scenarios.setup (re-exported for callers of this module)
 
-FAST_AMPLITUDES = (0.2, 0.1)  # rad, every joint
-FAST_FREQUENCIES = (0.5, 1.0)  # Hz
-FAST_RAMP = 1.0  # s, fade-in of the sines (trajectories.SumOfSines)
-
-
-@dataclass(frozen=True)
-class ReferenceFactory:
-    """A picklable reference factory: ``kind`` "ramp" (the paper's ramps and dwells from q0) or
-    "sines" (:class:`~notc_pin.models.trajectories.SumOfSines` centred at q0: 0.2 rad at 0.5 Hz +
-    0.1 rad at 1 Hz on every joint, zero phase, faded in over 1 s so it starts at rest at q0;
-    ConfigError if q0 +- 0.3 rad leaves the joint limits ``lower``, ``upper`` [rad])."""
-
-    kind: str
-    q0: tuple[float, ...]
-    lower: tuple[float, ...] | None = None
-    upper: tuple[float, ...] | None = None
-
-    def __call__(self) -> Reference:
-        if self.kind == "ramp":
-            v = tuple(-0.048 for _ in self.q0)
-            return RampDwellReference(self.q0, (Move(1.5, 1.5, v, 0.05), Move(6.5, 1.5, v, 0.05)))
-        if self.kind == "sines":
-            return SumOfSines(
-                self.q0,
-                [FAST_AMPLITUDES for _ in self.q0],
-                FAST_FREQUENCIES,
-                ramp=FAST_RAMP,
-                lower=self.lower,
-                upper=self.upper,
-            )
-        raise ConfigError(f"ReferenceFactory.kind must be 'ramp' or 'sines', got {self.kind!r}")
-
-
-# ---------------------------------------------------------------------------------------------
-# robots
-
-
-@dataclass(frozen=True)
-class RobotSetup:
-    """What the scenarios of one robot share."""
-
-    name: str
-    urdf: str
-    perturbation: Perturbation
-    true_motors: tuple[DCMotor, ...]
-    model_motors: tuple[DCMotor, ...]
-    kp: tuple[float, ...]
-    kd: tuple[float, ...]
-    q0: tuple[float, ...]
-    payload_frame: str
-    payload_mass: float
-    step_torque: tuple[float, ...]
-    friction: FrictionSpec
-    ramp: Callable[[], Reference] = field(default=paper_reference)
-    lower: tuple[float, ...] | None = None  # joint limits [rad] the 'fast' sines must respect
-    upper: tuple[float, ...] | None = None
-
-
-def _limits(model: pin.Model) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    lo, hi = _tangent_limits(model)
-    return tuple(float(x) for x in lo), tuple(float(x) for x in hi)
-
-
-def paper_setup() -> RobotSetup:
-    """The paper's arm (DESIGN.md s.1). Friction rule: Coulomb 2 % and viscous 1 % (per rad/s)
-    of the URDF effort limit (20, 10 N m)."""
-    lower, upper = _limits(paper_arm(with_visuals=False).model)
-    return RobotSetup(
-        name="paper",
-        urdf=str(PAPER_URDF),
-        perturbation=paper_perturbation(),
-        true_motors=tuple(paper_motor(True, n) for n in (88.0, 210.0)),
-        model_motors=tuple(paper_motor(False, n) for n in (88.0, 210.0)),
-        kp=(7.45, 9.40),
-        kd=(5.0, 0.20),
-        q0=(0.0, 0.0),
-        payload_frame="tool",
-        payload_mass=0.5,
-        step_torque=(-2.0, -2.0),
-        friction=FrictionSpec(viscous=(0.2, 0.1), coulomb=(0.4, 0.2)),
-        lower=lower,
-        upper=upper,
-    )
-
-
-# The paper's elbow loop, the template of the PD gain rule for URDF robots.
-_V_NOM = 24.0  # V, supply voltage of the gear rule
-
-
-def _paper_elbow_loop() -> tuple[float, float]:
-    """(omega_n [rad/s], zeta) of the paper's elbow PD loop, motor side, at q = 0 with the
-    controller's model: J theta'' + (B + K K_b/R + K Kd/R) theta' + K Kp/R theta, J = J_m +
-    M_11/n^2 (omega_n = 169 rad/s, zeta = 2.9)."""
-    model = paper_arm(with_visuals=False).model
-    motors = paper_motors(False)
-    kp, kd = (7.45, 9.40), (5.0, 0.20)
-    wn = float(pd_bandwidth(model, motors, kp, np.zeros(2))[1])
-    m = paper_motor(False, motors.n[1])
-    M = pin.crba(model, model.createData(), np.zeros(2))
-    J = m.J_m + M[1, 1] / m.n**2
-    return wn, (m.B_m + m.K_m * m.K_b / m.R + m.K_m * kd[1] / m.R) / (J * 2.0 * wn)
-
-
-def urdf_setup(robot: str | Path, name: str | None = None) -> RobotSetup:
-    """Set-up of any fixed-base arm, an example-robot-data name or a URDF path
-    (:func:`notc_pin.models.robots.load_robot`), by documented rules:
-
-    * motors: Table I (accurate in the plant, inaccurate in the controller), one per joint;
-    * gears: the URDF's transmission reduction if given and > 1, else n_j = effort_limit_j / stall
-      torque of the true motor at 24 V (K_m 24 / R), rounded, at least 1;
-    * PD gains: per joint the motor-side loop, linearised at q0 = neutral with the controller's
-      model, has the natural frequency and damping of the paper's elbow loop
-      (:func:`notc_pin.control.paper_law.pd_gains_for_bandwidth`: Kp = omega_n^2 R^ J / K^,
-      Kd = (2 zeta omega_n J - B^ - K^ K_b^/R^) R^/K^, >= 0). Not the shoulder's: its zeta = 26
-      needs a velocity gain K Kd / (R J) whose product with Ts exceeds 2 on the light UR5 joints,
-      a velocity loop that the 1 ms sampling makes unstable;
-    * true robot: every moving link 20 % heavier with 20 % more rotational inertia;
-    * payload 1 kg on the end-effector frame (the last frame, unless example-robot-data names
-      one); step -2 N m per joint; friction as :func:`paper_setup` (Coulomb 2 %, viscous 1 % per
-      rad/s of the effort limit);
-    * reference: the paper's ramps from q0; 'fast': sines within the joint limits.
-    """
-    loaded = load_robot(robot, with_visuals=False)
-    model = loaded.model
-    nv = model.nv
-    if model.nq != nv:
-        raise ConfigError(
-            f"robot {str(robot)!r} has continuous joints (nq = {model.nq}, nv = {nv}); the "
-            "comparison needs revolute/prismatic joints (nq == nv)"
-        )
-    effort = np.asarray(model.effortLimit, dtype=float)
-    if np.any(~np.isfinite(effort)) or np.any(effort <= 0):
-        raise ConfigError(f"URDF {robot}: every joint needs an effort limit > 0 for the gear rule")
-    true0, hat0 = paper_motor(True, 1.0), paper_motor(False, 1.0)
-    stall = true0.stall_torque(_V_NOM)
-    gears = []
-    for j in range(nv):
-        g = loaded.gear_ratios[j] if j < len(loaded.gear_ratios) else None
-        # a reduction of 1 in a URDF transmission is a placeholder (e.g. the UR description)
-        gears.append(float(g) if g and g > 1 else float(max(1, round(effort[j] / stall))))
-    q0 = pin.neutral(model)
-    model_motors = tuple(hat0.with_gear(n) for n in gears)
-    wn, zeta = _paper_elbow_loop()
-    kp, kd = pd_gains_for_bandwidth(model, MotorBank(model_motors), q0, wn, zeta)
-    links = {
-        _child_link_name(model, j): LinkPerturbation(mass_scale=1.2, inertia_scale=1.2)
-        for j in range(1, model.njoints)
-    }
-    lower, upper = _limits(model)
-    return RobotSetup(
-        name=name or loaded.name,
-        urdf=str(robot),
-        perturbation=Perturbation(links),
-        true_motors=tuple(true0.with_gear(n) for n in gears),
-        model_motors=model_motors,
-        kp=kp,
-        kd=kd,
-        q0=tuple(float(x) for x in q0),
-        payload_frame=loaded.end_effector_frame,
-        payload_mass=1.0,
-        step_torque=tuple(-2.0 for _ in range(nv)),
-        friction=FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort)),
-        ramp=ReferenceFactory("ramp", tuple(float(x) for x in q0)),
-        lower=lower,
-        upper=upper,
-    )
-
-
-def robot_setup(robot: str) -> RobotSetup:
-    """``paper``, an example-robot-data name of :data:`notc_pin.models.robots.ERD_ROBOTS` (``ur5``,
-    ``panda``, ...) or a URDF path."""
-    if robot == "paper":
-        return paper_setup()
-    p = Path(robot)
-    if robot in ERD_ROBOTS or p.suffix.lower() == ".urdf" or p.is_file():
-        return urdf_setup(robot)
-    raise ConfigError(
-        f"--robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
-        f"or a URDF file, got {robot!r}"
-    )
+robot_setup = setup_for
 
 
 # ---------------------------------------------------------------------------------------------
@@ -252,41 +60,29 @@ NOISE_STD = 1e-4  # rad, joint angle measurement noise (about a 16-bit encoder's
 def scenario_set(setup: RobotSetup) -> dict[str, Scenario]:
     """The comparison scenarios of a robot (10 s each, structured uncertainty in all):
 
-    * paper: the paper's conditions, step load ``step_torque`` at 5 s;
-    * payload: a payload attached to ``payload_frame`` at 5 s, no step;
+    * paper: the paper's conditions, the set-up's step load at 5 s;
+    * payload: the set-up's payload attached at 5 s, no step;
     * friction: unmodelled joint friction, no step;
     * fast: sum of sines (:class:`~notc_pin.models.trajectories.SumOfSines`) centred at q0, 0.2 rad
       at 0.5 Hz + 0.1 rad at 1 Hz on every joint, faded in over 1 s, no step;
     * noise: the paper scenario with Gaussian noise of 1e-4 rad on the measured angles.
     """
-    base = Scenario(
-        "base",
-        urdf=setup.urdf,
-        perturbation=setup.perturbation,
-        true_motors=setup.true_motors,
-        model_motors=setup.model_motors,
-        kp=setup.kp,
-        kd=setup.kd,
-        reference=setup.ramp,
-    )
-    step = StepDisturbance(5.0, setup.step_torque)
-    payload = PayloadEvent(Payload(setup.payload_frame, setup.payload_mass), time=5.0)
+    step = StepDisturbance(setup.step_time, setup.step_torque)
+    payload = PayloadEvent(setup.payload, setup.payload_time)
     return {
-        "paper": replace(base, name="paper", description="structured + step", disturbance=step),
-        "payload": replace(base, name="payload", description="payload at 5 s", payload=payload),
-        "friction": replace(
-            base, name="friction", description="unmodelled friction", friction=setup.friction
+        "paper": setup.scenario("paper", "structured + step", disturbance=step),
+        "payload": setup.scenario("payload", "payload at 5 s", payload=payload),
+        "friction": setup.scenario("friction", "unmodelled friction", friction=setup.friction),
+        "fast": setup.scenario(
+            "fast",
+            "fast periodic trajectory",
+            reference=setup.fast,
+            reference_spec=None,
+            windows=Windows(),
         ),
-        "fast": replace(
-            base,
-            name="fast",
-            description="fast periodic trajectory",
-            reference=ReferenceFactory("sines", setup.q0, setup.lower, setup.upper),
-        ),
-        "noise": replace(
-            base,
-            name="noise",
-            description="step + noise on q",
+        "noise": setup.scenario(
+            "noise",
+            "step + noise on q",
             disturbance=step,
             noise=MeasurementNoise(NOISE_STD, seed=0),
         ),
@@ -312,6 +108,22 @@ CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "slotine-li": ControllerSpec("slotine-li", None, "Slotine-Li adaptive"),
 }
 DEFAULT_CONTROLLERS = tuple(CONTROLLER_SPECS)
+
+
+def controller_spec(setup: RobotSetup, name: str) -> ControllerSpec:
+    """:data:`CONTROLLER_SPECS` entry ``name`` with the set-up's NOTC configuration (the paper
+    arm: 2-3-2 on q; other arms: the n-DOF default) in place of the paper's."""
+    spec = CONTROLLER_SPECS[name]
+    if spec.notc is None:
+        return spec
+    cfg = setup.notc if name != "notc-qv" else replace(setup.notc, inputs=_with_dq(setup.notc))
+    return replace(spec, notc=cfg)
+
+
+def _with_dq(cfg: NOTCConfig) -> str:
+    names = [x.strip() for x in cfg.inputs.split(",")]
+    names = ["dq" if x == "v" else x for x in names]
+    return ",".join(names if "dq" in names else [*names, "dq"])
 
 
 def _names(items: Sequence[str] | None, known: Sequence[str], what: str) -> list[str]:
@@ -454,6 +266,7 @@ def run_one(sc: Scenario, spec: ControllerSpec, name: str) -> dict:
         "peak_V": float(np.abs(res["voltage"]).max()),
         "step_us": 1e6 * ctl.total / max(1, ctl.calls),
         "wall_s": wall,
+        "message": res.message,
     }
     return {"row": row, "t": t, "err": err, "voltage": res["voltage"], "joints": res.joint_names}
 
@@ -490,7 +303,7 @@ def _fmt(key: str, x: float) -> str:
 
 
 def compare(
-    robot: str = "paper",
+    robot: str | RobotSetup = "paper",
     scenarios: Sequence[str] | None = None,
     controllers: Sequence[str] | None = None,
     out: str | Path = "compare",
@@ -508,7 +321,7 @@ def compare(
     after the step or payload change; voltages are the largest over the joints; "step" is the mean wall time
     of one controller step.
     """
-    setup = robot_setup(robot)
+    setup = robot if isinstance(robot, RobotSetup) else setup_for(robot)
     all_sc = scenario_set(setup)
     sc_names = _names(scenarios, SCENARIO_NAMES, "scenario")
     ctl_names = _names(controllers, tuple(CONTROLLER_SPECS), "controller")
@@ -518,7 +331,7 @@ def compare(
         except ConfigError as exc:
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
     tasks = [
-        (_with_duration(all_sc[s], duration), CONTROLLER_SPECS[c], c)
+        (_with_duration(all_sc[s], duration), controller_spec(setup, c), c)
         for s in sc_names
         for c in ctl_names
     ]
@@ -529,7 +342,9 @@ def compare(
         for task in tasks:
             outs.append(_task(task))
             if log:
-                log(f"  {task[0].name} / {task[2]}: {outs[-1]['row']['wall_s']:.1f} s")
+                r = outs[-1]["row"]
+                why = "" if r["status"] == "ok" else f" {r['status']}: {r['message']}"
+                log(f"  {task[0].name} / {task[2]}: {r['wall_s']:.1f} s{why}")
     else:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             outs = list(ex.map(_task, tasks))
@@ -547,10 +362,12 @@ def compare(
 
 
 def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
-    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s"]
+    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s", "message"]
     lines = [",".join(keys)]
     for r in rows:
-        lines.append(",".join(str(r[k]) for k in keys))
+        cells = [str(r[k]) for k in keys[:-1]]
+        msg = str(r.get("message", "")).replace('"', "'")
+        lines.append(",".join([*cells, f'"{msg}"' if msg else ""]))
     _atomic_write_text(out / "compare.csv", "\n".join(lines) + "\n")
     md = [
         f"# Comparison on robot `{setup.name}`",
@@ -569,10 +386,26 @@ def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
     ]
     for r in rows:
         cells = [_fmt(k, r[k]) for k, _ in COLUMNS]
-        name = r["controller"] + ("" if r["status"] == "ok" else f" ({r['status']})")
+        name = r["controller"] + (
+            "" if r["status"] == "ok" else f" ({r['status']}: {r.get('message', '')})"
+        )
         md.append(f"| {r['scenario']} | {name} | " + " | ".join(cells) + " |")
     descr = "\n".join(f"- `{k}`: {v.description}" for k, v in CONTROLLER_SPECS.items())
-    _atomic_write_text(out / "compare.md", "\n".join(md) + "\n\nControllers:\n" + descr + "\n")
+    text = "\n".join(md) + "\n\n" + diverged_summary(rows) + "Set-up:\n\n```\n"
+    text += "\n".join(setup.lines()) + "\n```\n\nControllers:\n" + descr + "\n"
+    _atomic_write_text(out / "compare.md", text)
+
+
+def diverged_summary(rows: list[dict]) -> str:
+    """One line per run that did not end 'ok' (its reason: signal, joint, time), or ''."""
+    bad = [r for r in rows if r["status"] != "ok"]
+    if not bad:
+        return ""
+    lines = [f"{len(bad)} of {len(rows)} runs did not end ok:"]
+    lines += [
+        f"- {r['scenario']} / {r['controller']}: {r['status']}: {r.get('message', '')}" for r in bad
+    ]
+    return "\n".join(lines) + "\n\n"
 
 
 def _plot(scenario: str, traces, path: Path, robot: str) -> None:

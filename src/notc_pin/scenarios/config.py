@@ -19,22 +19,17 @@ import pinocchio as pin
 import tomllib
 
 from notc_pin.analysis.metrics import Windows
-from notc_pin.control import pd_gains_for_bandwidth
 from notc_pin.errors import ConfigError
 from notc_pin.models import (
     GearSizing,
     LinkPerturbation,
-    MotorBank,
     MotorSpec,
     Payload,
     Perturbation,
     PerturbationDistribution,
     QuinticPointToPoint,
     ReferenceSpec,
-    attach_payload,
     load_robot,
-    paper_motor_spec,
-    size_gears,
 )
 from notc_pin.scenarios.scenario import (
     FrictionSpec,
@@ -110,13 +105,13 @@ def ndof_scenario(
     name: str | None = None,
     *,
     description: str = "",
-    notc: NOTCConfig | None = None,
+    notc: NOTCConfig | str | None = None,
     perturbation: Perturbation | None = DEFAULT_MASS_ERROR,
     payload_mass: float | None = 1.0,
     payload_time: float = 5.0,
     payload_frame: str | None = None,
     payload: Payload | None = None,
-    friction: tuple[float, float] | FrictionSpec | None = (1.0, 1.0),
+    friction: tuple[float, float] | FrictionSpec | None | str = "rule",
     reference: ReferenceSpec | None = None,
     motors: MotorSpec | None = None,
     bandwidth: float = 20.0,
@@ -130,77 +125,74 @@ def ndof_scenario(
     electrical: bool = True,
     controller: str = "ct",
     windows: Windows | None = None,
+    check: bool = True,
     log: Callable[[str], None] | None = None,
 ) -> Resolved:
-    """A concrete n-DOF scenario for ``robot`` with the issue's defaults: every link 20 % heavier
-    than modelled, a 1 kg payload on the end effector from ``payload_time`` [s], joint friction
-    (viscous [N m s/rad], Coulomb [N m]) on the true arm, a quintic point-to-point reference
-    with dwells inside the joint limits, the paper's motors (true: accurate, controller:
-    inaccurate values) geared by :func:`size_gears` for the reference's peak torque with the
-    payload (at 50 % of stall at 24 V, n >= 50), and PD gains from ``bandwidth`` [rad/s] /
-    ``damping`` (default 20 rad/s, damping ratio 2: with damping 1, NOTC on the UR5 drives the
-    elbow into a ~90 Hz voltage oscillation of +-130 V; see README).
+    """A concrete n-DOF scenario for ``robot`` on its set-up
+    (:func:`notc_pin.scenarios.setup.urdf_setup`: gears, motors, PD gains for ``bandwidth``
+    [rad/s] / ``damping`` designed for the sampled loop and checked, every link 20 % heavier,
+    a 1 kg payload on the end effector from ``payload_time`` [s], friction by the set-up's rule
+    unless ``friction`` is (viscous [N m s/rad], Coulomb [N m]), a FrictionSpec or None).
+    ``kp``, ``kd`` override the gains; ``notc="default"`` is the set-up's compensator; the
+    other arguments set the scenario's fields.
     """
+    from notc_pin.scenarios.setup import urdf_setup
+
+    if payload is not None:
+        payload_mass, payload_frame = payload.mass, payload.frame
     rob = load_robot(robot, with_visuals=False)
-    model, nv = rob.model, rob.nv
-    ref_spec = reference or ReferenceSpec()
-    ref = ref_spec.build(model)
-    if payload is None and payload_mass is not None:
-        payload = Payload(payload_frame or rob.end_effector_frame, payload_mass)
-    event = None if payload is None else PayloadEvent(payload, payload_time)
-    sized_model = model if payload is None else attach_payload(model, payload)
-    peak = reference_peak_torque(sized_model, ref, duration)
-    spec = motors or paper_motor_spec()
-    true_tables, _ = spec.tables(rob.joint_names)
-    for k, t in enumerate(true_tables):
-        if "K_m" not in t or "R" not in t:
-            raise ConfigError(f"motor of joint '{rob.joint_names[k]}' needs K_m and R")
-    sizing = size_gears(
-        true_tables,
-        peak,
-        spec.supply_voltage,
-        spec.torque_fraction,
-        spec.min_gear,
-        rob.joint_names,
-        spec.given_gears(rob.joint_names),
-    )
-    true_m, model_m = spec.motors(rob.joint_names, sizing.gear_ratios)
-    q_home = ref.sample(0.0)[0]
-    if kp is None or kd is None:
-        kp_r, kd_r = pd_gains_for_bandwidth(model, MotorBank(model_m), q_home, bandwidth, damping)
-        kp = kp_r if kp is None else kp
-        kd = kd_r if kd is None else kd
-    kp, kd = _per_joint("kp [V/rad]", kp, nv), _per_joint("kd [V s/rad]", kd, nv)
+    nv = rob.nv
+    fr = friction
     if isinstance(friction, tuple):
-        friction = FrictionSpec((float(friction[0]),) * nv, (float(friction[1]),) * nv)
+        fr = FrictionSpec((float(friction[0]),) * nv, (float(friction[1]),) * nv)
+    setup = urdf_setup(
+        robot,
+        reference=reference,
+        payload_mass=payload_mass,
+        payload_frame=payload_frame,
+        payload_time=payload_time,
+        bandwidth=bandwidth,
+        damping=damping,
+        motors=motors,
+        friction=fr,
+        duration=duration,
+        Ts=Ts,
+        h=h,
+        check=check,
+    )
+    if log is not None:
+        log("\n".join(setup.lines()))
+    if isinstance(notc, str):
+        if notc != "default":
+            raise ConfigError(f"notc must be a NOTCConfig, 'default' or None, got {notc!r}")
+        notc = setup.notc
+    kp = setup.kp if kp is None else _per_joint("kp [V/rad]", kp, nv)
+    kd = setup.kd if kd is None else _per_joint("kd [V s/rad]", kd, nv)
+    event = None if setup.payload is None else PayloadEvent(setup.payload, payload_time)
+    ref = setup.reference()
     win = windows or _windows_for(ref, payload_time if event else duration / 2, duration)
-    sc = Scenario(
+    sc = setup.scenario(
         name or f"{rob.name}-{'notc' if notc else controller}",
         description
         or f"{rob.name}: {controller}{' + NOTC' if notc else ''}, perturbed model"
-        + (f", {payload.mass:g} kg payload at {payload_time:g} s" if event else "")
-        + (", friction" if friction else ""),
-        urdf=str(robot),
+        + (f", {setup.payload.mass:g} kg payload at {payload_time:g} s" if event else "")
+        + (", friction" if setup.friction else ""),
         perturbation=perturbation or Perturbation(),
-        true_motors=true_m,
-        model_motors=model_m,
         kp=kp,
         kd=kd,
         controller=controller,
         notc=notc,
         torques=tuple(torques),
-        friction=friction,
+        friction=setup.friction,
         payload=event,
         electrical=electrical,
         duration=duration,
-        Ts=Ts,
-        h=h,
         windows=win,
-        reference_spec=ref_spec,
     )
+    sizing = setup.sizing
     notes = (
         f"gear sizing (peak torque of the reference on the nominal model"
-        f"{' with the payload' if payload else ''}):\n{sizing.explanation}\n"
+        f"{' with the payload' if event else ''}):\n{sizing.explanation}\n"
         f"PD gains for {bandwidth:g} rad/s, damping {damping:g}: kp = "
         f"{[round(x, 3) for x in kp]} V/rad, kd = {[round(x, 4) for x in kd]} V s/rad"
     )

@@ -1,7 +1,9 @@
 """Scenarios: a frozen, validated description of one run, and the builder that turns it into
 plant, controller and reference (config -> models -> plant/controller -> simulation).
 
-The paper's three runs (DESIGN.md s.1) are in :data:`PAPER_SCENARIOS`.
+The paper's three runs are in :data:`notc_pin.scenarios.catalogue.PAPER_SCENARIOS`. The robot
+defaults of :class:`Scenario` are the paper arm's (the values of
+:func:`notc_pin.scenarios.setup.paper_setup`).
 """
 
 from __future__ import annotations
@@ -406,73 +408,11 @@ def _normalisation(names, reference: Reference, scenario: Scenario, min_range: f
     return np.concatenate(offs), np.concatenate(scls)
 
 
-_STEP = StepDisturbance(time=5.0, torque=(-2.0, -2.0))
-PAPER_SCENARIOS: dict[str, Scenario] = {
-    s.name: s
-    for s in (
-        Scenario(
-            "ct-structured",
-            "CT (PD + FFC + computed torque), structured uncertainty only (Fig. 4)",
-        ),
-        Scenario(
-            "ct-disturbed",
-            "CT, structured uncertainty + 2 N m step load at 5 s (Figs. 5, 7, 9)",
-            disturbance=_STEP,
-        ),
-        Scenario(
-            "notc-disturbed",
-            "CT + NOTC, structured uncertainty + 2 N m step load at 5 s (Figs. 6, 8, 10)",
-            disturbance=_STEP,
-            notc=NOTCConfig(),
-        ),
-    )
-}
+def __getattr__(name: str):
+    """The paper's scenarios live in :mod:`notc_pin.scenarios.catalogue` (built from the paper
+    set-up); kept importable from here."""
+    if name in ("PAPER_SCENARIOS", "paper_scenario", "endurance_scenario"):
+        from notc_pin.scenarios import catalogue
 
-
-def paper_scenario(name: str) -> Scenario:
-    """One of :data:`PAPER_SCENARIOS`, by name; ConfigError lists the names otherwise."""
-    try:
-        return PAPER_SCENARIOS[name]
-    except KeyError:
-        raise ConfigError(
-            f"unknown scenario {name!r}; choose one of {sorted(PAPER_SCENARIOS)}"
-        ) from None
-
-
-def endurance_scenario(duration: float = 600.0, period: float = 20.0) -> Scenario:
-    """A long NOTC run of the paper arm: every ``period`` [s] a move out (from 1.5 s into the
-    period) and, half a period later, the move back, with the 2 N m load switched on 5 s into each
-    period and off again 10 s later. For checking long-run stability and bounded weights."""
-    from notc_pin.models import Move, RampDwellReference
-
-    duration = check_positive("endurance duration [s]", duration)
-    period = check_positive("endurance period [s]", period)
-    if period < 16.0:
-        raise ConfigError(f"endurance period must be >= 16 s (two moves, two steps), got {period}")
-    cycles = int(duration // period)
-    if cycles < 1:
-        raise ConfigError(f"endurance duration {duration} s is shorter than one period {period} s")
-    v = 0.048
-    moves = []
-    for k in range(cycles):
-        t0 = k * period
-        moves.append(Move(t0 + 1.5, 1.5, (-v, -v), 0.05))
-        moves.append(Move(t0 + 0.5 * period + 1.5, 1.5, (v, v), 0.05))
-    torques = []
-    for k in range(cycles):
-        t0 = k * period
-        torques.append(StepDisturbance(t0 + 5.0, (-2.0, -2.0)))
-        torques.append(StepDisturbance(t0 + 15.0, (2.0, 2.0)))
-
-    def reference() -> RampDwellReference:
-        return RampDwellReference((0.0, 0.0), moves)
-
-    return Scenario(
-        "notc-endurance",
-        f"CT + NOTC, {duration:g} s of repeated moves and 2 N m load steps (period {period:g} s)",
-        notc=NOTCConfig(),
-        torques=tuple(torques),
-        duration=duration,
-        windows=Windows((4.5, 5.0), (2.5, 2.95), (duration - 0.5, duration)),
-        reference=reference,
-    )
+        return getattr(catalogue, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from notc_pin.analysis.metrics import Windows
 from notc_pin.control import (
     GAIN_MARGIN_SCALES,
     analyse_gains,
@@ -175,7 +176,8 @@ class RobotSetup:
         payload, payload_time: mass on a frame of the true arm, attached at payload_time [s].
         friction: unmodelled joint friction of the true arm.
         step_torque: the step load per joint [N m] (at ``step_time`` [s]).
-        reference: desired motion factory; fast: the 'fast' sines.
+        reference: desired motion factory; fast: the 'fast' sines; reference_spec: the n-joint
+            reference spec (URDF arms), windows: the metric windows that fit the reference.
         q0: the reference at t = 0 [rad].
         Ts, h: control period, integration step [s].
         notc: the default compensator for this arm.
@@ -187,9 +189,9 @@ class RobotSetup:
     urdf: str
     joints: tuple[JointSetup, ...]
     perturbation: Perturbation
-    payload: Payload
+    payload: Payload | None
     payload_time: float
-    friction: FrictionSpec
+    friction: FrictionSpec | None
     step_torque: tuple[float, ...]
     step_time: float
     reference: ReferenceFactory
@@ -199,6 +201,9 @@ class RobotSetup:
     h: float = 2e-4
     notc: NOTCConfig = PAPER_NOTC
     reference_spec: ReferenceSpec | None = None
+    windows: Windows = field(default_factory=Windows)
+    duration: float = RUN_DURATION
+    sizing: object = field(default=None, hash=False, compare=False)
     check: StabilityCheck | None = None
     design: dict = field(default_factory=dict, hash=False, compare=False)
 
@@ -234,6 +239,7 @@ class RobotSetup:
             "kd": self.kd,
             "Ts": self.Ts,
             "h": self.h,
+            "windows": self.windows,
             "setup": self.to_dict(),
         }
         if self.reference_spec is not None:
@@ -395,12 +401,14 @@ def urdf_setup(
     robot: str | Path,
     *,
     reference: ReferenceSpec | None = None,
-    payload_mass: float = 1.0,
+    payload_mass: float | None = 1.0,
     payload_frame: str | None = None,
     payload_time: float = 5.0,
     bandwidth: float = URDF_BANDWIDTH,
     damping: float = URDF_DAMPING,
     motors=None,
+    friction: str | FrictionSpec | None = "rule",
+    duration: float = RUN_DURATION,
     Ts: float = 1e-3,
     h: float = 2e-4,
     check: bool = True,
@@ -411,23 +419,25 @@ def urdf_setup(
       (a :class:`~notc_pin.models.MotorSpec`);
     * gears: the URDF transmission reduction where given and > 1 (1 is a placeholder, e.g. the
       UR description), else :func:`~notc_pin.models.size_gears` for the peak RNEA torque of the
-      reference over 10 s on the nominal model carrying the payload (50 % of stall at 24 V,
-      n >= 50);
+      reference over ``duration`` on the nominal model carrying the payload (50 % of stall at
+      24 V, n >= 50);
     * reference: the quintic point-to-point :class:`~notc_pin.models.ReferenceSpec` inside the
-      joint limits; 'fast': sines centred at its start;
-    * PD gains: per joint, natural frequency ``bandwidth`` and damping ``damping`` at the
-      largest model inertia M^_jj + n^2 J^ along the reference
+      joint limits (or ``reference``); 'fast': sines centred at its start;
+    * PD gains: per joint, natural frequency ``bandwidth`` [rad/s] and damping ratio
+      ``damping`` at the largest model inertia M^_jj + n^2 J^ along the reference
       (:func:`~notc_pin.control.design_joint_gains`), the bandwidth lowered while the sampled
       joint loop (ZOH, L/R pole, back-EMF) is unstable at any inertia along the reference with
-      the torque constant x 0.5, 1 or 2; then the linearised check of every controller, lowering
-      all bandwidths (and NOTC's learning rate) until it passes;
-    * true arm: every moving link 20 % heavier; payload ``payload_mass`` [kg] on the
-      end-effector frame at ``payload_time`` [s]; step -2 N m per joint at 5 s; friction
-      Coulomb 2 % and viscous 1 % (per rad/s) of the URDF effort limit;
+      the torque constant x 0.5, 1 or 2; then (``check``) the linearised check of every
+      controller (:func:`stability_check`), lowering all bandwidths (or NOTC's learning rate)
+      until it passes;
+    * true arm: every moving link 20 % heavier; payload ``payload_mass`` [kg] (None: none) on
+      the end-effector frame at ``payload_time`` [s]; step -2 N m per joint at 5 s; friction
+      ("rule") Coulomb 2 % and viscous 1 % (per rad/s) of the URDF effort limit;
     * NOTC: hidden 20, alpha 0.003, inputs q, dq, q_des, dq_des, ddq_des, normalised.
 
-    ConfigError (one line) when the URDF is unusable: continuous joints (nq != nv), a joint
-    without an effort limit.
+    ConfigError (one line): a joint without an effort limit > 0 when the friction rule needs
+    it. Continuous joints (nq != nv) are accepted without the linearised check
+    (:func:`setup_for` refuses them: ctc and slotine-li need nq == nv).
     """
     key = (
         str(robot),
@@ -437,39 +447,46 @@ def urdf_setup(
         payload_time,
         bandwidth,
         damping,
-        repr(motors),
+        motors,
+        friction,
+        duration,
         Ts,
         h,
         bool(check),
     )
-    return _urdf_setup_cached(key, motors)
+    return _urdf_setup_cached(key)
 
 
-@functools.lru_cache(maxsize=16)
-def _urdf_setup_cached(key, motors) -> RobotSetup:
+@functools.lru_cache(maxsize=32)
+def _urdf_setup_cached(key) -> RobotSetup:
     robot, reference, payload_mass, payload_frame, payload_time, bandwidth, damping = key[:7]
-    Ts, h, check = key[8], key[9], key[10]
+    motors, friction, duration, Ts, h, check = key[7:]
     loaded = load_robot(robot, with_visuals=False)
     model, nv = loaded.model, loaded.nv
-    if model.nq != nv:
-        raise ConfigError(
-            f"robot {robot!r} has continuous joints (nq = {model.nq}, nv = {nv}); the set-up's "
-            "controllers (ctc, slotine-li, the check) need revolute/prismatic joints (nq == nv)"
-        )
     effort = np.asarray(model.effortLimit, dtype=float)
-    bad = [
-        loaded.joint_names[j] for j in range(nv) if not (np.isfinite(effort[j]) and effort[j] > 0)
-    ]
-    if bad:
-        raise ConfigError(
-            f"robot {robot!r}: joints {bad} have no effort limit > 0; the friction rule needs one"
-        )
+    if isinstance(friction, str):
+        if friction != "rule":
+            raise ConfigError(f"friction must be 'rule', a FrictionSpec or None, got {friction!r}")
+        bad = [
+            loaded.joint_names[j]
+            for j in range(nv)
+            if not (np.isfinite(effort[j]) and effort[j] > 0)
+        ]
+        if bad:
+            raise ConfigError(
+                f"robot {robot!r}: joints {bad} have no effort limit > 0; the friction rule "
+                "needs one"
+            )
+        friction = FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort))
     ref_spec = reference or ReferenceSpec()
     ref = ref_spec.build(model)
-    payload = Payload(payload_frame or loaded.end_effector_frame, payload_mass)
-    from notc_pin.scenarios.config import reference_peak_torque
+    payload = None
+    if payload_mass is not None:
+        payload = Payload(payload_frame or loaded.end_effector_frame, payload_mass)
+    from notc_pin.scenarios.config import _windows_for, reference_peak_torque
 
-    peak = reference_peak_torque(attach_payload(model, payload), ref, RUN_DURATION)
+    sized = model if payload is None else attach_payload(model, payload)
+    peak = reference_peak_torque(sized, ref, duration)
     spec = motors or paper_motor_spec()
     names = loaded.joint_names
     true_tables, _ = spec.tables(names)
@@ -486,7 +503,7 @@ def _urdf_setup_cached(key, motors) -> RobotSetup:
     )
     true_m, model_m = spec.motors(names, sizing.gear_ratios)
     bank = MotorBank(model_m)
-    inertias = _inertias(model, bank, ref, RUN_DURATION)
+    inertias = _inertias(model, bank, ref, duration)
     kp, kd, w, _ = design_joint_gains(inertias, bank, bandwidth, damping, Ts)
     q0 = tuple(float(x) for x in ref.sample(0.0)[0])
     lo, hi = _limits(model)
@@ -494,11 +511,11 @@ def _urdf_setup_cached(key, motors) -> RobotSetup:
     setup = RobotSetup(
         name=loaded.name,
         urdf=str(robot),
-        joints=_joints(loaded, true_m, model_m, kp, kd, ref, Ts, RUN_DURATION),
+        joints=_joints(loaded, true_m, model_m, kp, kd, ref, Ts, duration),
         perturbation=links,
         payload=payload,
         payload_time=payload_time,
-        friction=FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort)),
+        friction=friction,
         step_torque=tuple(-2.0 for _ in range(nv)),
         step_time=5.0,
         reference=ReferenceFactory("spec", spec=ref_spec, urdf=str(robot)),
@@ -508,15 +525,17 @@ def _urdf_setup_cached(key, motors) -> RobotSetup:
         h=h,
         notc=NDOF_NOTC,
         reference_spec=ref_spec,
+        windows=_windows_for(ref, payload_time if payload else duration / 2, duration),
+        duration=duration,
+        sizing=sizing,
         design={
             "rule": f"URDF default: w {bandwidth:g} rad/s, zeta {damping:g}",
             "requested_bandwidth_rad_per_s": bandwidth,
             "requested_damping": damping,
             "sampled_bandwidth_rad_per_s": [float(x) for x in w],
-            "gear_sizing": sizing.explanation,
         },
     )
-    if check:
+    if check and model.nq == nv:
         setup = _checked(setup)
     return setup
 
@@ -527,7 +546,7 @@ def _checked(setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8) -> Rob
     fails halve its learning rate; ConfigError after ``max_rounds``."""
     notes = []
     for _ in range(max_rounds):
-        chk = stability_check(setup, RUN_DURATION)
+        chk = stability_check(setup, setup.duration)
         bad = chk.failing()
         if not bad:
             return replace(setup, check=replace(chk, notes="; ".join(notes)))
@@ -547,7 +566,7 @@ def _checked(setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8) -> Rob
 def _derated(setup: RobotSetup, f: float) -> RobotSetup:
     robot = load_robot(setup.urdf, with_visuals=False)
     bank = MotorBank(setup.model_motors)
-    inertias = _inertias(robot.model, bank, setup.reference(), RUN_DURATION)
+    inertias = _inertias(robot.model, bank, setup.reference(), setup.duration)
     w = np.array(setup.design["sampled_bandwidth_rad_per_s"]) * f
     kp, kd = _gains_at(inertias.max(axis=0), bank, w, setup.design["requested_damping"])
     joints = _joints(
@@ -558,7 +577,7 @@ def _derated(setup: RobotSetup, f: float) -> RobotSetup:
         kd,
         setup.reference(),
         setup.Ts,
-        RUN_DURATION,
+        setup.duration,
     )
     design = dict(setup.design, sampled_bandwidth_rad_per_s=[float(x) for x in w])
     return replace(setup, joints=joints, design=design)
@@ -648,11 +667,19 @@ def stability_check(
 
 
 def setup_for(robot: str, check: bool = True) -> RobotSetup:
-    """``"paper"``, a name of :data:`notc_pin.models.ERD_ROBOTS` or a URDF path."""
+    """``"paper"``, a name of :data:`notc_pin.models.ERD_ROBOTS` or a URDF path (its default
+    :func:`urdf_setup`); ConfigError for continuous joints (ctc, slotine-li and the check need
+    nq == nv)."""
     if robot == "paper":
         return paper_setup(check)
     p = Path(robot)
     if robot in ERD_ROBOTS or p.suffix.lower() == ".urdf" or p.is_file():
+        model = load_robot(robot, with_visuals=False).model
+        if model.nq != model.nv:
+            raise ConfigError(
+                f"robot {robot!r} has continuous joints (nq = {model.nq}, nv = {model.nv}); "
+                "ctc, slotine-li and the stability check need revolute/prismatic joints"
+            )
         return urdf_setup(robot, check=check)
     raise ConfigError(
         f"robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
