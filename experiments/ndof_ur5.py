@@ -6,10 +6,7 @@ Usage: python experiments/ndof_ur5.py [--out DIR] [--learning-rate A] [--hidden 
 
 import sys
 
-from notc_pin.apps.ndof import RICH_INPUTS, main
-from notc_pin.scenarios.scenario import NOTCConfig
-
-NOTC = NOTCConfig(hidden=20, learning_rate=0.003, inputs=RICH_INPUTS, normalise="reference")
+from notc_pin.apps.ndof import main
 
 if __name__ == "__main__":
-    sys.exit(main("ur5", NOTC))
+    sys.exit(main("ur5"))

@@ -4,8 +4,9 @@
 
 * ``paper-notc``: the paper's NOTC scenario on the 2-DOF arm (``notc-disturbed``);
 * ``ur5-ct`` and ``panda-ct``: the UR5 and the Panda (example-robot-data URDFs, the Panda's fingers
-  locked) under the paper's PD + FFC + computed-torque law, true links 10 % heavier than the
-  controller's model, following a smooth sinusoid (trajectories.SumOfSines) on every joint.
+  locked) on their default set-up (:func:`notc_pin.scenarios.setup.urdf_setup`: gears, motors,
+  gains, true arm 20 % heavier) under the paper's PD + FFC + computed-torque law, following the
+  set-up's 'fast' sines (trajectories.SumOfSines) on every joint.
 
 For each it prints the median wall time of ``simulate`` over several runs, the real-time factor
 (simulated / wall time), the cost split between plant sub-steps and control steps (replayed
@@ -14,10 +15,6 @@ separately on the logged trajectory, so the timed run itself carries no instrume
 per control step, each called from a Python loop on the run's own models), measured in the same
 process. The ratio run / floor says how much the loop adds to Pinocchio.
 
-Motors of the n-DOF arms (per joint, documented choice, not a catalogue part): R = 1.0 ohm,
-L = 1.0 mH, K_b = K_m = 0.1 V s/rad, J_m = 1e-5 kg m^2, B_m = 1e-4 N m s/rad, gear n = 100
-(stall torque at 24 V: 240 N m joint side), in plant and controller alike (the mismatch is in the
-links). PD on motor position: Kp = 2 V/rad, Kd = 0.05 V s/rad on every joint.
 """
 
 from __future__ import annotations
@@ -30,22 +27,16 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from notc_pin.control import Controller, IndependentJointCT
+from notc_pin.control import Controller
 from notc_pin.errors import ConfigError
 from notc_pin.models import (
-    DCMotor,
-    LinkPerturbation,
-    MotorBank,
-    Perturbation,
     Reference,
-    SumOfSines,
-    apply_perturbation,
     load_robot,
 )
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS, build
+from notc_pin.scenarios.catalogue import paper_scenario
+from notc_pin.scenarios.scenario import build
+from notc_pin.scenarios.setup import paper_setup, setup_for
 from notc_pin.sim import Plant, SimulationSettings, simulate
-
-BENCH_MOTOR = DCMotor(R=1.0, L=1.0e-3, K_b=0.1, K_m=0.1, J_m=1.0e-5, B_m=1.0e-4, n=100.0)
 
 
 def load_robot_data_arm(name: str) -> pin.Model:
@@ -68,31 +59,34 @@ class BenchCase:
 
 
 def paper_case(duration: float = 10.0) -> BenchCase:
-    sc = PAPER_SCENARIOS["notc-disturbed"]
+    sc = paper_scenario("notc-disturbed")
     if duration != sc.duration:
-        from notc_pin.analysis.metrics import Windows
-
-        half = (0.0, duration / 2)
-        sc = sc.with_(duration=duration, windows=Windows(half, half, (duration / 2, duration)))
+        sc = sc.with_(duration=duration, windows=_bench_windows(duration))
     b = build(sc)
     return BenchCase("paper-notc", b.plant, b.controller, b.reference, b.settings, b.robot.model)
 
 
 def arm_case(name: str, duration: float = 10.0) -> BenchCase:
-    """CT on the UR5 or Panda: controller on the URDF model, true links 10 % heavier."""
-    nominal = load_robot_data_arm(name)
-    true = apply_perturbation(nominal, Perturbation(default=LinkPerturbation(mass_scale=1.1)))
-    nv = nominal.nv
-    motors = [BENCH_MOTOR] * nv
-    q0 = 0.5 * (nominal.lowerPositionLimit + nominal.upperPositionLimit)
-    q0 = np.where(np.isfinite(q0), q0, 0.0)
-    q0 = np.clip(q0, -1.0, 1.0) + 0.3  # away from the straight (singular) configurations
-    # 0.2 rad at 0.25 Hz on every joint around q0, faded in over 1 s (starts at rest)
-    ref = SumOfSines(q0, np.full((nv, 1), 0.2), [0.25], ramp=1.0)
-    plant = Plant(true, MotorBank(motors))
-    ctrl = IndependentJointCT(nominal, MotorBank(motors), [2.0] * nv, [0.05] * nv, ref)
-    settings = SimulationSettings(duration=duration, Ts=1e-3, h=2e-4)
-    return BenchCase(f"{name}-ct", plant, ctrl, ref, settings, nominal)
+    """CT on the UR5 or Panda on its default set-up, following the set-up's 'fast' sines."""
+    load_robot_data_arm(name)  # ConfigError for other names
+    setup = setup_for(name)
+    sc = setup.scenario(
+        f"{name}-ct",
+        controller="ct",
+        reference=setup.fast,
+        reference_spec=None,
+        duration=duration,
+        windows=_bench_windows(duration),
+    )
+    b = build(sc)
+    return BenchCase(f"{name}-ct", b.plant, b.controller, b.reference, b.settings, b.robot.model)
+
+
+def _bench_windows(duration: float):
+    from notc_pin.analysis.metrics import Windows
+
+    half = (0.0, duration / 2)
+    return Windows(half, half, (duration / 2, duration))
 
 
 CASES: dict[str, Callable[[float], BenchCase]] = {
@@ -176,12 +170,16 @@ def bench(
     repeats: int = 5,
     duration: float = 10.0,
     log: Callable[[str], None] = print,
+    setup_log: Callable[[str], None] | None = None,
 ) -> list[dict]:
-    """Run the benchmark; print one block per case and return the figures."""
+    """Run the benchmark; print one block per case and return the figures; ``setup_log`` gets
+    each case's set-up (one line per joint)."""
     rows = []
     for name in names:
         if name not in CASES:
             raise ConfigError(f"unknown benchmark case {name!r}; choose from {sorted(CASES)}")
+        if setup_log is not None:
+            setup_log("\n".join((paper_setup() if name == "paper" else setup_for(name)).lines()))
         case = CASES[name](duration)
         s = case.settings
         result = None

@@ -13,11 +13,10 @@ from notc_pin.apps.runner import run
 from notc_pin.scenarios.config import ndof_scenario
 from notc_pin.scenarios.scenario import NOTCConfig
 
-RICH_INPUTS = "q,dq,q_des,dq_des,ddq_des"
 
-
-def compare(robot: str, notc: NOTCConfig, out: Path, log=print, **kw) -> str:
-    """Run CT and CT + NOTC on the default n-DOF set-up of ``robot``; write
+def compare(robot: str, notc: NOTCConfig | None, out: Path, log=print, **kw) -> str:
+    """Run CT and CT + NOTC (``notc``, None: the set-up's compensator) on the default set-up of
+    ``robot`` (:func:`notc_pin.scenarios.setup.urdf_setup`); write
     OUT/<robot>-ct.{csv,json}, OUT/<robot>-notc.{csv,json}, OUT/<robot>_errors.png and
     OUT/<robot>_table.md; return the table."""
     import matplotlib
@@ -27,6 +26,10 @@ def compare(robot: str, notc: NOTCConfig, out: Path, log=print, **kw) -> str:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if notc is None:
+        from notc_pin.scenarios.setup import urdf_setup
+
+        notc = urdf_setup(robot).notc
     results = {}
     for label, cfg in (("ct", None), ("notc", notc)):
         r = ndof_scenario(
@@ -108,7 +111,11 @@ def compare(robot: str, notc: NOTCConfig, out: Path, log=print, **kw) -> str:
     return table
 
 
-def main(robot: str, notc: NOTCConfig, argv=None, **kw) -> int:
+def main(robot: str, notc: NOTCConfig | None = None, argv=None, **kw) -> int:
+    if notc is None:
+        from notc_pin.scenarios.setup import urdf_setup
+
+        notc = urdf_setup(robot).notc
     p = argparse.ArgumentParser(description=f"CT vs NOTC on {robot} (see README, n-DOF arms)")
     p.add_argument("--out", type=Path, default=Path("out") / f"ndof_{robot}")
     p.add_argument("--learning-rate", type=float, default=notc.learning_rate)
