@@ -372,6 +372,11 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
     w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument(
+        "--allow-diverged",
+        action="store_true",
+        help="exit 0 even when runs diverged or failed (by default the exit status is then 1)",
+    )
     w.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("scenarios", help="list the scenarios")

@@ -565,7 +565,25 @@ def run_sweep(
         f"{run_wall:.1f} s wall, {run_cpu:.1f} s CPU in their workers; wrote "
         + ", ".join(str(p) for p in [*paths, *([fig] if fig else [])])
     )
+    summary = not_ok_summary(done)
+    if summary:
+        log(summary)
     return done
+
+
+def not_ok_summary(rows: list[dict], limit: int = 20) -> str:
+    """The runs that did not end 'ok' (diverged: signal, joint and time of the simulation's
+    message; failed: the error), one line each (at most ``limit``), or ''."""
+    bad = [r for r in rows if r.get("status") != "ok"]
+    if not bad:
+        return ""
+    n_div = sum(1 for r in bad if r.get("status") == "diverged")
+    lines = [f"{n_div} diverged and {len(bad) - n_div} failed of {len(rows)} runs:"]
+    for r in bad[:limit]:
+        lines.append(f"  {r.get('run_id')} ({r.get('scenario')}): {r['status']}: {r.get('error')}")
+    if len(bad) > limit:
+        lines.append(f"  ... and {len(bad) - limit} more (see the table's status and error)")
+    return "\n".join(lines)
 
 
 def sweep_command(args) -> int:
@@ -573,7 +591,7 @@ def sweep_command(args) -> int:
     with make_engine(
         args.workers, args.scheduler, args.dask_local, preload=("notc_pin.apps.sweep",)
     ) as engine:
-        run_sweep(
+        rows = run_sweep(
             spec,
             args.out,
             engine,
@@ -581,4 +599,5 @@ def sweep_command(args) -> int:
             progress=not args.no_progress,
             log=lambda m: print(m, file=sys.stderr, flush=True),
         )
-    return 0
+    bad = any(r.get("status") != "ok" for r in rows)
+    return 1 if bad and not getattr(args, "allow_diverged", False) else 0

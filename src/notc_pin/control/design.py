@@ -184,20 +184,39 @@ def baseline_gains(ctx) -> dict:
     """The gain rule of the baselines, from the scenario's PD gains and the controller's model.
 
     omega_n [rad/s] = :func:`pd_bandwidth` at q_d(0); classic CT: Kp = omega_n^2, Kd = 2 omega_n
-    (double pole at -omega_n); Slotine-Li: Lambda = omega_n, K_D = D^_jj omega_n (double pole at
-    -omega_n with the exact model); PID: omega_i = 2 alpha / Ts (NOTC's output-bias rate).
+    (double pole at -omega_n), raised where needed so that its damping torque D^_jj Kd covers
+    twice what its motor map feeds forward on the measured speed beyond the true motor's
+    certain part: the friction n^2 B^ (the true friction may be far smaller: Table I's is 10
+    times lower) and 20 % of the back-EMF term n^2 K^ K_b^ / R^ (Table I's K_b differs by 13 %),
+    Kd >= 2 (n^2 B^ + 0.2 n^2 K^ K_b^ / R^) (D^-1)_jj [1/s] ((D^-1)_jj: the inverse of the
+    joint's effective inertia, coupling included); without it the light joints of a small arm
+    lose all damping and the classic CT diverges. Slotine-Li: Lambda = omega_n,
+    K_D = D^_jj omega_n (double pole at -omega_n with the exact model), at least 2 (n^2 B^ +
+    0.2 n^2 K^ K_b^ / R^) for the same reason (its viscous estimate starts at n^2 B^); PID:
+    omega_i = 2 alpha / Ts (NOTC's output-bias rate), at most zeta' omega_n = c / (2 D^_jj) over
+    the joints, c = n^2 K^ (Kd + K_b^) / R^ (the PD's damping without rotor friction): half the
+    Routh bound 2 zeta' omega_n of the PID's third-order joint loop.
     """
     sc = ctx.scenario
     q0 = ctx.reference.sample(0.0)[0]
-    wn = pd_bandwidth(ctx.robot.model, ctx.model_motors, sc.kp, q0)
-    D = joint_inertia(ctx.robot.model, ctx.model_motors, q0)
+    m = ctx.model_motors
+    wn = pd_bandwidth(ctx.robot.model, m, sc.kp, q0)
+    D = joint_inertia(ctx.robot.model, m, q0)
+    feed = m.n**2 * m.B_m + 0.2 * m.n**2 * m.K_m * m.K_b / m.R  # N m s/rad, joint side
+    Dfull = pin.crba(ctx.robot.model, ctx.robot.model.createData(), q0)
+    Dfull = np.triu(Dfull) + np.triu(Dfull, 1).T + np.diag(m.n**2 * m.J_m)
+    Dinv = np.diag(np.linalg.inv(Dfull))  # 1 / effective inertia, >= 1 / D_jj
+    # PID: Routh on I s^3 + c s^2 + k s + k omega_i needs omega_i < c / I = 2 zeta omega_n;
+    # half of it, with c without the (uncertain) rotor friction
+    c = m.n**2 * m.K_m * (np.asarray(sc.kd) + m.K_b) / m.R
+    omega_i = min(2.0 * PAPER_ALPHA / sc.Ts, float(np.min(0.5 * c / D)))
     return {
         "omega_n": wn,
         "ctc_kp": wn**2,
-        "ctc_kd": 2.0 * wn,
+        "ctc_kd": np.maximum(2.0 * wn, 2.0 * feed * Dinv),
         "sl_lambda": wn,
-        "sl_kd": D * wn,
-        "omega_i": 2.0 * PAPER_ALPHA / sc.Ts,
+        "sl_kd": np.maximum(D * wn, 2.0 * feed),
+        "omega_i": omega_i,
     }
 
 

@@ -284,7 +284,7 @@ class RobotSetup:
             out.append(
                 f"  {j.name:>18s}: n {j.gear:7.4g}  motor R {m.R:g} ohm K {m.K_m:g}  "
                 f"Kp {j.kp:8.4g} V/rad  Kd {j.kd:8.4g} V s/rad  "
-                f"w {j.bandwidth[1]:6.1f}-{j.bandwidth[0]:6.1f} rad/s  "
+                f"w {min(j.bandwidth):6.1f}-{max(j.bandwidth):6.1f} rad/s  "
                 f"zeta {min(j.damping):5.2f}-{max(j.damping):5.2f}  sampled |z| {j.sampled_radius:.4f}"
             )
         if self.check is not None:
@@ -622,8 +622,10 @@ def stability_check(
 ) -> StabilityCheck:
     """Linearised sampled closed loop (:func:`notc_pin.sim.linearise`) of each controller at
     rest on a constant reference at three configurations along the set-up's reference, with
-    the controller's model and motors as the plant (torque constant x each of ``scales``);
-    the largest spectral radius per controller, neutral directions excluded."""
+    the controller's link model as the plant, driven by the controller's motor estimates
+    (torque constant x each of ``scales``) and by the set-up's true motors; the largest spectral
+    radius per controller, neutral directions excluded. "Nominal": the estimates unscaled and
+    the true motors."""
     from notc_pin.control import controller_names
     from notc_pin.scenarios.scenario import build_controller
     from notc_pin.sim import Plant, linearise
@@ -648,13 +650,14 @@ def stability_check(
                 )
                 for s in scales
             ]
+            plants.append(Plant(robot.model, MotorBank(setup.true_motors)))
             ctl = build_controller(sc, robot, MotorBank(setup.model_motors), probe, ref)
             lins = linearise(plants, ctl, q, setup.Ts, setup.h, t0=setup.Ts)
-            for s, lin in zip(scales, lins, strict=True):
+            for s, lin in zip((*scales, "true"), lins, strict=True):
                 r = lin.radius()
                 r = r if math.isfinite(r) else math.inf
                 r_max = max(r_max, r)
-                if s == 1.0:
+                if s == 1.0 or s == "true":  # the designer's motors and the set-up's true ones
                     r_nom = max(r_nom, r)
         worst.append((name, float(r_max)))
         nominal.append((name, float(r_nom)))
