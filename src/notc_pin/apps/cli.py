@@ -191,7 +191,6 @@ def cmd_compare(args) -> int:
         register_slotine_li("slotine-li", args.adaptation_gain)
     t0 = time.perf_counter()
     setup = setup_for(args.robot)
-    _log("\n".join(setup.lines()))
     rows = compare(
         robot=setup,
         scenarios=args.scenarios,
@@ -201,6 +200,7 @@ def cmd_compare(args) -> int:
         jobs=args.jobs,
         log=None if args.quiet else _log,
         plots=not args.no_plots,
+        setup_log=_log,
     )
     print((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")

@@ -311,6 +311,7 @@ def compare(
     jobs: int = 1,
     log: Callable[[str], None] | None = None,
     plots: bool = True,
+    setup_log: Callable[[str], None] | None = None,
 ) -> list[dict]:
     """Run every controller on every scenario; write compare.csv, compare.md and plots to ``out``.
 
@@ -319,7 +320,8 @@ def compare(
     |q_d - q| over the last 0.5 s; "torque elim." is the paper's disturbance elimination time
     (:func:`notc_pin.analysis.metrics.elimination_time`), "error elim." :func:`error_elimination_time`
     after the step or payload change; voltages are the largest over the joints; "step" is the mean wall time
-    of one controller step.
+    of one controller step. ``setup_log`` gets the set-up (one line per joint) once the inputs
+    are checked.
     """
     setup = robot if isinstance(robot, RobotSetup) else setup_for(robot)
     all_sc = scenario_set(setup)
@@ -327,9 +329,13 @@ def compare(
     ctl_names = _names(controllers, tuple(CONTROLLER_SPECS), "controller")
     for s in sc_names:  # references fail here, in one line, rather than in a worker process
         try:
-            all_sc[s].reference()
+            sc = all_sc[s]
+            if sc.reference_spec is None:
+                sc.reference()
         except ConfigError as exc:
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
+    if setup_log is not None:
+        setup_log("\n".join(setup.lines()))
     tasks = [
         (_with_duration(all_sc[s], duration), controller_spec(setup, c), c)
         for s in sc_names

@@ -622,15 +622,18 @@ def stability_check(
 ) -> StabilityCheck:
     """Linearised sampled closed loop (:func:`notc_pin.sim.linearise`) of each controller at
     rest on a constant reference at three configurations along the set-up's reference, with
-    the controller's link model as the plant, driven by the controller's motor estimates
-    (torque constant x each of ``scales``) and by the set-up's true motors; the largest spectral
-    radius per controller, neutral directions excluded. "Nominal": the estimates unscaled and
-    the true motors."""
+    the plant the designer knows (the controller's link model and motor estimates, torque
+    constant x each of ``scales``) and the set-up's true arm (perturbed links, true motors; at
+    q_d with the model's gravity feed-forward, so not exactly at rest: the local map there);
+    the largest spectral radius per controller, neutral directions excluded. "Nominal": the
+    estimates unscaled and the true arm."""
     from notc_pin.control import controller_names
+    from notc_pin.models import apply_perturbation
     from notc_pin.scenarios.scenario import build_controller
     from notc_pin.sim import Plant, linearise
 
     robot = load_robot(setup.urdf, with_visuals=False)
+    true_model = apply_perturbation(robot.model, setup.perturbation)
     ref = setup.reference()
     configs = _check_configurations(ref, duration)
     worst, nominal = [], []
@@ -650,7 +653,7 @@ def stability_check(
                 )
                 for s in scales
             ]
-            plants.append(Plant(robot.model, MotorBank(setup.true_motors)))
+            plants.append(Plant(true_model, MotorBank(setup.true_motors)))
             ctl = build_controller(sc, robot, MotorBank(setup.model_motors), probe, ref)
             lins = linearise(plants, ctl, q, setup.Ts, setup.h, t0=setup.Ts)
             for s, lin in zip((*scales, "true"), lins, strict=True):
@@ -685,6 +688,6 @@ def setup_for(robot: str, check: bool = True) -> RobotSetup:
             )
         return urdf_setup(robot, check=check)
     raise ConfigError(
-        f"robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
+        f"--robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
         f"or a URDF file, got {robot!r}"
     )
