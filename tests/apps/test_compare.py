@@ -1,0 +1,62 @@
+"""`compare` on the hand-written arms (no diverged row) and its report of diverged runs."""
+
+from pathlib import Path
+
+import pytest
+
+from notc_pin.apps.cli import main
+from notc_pin.apps.compare import compare
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.mark.parametrize("arm", ["arm3.urdf", "arm4.urdf"])
+def test_hand_written_arms_do_not_diverge(arm, tmp_path):
+    """Before the set-up's sampled design these arms diverged in every row within 30 ms."""
+    rows = compare(
+        str(DATA / arm),
+        ["paper", "payload", "friction"],
+        ["ct", "notc", "pid", "ctc", "slotine-li"],
+        tmp_path,
+        duration=0.3,
+        plots=False,
+    )
+    assert [r["status"] for r in rows] == ["ok"] * 15
+    # the reference's excursion is 0.3 rad: tracking stays well inside it
+    assert max(r["max_err_rad"] for r in rows) < 0.3
+
+
+def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
+    """A Slotine-Li adaptation gain far too high diverges: the table and the summary name the
+    signal, joint and time; the exit status is 1, 0 with --allow-diverged."""
+    argv = [
+        "compare",
+        "--robot",
+        "paper",
+        "--scenarios",
+        "paper",
+        "--controllers",
+        "slotine-li",
+        "--duration",
+        "1.0",
+        "--no-plots",
+        "--quiet",
+        "--adaptation-gain",
+        "1e9",
+        "--out",
+        str(tmp_path / "a"),
+    ]
+    try:
+        assert main(argv) == 1
+        out = capsys.readouterr()
+        assert "diverged:" in out.out and " at t=" in out.out
+        assert "1 of 1 runs did not end ok" in out.err
+        argv[-1] = str(tmp_path / "b")
+        assert main([*argv, "--allow-diverged"]) == 0
+    finally:
+        from notc_pin.control import register_slotine_li
+
+        from notc_pin.scenarios.setup import _paper_setup_cached
+
+        register_slotine_li("slotine-li")  # the registry is process-wide: restore the rule
+        _paper_setup_cached.cache_clear()  # the cached check saw the high gain
