@@ -55,7 +55,6 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         assert main([*argv, "--allow-diverged"]) == 0
     finally:
         from notc_pin.control import register_slotine_li
-
         from notc_pin.scenarios.setup import _paper_setup_cached
 
         register_slotine_li("slotine-li")  # the registry is process-wide: restore the rule

@@ -65,15 +65,10 @@ def _base_scenario(args):
         from notc_pin.scenarios.config import ndof_scenario
 
         use_notc = name is not None and name.startswith("notc")
-        return ndof_scenario(robot, notc="default" if use_notc else None, log=_log).scenario
+        return ndof_scenario(robot, notc="default" if use_notc else None).scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
-    sc = paper_scenario(name)
-    if sc.setup is not None:
-        from notc_pin.scenarios.setup import paper_setup
-
-        _log("\n".join(paper_setup().lines()))
-    return sc
+    return paper_scenario(name)
 
 
 def _scenario_from_args(args):
@@ -144,6 +139,7 @@ def cmd_run(args) -> int:
     sc = _scenario_from_args(args)
     if args.scenario is None and args.robot is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    _log_setup(args)
     t0 = time.perf_counter()
     res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
     wall = time.perf_counter() - t0
@@ -155,6 +151,17 @@ def cmd_run(args) -> int:
     for key, val in res.metrics.items():
         print(f"  {key}: {val}")
     return 0 if res.status == "ok" else 1
+
+
+def _log_setup(args) -> None:
+    """Print the set-up the run is built on (one line per joint), once the inputs are checked."""
+    from notc_pin.scenarios.setup import paper_setup, urdf_setup
+
+    name, robot = args.scenario, args.robot
+    if name is not None and name.endswith(".toml"):
+        return  # the TOML's own set-up is logged by its loader
+    setup = urdf_setup(robot) if robot not in (None, "paper") else paper_setup()
+    _log("\n".join(setup.lines()))
 
 
 def cmd_view(args) -> int:

@@ -56,6 +56,10 @@ NDOF_NOTC = NOTCConfig(
 """The n-DOF default compensator (derated by the stability check if needed)."""
 
 CHECK_CONTROLLERS = ("ct", "notc", "pid", "ctc", "slotine-li")
+RADIUS_TOL = 1e-9
+"""A spectral radius up to 1 + RADIUS_TOL counts as stable: central differences of step 1e-6
+give the Jacobian to ~1e-10, so an eigenvalue this close to 1 is a neutral direction (held
+parameter) that the neutral test left in, not a growing mode."""
 MARGIN_CONTROLLERS = ("ct", "notc", "pid")
 """Controllers whose gains the set-up designs (the PD law): they must keep the 6 dB margin. The
 ctc and slotine-li gains follow their own rules from omega_n; their upward margin is limited by
@@ -139,18 +143,18 @@ class StabilityCheck:
     @property
     def stable(self) -> bool:
         """Every controller stable with the nominal torque constant."""
-        return all(r < 1.0 for _, r in self.nominal)
+        return all(r < 1.0 + RADIUS_TOL for _, r in self.nominal)
 
     @property
     def margin(self) -> bool:
         """The PD-law controllers (:data:`MARGIN_CONTROLLERS`) stable at every scale."""
-        return all(r < 1.0 for k, r in self.radius if k in MARGIN_CONTROLLERS)
+        return all(r < 1.0 + RADIUS_TOL for k, r in self.radius if k in MARGIN_CONTROLLERS)
 
     def failing(self) -> list[str]:
         """Controllers unstable at the nominal torque constant, or PD-law controllers unstable
         at a scale of the margin."""
-        nom = [k for k, r in self.nominal if r >= 1.0]
-        mar = [k for k, r in self.radius if k in MARGIN_CONTROLLERS and r >= 1.0]
+        nom = [k for k, r in self.nominal if r >= 1.0 + RADIUS_TOL]
+        mar = [k for k, r in self.radius if k in MARGIN_CONTROLLERS and r >= 1.0 + RADIUS_TOL]
         return nom + [k for k in mar if k not in nom]
 
     def to_dict(self) -> dict:
