@@ -65,7 +65,8 @@ def _base_scenario(args):
         from notc_pin.scenarios.config import ndof_scenario
 
         use_notc = name is not None and name.startswith("notc")
-        return ndof_scenario(robot, notc="default" if use_notc else None).scenario
+        notc = "default" if use_notc else None
+        return ndof_scenario(robot, notc=notc, friction="rule").scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
     return paper_scenario(name)

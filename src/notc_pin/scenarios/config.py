@@ -111,7 +111,7 @@ def ndof_scenario(
     payload_time: float = 5.0,
     payload_frame: str | None = None,
     payload: Payload | None = None,
-    friction: tuple[float, float] | FrictionSpec | None | str = "rule",
+    friction: tuple[float, float] | FrictionSpec | None | str = (1.0, 1.0),
     reference: ReferenceSpec | None = None,
     motors: MotorSpec | None = None,
     bandwidth: float = 20.0,
@@ -131,8 +131,9 @@ def ndof_scenario(
     """A concrete n-DOF scenario for ``robot`` on its set-up
     (:func:`notc_pin.scenarios.setup.urdf_setup`: gears, motors, PD gains for ``bandwidth``
     [rad/s] / ``damping`` designed for the sampled loop and checked, every link 20 % heavier,
-    a 1 kg payload on the end effector from ``payload_time`` [s], friction by the set-up's rule
-    unless ``friction`` is (viscous [N m s/rad], Coulomb [N m]), a FrictionSpec or None).
+    a 1 kg payload on the end effector from ``payload_time`` [s], friction (viscous
+    [N m s/rad], Coulomb [N m]) per joint, a FrictionSpec, None, or "rule": the set-up's rule
+    from the effort limits, as ``run --robot`` and ``compare`` use).
     ``kp``, ``kd`` override the gains; ``notc="default"`` is the set-up's compensator; the
     other arguments set the scenario's fields.
     """
