@@ -156,10 +156,19 @@ def test_sweep_cli_and_examples_parse(tmp_path, capsys):
         assert len(SweepSpec.load(p)) >= 1
     spec_path = tmp_path / "s.toml"
     spec_path.write_text(SPEC)
-    code = main(
-        ["sweep", str(spec_path), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"]
-    )
-    assert code == 0
+    argv = [
+        "sweep",
+        str(spec_path),
+        "--out",
+        str(tmp_path / "o"),
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
+    code = main(argv)
+    assert code == 1  # the spec has a diverging draw: reported in the summary, exit status 1
+    assert "1 diverged and 4 failed of 8 runs" in capsys.readouterr().err
+    assert main([*argv, "--allow-diverged"]) == 0  # resumed: nothing new to run
     rows = [json.loads(x) for x in (tmp_path / "o" / "rows.jsonl").read_text().splitlines()]
     assert len(rows) == 8
     assert main(["sweep", str(tmp_path / "missing.toml"), "--out", "x"]) == 2

@@ -383,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument(
         "--allow-diverged",
         action="store_true",
-        help="exit 0 even when runs diverged or failed (by default the exit status is then 1)",
+        help="exit 0 even when runs diverged (by default the exit status is then 1)",
     )
     w.set_defaults(func=cmd_sweep)
 

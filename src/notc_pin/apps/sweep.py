@@ -599,5 +599,5 @@ def sweep_command(args) -> int:
             progress=not args.no_progress,
             log=lambda m: print(m, file=sys.stderr, flush=True),
         )
-    bad = any(r.get("status") != "ok" for r in rows)
-    return 1 if bad and not getattr(args, "allow_diverged", False) else 0
+    diverged = any(r.get("status") == "diverged" for r in rows)
+    return 1 if diverged and not getattr(args, "allow_diverged", False) else 0
