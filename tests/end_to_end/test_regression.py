@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from notc_pin.apps.runner import run
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS
+from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 
 pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
 

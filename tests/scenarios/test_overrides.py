@@ -6,8 +6,9 @@ import pytest
 
 from notc_pin.analysis.metrics import Windows
 from notc_pin.errors import ConfigError
+from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 from notc_pin.scenarios.overrides import apply_overrides, override_keys, parse_assignment
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS, Scenario
+from notc_pin.scenarios.scenario import Scenario
 
 
 def test_keys_set_the_named_fields():

@@ -8,7 +8,8 @@ import pytest
 
 from notc_pin.analysis.metrics import Windows, saturated_time_s, standard_metrics
 from notc_pin.errors import ConfigError
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS, build
+from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+from notc_pin.scenarios.scenario import build
 from notc_pin.sim import DriveSpec, Plant, Result, SimulationSettings, simulate
 
 # The paper arm holds its shoulder against gravity with about 10.6 V and 2.9 A in the first

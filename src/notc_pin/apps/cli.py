@@ -51,8 +51,9 @@ def cmd_reproduce(args) -> int:
 
 def _base_scenario(args):
     """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
-    or (with --robot) the default n-DOF set-up of :func:`notc_pin.scenarios.config.ndof_scenario`."""
-    from notc_pin.scenarios.scenario import NOTCConfig, paper_scenario
+    or (with --robot) the robot's set-up (:func:`notc_pin.scenarios.setup.setup_for`: the
+    paper arm for 'paper', else :func:`notc_pin.scenarios.config.ndof_scenario`)."""
+    from notc_pin.scenarios.catalogue import paper_scenario
 
     name = args.scenario
     robot = getattr(args, "robot", None)
@@ -60,18 +61,15 @@ def _base_scenario(args):
         from notc_pin.scenarios.config import load_scenario_toml
 
         return load_scenario_toml(name, robot=robot, log=_log).scenario
-    if robot is not None:
+    if robot is not None and robot != "paper":
         from notc_pin.scenarios.config import ndof_scenario
 
-        notc = NOTCConfig(hidden=20, learning_rate=0.003, inputs=NDOF_INPUTS, normalise="reference")
         use_notc = name is not None and name.startswith("notc")
-        return ndof_scenario(robot, notc=notc if use_notc else None, log=_log).scenario
+        notc = "default" if use_notc else None
+        return ndof_scenario(robot, notc=notc, friction="rule").scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
     return paper_scenario(name)
-
-
-NDOF_INPUTS = "q,dq,q_des,dq_des,ddq_des"
 
 
 def option_overrides(args) -> dict:
@@ -128,6 +126,7 @@ def cmd_run(args) -> int:
     sc = _scenario_from_args(args)
     if args.scenario is None and args.robot is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    _log_setup(args)
     t0 = time.perf_counter()
     res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
     wall = time.perf_counter() - t0
@@ -168,6 +167,17 @@ def cmd_rerun(args) -> int:
     return 0 if res.status == "ok" else 1
 
 
+def _log_setup(args) -> None:
+    """Print the set-up the run is built on (one line per joint), once the inputs are checked."""
+    from notc_pin.scenarios.setup import paper_setup, urdf_setup
+
+    name, robot = args.scenario, args.robot
+    if name is not None and name.endswith(".toml"):
+        return  # the TOML's own set-up is logged by its loader
+    setup = urdf_setup(robot) if robot not in (None, "paper") else paper_setup()
+    _log("\n".join(setup.lines()))
+
+
 def cmd_view(args) -> int:
     from notc_pin.viewer import view_command
 
@@ -175,7 +185,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from notc_pin.scenarios.scenario import PAPER_SCENARIOS
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 
     for name, sc in PAPER_SCENARIOS.items():
         print(f"{name:16s} {sc.description}")
@@ -193,15 +203,17 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from notc_pin.apps.compare import compare
+    from notc_pin.apps.compare import compare, diverged_summary
+    from notc_pin.scenarios.setup import setup_for
 
     if args.adaptation_gain is not None:
         from notc_pin.control import register_slotine_li
 
         register_slotine_li("slotine-li", args.adaptation_gain)
     t0 = time.perf_counter()
+    setup = setup_for(args.robot)
     rows = compare(
-        robot=args.robot,
+        robot=setup,
         scenarios=args.scenarios,
         controllers=args.controllers,
         out=args.out,
@@ -209,16 +221,20 @@ def cmd_compare(args) -> int:
         jobs=args.jobs,
         log=None if args.quiet else _log,
         plots=not args.no_plots,
+        setup_log=_log,
     )
     print((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
-    return 0 if all(r["status"] == "ok" for r in rows) else 1
+    bad = diverged_summary(rows)
+    if bad:
+        _log(bad.rstrip())
+    return 0 if not bad or args.allow_diverged else 1
 
 
 def cmd_bench(args) -> int:
     from notc_pin.apps.bench import bench
 
-    bench(args.cases, repeats=args.repeats, duration=args.duration)
+    bench(args.cases, repeats=args.repeats, duration=args.duration, setup_log=_log)
     return 0
 
 
@@ -360,6 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
     )
     c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
+    c.add_argument(
+        "--allow-diverged",
+        action="store_true",
+        help="exit 0 even when a run diverged (by default such a run makes the exit status 1)",
+    )
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_compare)
     b = sub.add_parser(
@@ -397,6 +418,11 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
     w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument(
+        "--allow-diverged",
+        action="store_true",
+        help="exit 0 even when runs diverged (by default the exit status is then 1)",
+    )
     w.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser("scenarios", help="list the scenarios")

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from notc_pin.analysis.paper import FIGURES, report_markdown, write_figure
 from notc_pin.apps.runner import run
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS, Scenario
+from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+from notc_pin.scenarios.scenario import Scenario
 from notc_pin.sim import Result
 
 
