@@ -46,16 +46,9 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         "--out",
         str(tmp_path / "a"),
     ]
-    try:
-        assert main(argv) == 1
-        out = capsys.readouterr()
-        assert "diverged:" in out.out and " at t=" in out.out
-        assert "1 of 1 runs did not end ok" in out.err
-        argv[-1] = str(tmp_path / "b")
-        assert main([*argv, "--allow-diverged"]) == 0
-    finally:
-        from notc_pin.control import register_slotine_li
-        from notc_pin.scenarios.setup import _paper_setup_cached
-
-        register_slotine_li("slotine-li")  # the registry is process-wide: restore the rule
-        _paper_setup_cached.cache_clear()  # the cached check saw the high gain
+    assert main(argv) == 1
+    out = capsys.readouterr()
+    assert "diverged:" in out.out and " at t=" in out.out
+    assert "1 of 1 runs did not end ok" in out.err
+    argv[-1] = str(tmp_path / "b")
+    assert main([*argv, "--allow-diverged"]) == 0

@@ -9,7 +9,7 @@ import pytest
 from notc_pin.analysis.metrics import Windows
 from notc_pin.apps.cli import main
 from notc_pin.apps.compare import (
-    CONTROLLER_SPECS,
+    COMPARED,
     ReferenceFactory,
     compare,
     paper_setup,
@@ -175,7 +175,22 @@ def test_compare_writes_table_and_plots(tmp_path):
     assert "| paper | pid |" in md and "RMS err [rad]" in md
     assert (tmp_path / "compare.csv").read_text().count("\n") == 3
     assert (tmp_path / "paper.png").stat().st_size > 10_000
-    assert set(CONTROLLER_SPECS) >= {"notc", "notc-qv", "notc-noct", "pid", "ctc", "slotine-li"}
+    assert set(COMPARED) >= {"notc", "notc-qv", "notc-noct", "pid", "ctc", "slotine-li"}
+
+
+def test_compare_runs_any_registered_controller_with_parameters(tmp_path):
+    """Beyond the default set, any registry name runs; parameters reach the controller."""
+    rows = compare(
+        "paper",
+        ["paper"],
+        ["pid-noct", "pid"],
+        tmp_path,
+        duration=0.5,
+        plots=False,
+        controller_params={"pid": {"omega_i": 40.0}},
+    )
+    assert [r["controller"] for r in rows] == ["pid-noct", "pid"]
+    assert all(r["status"] == "ok" for r in rows)
 
 
 @pytest.mark.parametrize(

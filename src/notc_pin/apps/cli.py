@@ -206,10 +206,9 @@ def cmd_compare(args) -> int:
     from notc_pin.apps.compare import compare, diverged_summary
     from notc_pin.scenarios.setup import setup_for
 
+    params = {}
     if args.adaptation_gain is not None:
-        from notc_pin.control import register_slotine_li
-
-        register_slotine_li("slotine-li", args.adaptation_gain)
+        params = {"slotine-li": {"gamma": args.adaptation_gain}}
     t0 = time.perf_counter()
     setup = setup_for(args.robot)
     rows = compare(
@@ -222,6 +221,7 @@ def cmd_compare(args) -> int:
         log=None if args.quiet else _log,
         plots=not args.no_plots,
         setup_log=_log,
+        controller_params=params,
     )
     print((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")

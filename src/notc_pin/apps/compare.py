@@ -14,18 +14,17 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from notc_pin.analysis.metrics import Windows, standard_metrics
-from notc_pin.control import Controller
+from notc_pin.control import Controller, controller_names, get_entry, resolve
 from notc_pin.errors import ConfigError
+from notc_pin.scenarios.overrides import apply_overrides
 from notc_pin.scenarios.scenario import (
-    NOTCConfig,
     PayloadEvent,
     Scenario,
     StepDisturbance,
@@ -89,44 +88,30 @@ def scenario_set(setup: RobotSetup) -> dict[str, Scenario]:
     }
 
 
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A controller of the comparison: a registered base controller, optionally with NOTC."""
-
-    base: str
-    notc: NOTCConfig | None = None
-    description: str = ""
+COMPARED = ("ct", "notc", "notc-qv", "notc-noct", "pid", "ctc", "slotine-li")
+"""The controllers a comparison runs by default ('all'): names of the controller registry."""
 
 
-CONTROLLER_SPECS: dict[str, ControllerSpec] = {
-    "ct": ControllerSpec("ct", None, "paper: PD + FFC + CT, no NOTC"),
-    "notc": ControllerSpec("ct", NOTCConfig(), "paper: PD + FFC + CT + NOTC (input q)"),
-    "notc-qv": ControllerSpec("ct", NOTCConfig(inputs="q,v"), "NOTC with inputs q, v"),
-    "notc-noct": ControllerSpec("pd-ffc", NOTCConfig(), "PD + FFC + NOTC (input q), no CT"),
-    "pid": ControllerSpec("pid", None, "PID (integrator of PD output) + FFC + CT"),
-    "ctc": ControllerSpec("ctc", None, "classic computed torque, measured state"),
-    "slotine-li": ControllerSpec("slotine-li", None, "Slotine-Li adaptive"),
-}
-DEFAULT_CONTROLLERS = tuple(CONTROLLER_SPECS)
+def controller_scenario(sc: Scenario, name: str, params: Mapping | None = None) -> Scenario:
+    """``sc`` run by the registered controller ``name`` (an alias such as ``notc`` wraps the
+    set-up's NOTC around its base) with parameter changes ``params``, named
+    ``<scenario>-<controller>``; through the override keys of every command."""
+    changes = {"controller": name, "name": f"{sc.name}-{name}"}
+    changes.update({f"controller.{k}": v for k, v in (params or {}).items()})
+    if resolve(name)[1] is None:
+        changes["notc"] = False
+    return apply_overrides(sc, changes)
 
 
-def controller_spec(setup: RobotSetup, name: str) -> ControllerSpec:
-    """:data:`CONTROLLER_SPECS` entry ``name`` with the set-up's NOTC configuration (the paper
-    arm: 2-3-2 on q; other arms: the n-DOF default) in place of the paper's."""
-    spec = CONTROLLER_SPECS[name]
-    if spec.notc is None:
-        return spec
-    cfg = setup.notc if name != "notc-qv" else replace(setup.notc, inputs=_with_dq(setup.notc))
-    return replace(spec, notc=cfg)
-
-
-def _with_dq(cfg: NOTCConfig) -> str:
-    names = [x.strip() for x in cfg.inputs.split(",")]
-    names = ["dq" if x == "v" else x for x in names]
-    return ",".join(names if "dq" in names else [*names, "dq"])
-
-
-def _names(items: Sequence[str] | None, known: Sequence[str], what: str) -> list[str]:
+def _names(
+    items: Sequence[str] | None,
+    known: Sequence[str],
+    what: str,
+    allowed: Sequence[str] | None = None,
+) -> list[str]:
+    """Names from comma or space separated ``items``; 'all' means ``known``; other names must be
+    in ``allowed`` (default ``known``)."""
+    allowed = known if allowed is None else allowed
     if items is None:
         return list(known)
     out: list[str] = []
@@ -137,8 +122,8 @@ def _names(items: Sequence[str] | None, known: Sequence[str], what: str) -> list
                 continue
             if name == "all":
                 out.extend(n for n in known if n not in out)
-            elif name not in known:
-                raise ConfigError(f"unknown {what} {name!r}; choose from {list(known)} or 'all'")
+            elif name not in allowed:
+                raise ConfigError(f"unknown {what} {name!r}; choose from {list(allowed)} or 'all'")
             elif name not in out:
                 out.append(name)
     if not out:
@@ -179,21 +164,6 @@ class TimedController(Controller):
         return self.inner.describe()
 
 
-def _with_duration(sc: Scenario, duration: float | None) -> Scenario:
-    if duration is None or duration == sc.duration:
-        return sc
-    w = sc.windows
-
-    def clip(win):
-        return win if win[1] <= duration else (max(0.0, duration - 0.5), duration)
-
-    return replace(
-        sc,
-        duration=duration,
-        windows=Windows(clip(w.dwell_before), clip(w.ramp), (max(0.0, duration - 0.5), duration)),
-    )
-
-
 def event_time(sc: Scenario) -> float | None:
     """Time [s] of the scenario's step load or payload change, if any."""
     if sc.disturbance is not None:
@@ -232,9 +202,9 @@ def error_elimination_time(
     return worst
 
 
-def run_one(sc: Scenario, spec: ControllerSpec, name: str) -> dict:
-    """Run one controller on one scenario; returns the table row and the plot traces."""
-    sc = replace(sc, controller=spec.base, notc=spec.notc, name=f"{sc.name}-{name}")
+def run_one(sc: Scenario) -> dict:
+    """Run one scenario (its controller set by :func:`controller_scenario`); returns the table
+    row and the plot traces."""
     b = build(sc)
     ctl = TimedController(b.controller)
     wall0 = time.perf_counter()
@@ -272,8 +242,7 @@ def run_one(sc: Scenario, spec: ControllerSpec, name: str) -> dict:
 
 
 def _task(args):
-    sc, spec, name = args
-    return run_one(sc, spec, name)
+    return run_one(args[0])
 
 
 COLUMNS = (
@@ -312,6 +281,7 @@ def compare(
     log: Callable[[str], None] | None = None,
     plots: bool = True,
     setup_log: Callable[[str], None] | None = None,
+    controller_params: Mapping[str, Mapping] | None = None,
 ) -> list[dict]:
     """Run every controller on every scenario; write compare.csv, compare.md and plots to ``out``.
 
@@ -321,12 +291,13 @@ def compare(
     (:func:`notc_pin.analysis.metrics.elimination_time`), "error elim." :func:`error_elimination_time`
     after the step or payload change; voltages are the largest over the joints; "step" is the mean wall time
     of one controller step. ``setup_log`` gets the set-up (one line per joint) once the inputs
-    are checked.
+    are checked. ``controller_params`` maps a controller name to parameter changes (e.g.
+    ``{"slotine-li": {"gamma": 20.0}}``).
     """
     setup = robot if isinstance(robot, RobotSetup) else setup_for(robot)
     all_sc = scenario_set(setup)
     sc_names = _names(scenarios, SCENARIO_NAMES, "scenario")
-    ctl_names = _names(controllers, tuple(CONTROLLER_SPECS), "controller")
+    ctl_names = _names(controllers, COMPARED, "controller", controller_names())
     for s in sc_names:  # references fail here, in one line, rather than in a worker process
         try:
             sc = all_sc[s]
@@ -336,10 +307,11 @@ def compare(
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
     if setup_log is not None:
         setup_log("\n".join(setup.lines()))
+    base = {s: all_sc[s] if duration is None else apply_overrides(all_sc[s], {"duration": duration})
+            for s in sc_names}  # fmt: skip
+    params = dict(controller_params or {})
     tasks = [
-        (_with_duration(all_sc[s], duration), controller_spec(setup, c), c)
-        for s in sc_names
-        for c in ctl_names
+        (controller_scenario(base[s], c, params.get(c)), s, c) for s in sc_names for c in ctl_names
     ]
     if jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {jobs}")
@@ -350,19 +322,19 @@ def compare(
             if log:
                 r = outs[-1]["row"]
                 why = "" if r["status"] == "ok" else f" {r['status']}: {r['message']}"
-                log(f"  {task[0].name} / {task[2]}: {r['wall_s']:.1f} s{why}")
+                log(f"  {task[1]} / {task[2]}: {r['wall_s']:.1f} s{why}")
     else:
         with ProcessPoolExecutor(max_workers=jobs) as ex:
             outs = list(ex.map(_task, tasks))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for (sc, _, cname), o in zip(tasks, outs, strict=True):
-        rows.append({"scenario": sc.name, "controller": cname} | o["row"])
+    for (_, sname, cname), o in zip(tasks, outs, strict=True):
+        rows.append({"scenario": sname, "controller": cname} | o["row"])
     _write_tables(rows, out, setup)
     if plots:
         for s in sc_names:
-            traces = [(c, o) for (sc, _, c), o in zip(tasks, outs, strict=True) if sc.name == s]
+            traces = [(c, o) for (_, sn, c), o in zip(tasks, outs, strict=True) if sn == s]
             _plot(s, traces, out / f"{s}.png", setup.name)
     return rows
 
@@ -396,7 +368,8 @@ def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
             "" if r["status"] == "ok" else f" ({r['status']}: {r.get('message', '')})"
         )
         md.append(f"| {r['scenario']} | {name} | " + " | ".join(cells) + " |")
-    descr = "\n".join(f"- `{k}`: {v.description}" for k, v in CONTROLLER_SPECS.items())
+    used = sorted({r["controller"] for r in rows})
+    descr = "\n".join(f"- `{k}`: {get_entry(k).description}" for k in used)
     text = "\n".join(md) + "\n\n" + diverged_summary(rows) + "Set-up:\n\n```\n"
     text += "\n".join(setup.lines()) + "\n```\n\nControllers:\n" + descr + "\n"
     _atomic_write_text(out / "compare.md", text)

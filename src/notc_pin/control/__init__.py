@@ -15,6 +15,7 @@ from notc_pin.control.baselines import (  # noqa: F401
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
+    slotine_li_gamma_rule,
     true_parameters,
 )
 from notc_pin.control.design import (  # noqa: F401
@@ -30,7 +31,6 @@ from notc_pin.control.design import (  # noqa: F401
     pd_gains_for_bandwidth,
     sampled_check,
     sampled_joint_radius,
-    slotine_li_gamma_rule,
     zoh,
 )
 from notc_pin.control.network import (  # noqa: F401
