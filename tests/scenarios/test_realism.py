@@ -64,3 +64,34 @@ def test_bad_tables_name_the_culprit(table, culprit):
     with pytest.raises(ConfigError) as err:
         Realism.from_dict(table, nv=2)
     assert culprit in str(err.value)
+
+
+def test_scenario_toml_and_override_keys_reach_the_realism():
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+    from notc_pin.scenarios.config import scenario_from_dict
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    data = {"robot": "double_pendulum", "duration": 1.0, **FULL}
+    sc = scenario_from_dict(data).scenario
+    assert sc.realism == Realism.from_dict(FULL, nv=2)
+    sc = apply_overrides(sc, {"drive.supply_voltage": 12.0, "sensors": False})
+    assert sc.realism.drive.supply_voltage == 12.0 and sc.realism.sensors is None
+    with pytest.raises(ConfigError, match="needs supply_voltage"):
+        apply_overrides(PAPER_SCENARIOS["ct-disturbed"], {"drive.bits": 10})
+
+
+def test_a_drive_in_a_scenario_logs_the_command_and_respects_the_supply():
+    import numpy as np
+
+    from notc_pin.apps.runner import run
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    sc = apply_overrides(
+        PAPER_SCENARIOS["ct-disturbed"], {"duration": 0.3, "drive.supply_voltage": 4.0}
+    )
+    res = run(sc)
+    assert res.status == "ok" and "v_cmd" in res
+    assert np.abs(res["voltage"]).max() <= 4.0 + 1e-12
+    assert np.abs(res["v_cmd"]).max() > 4.0  # the paper's shoulder asks for more
+    assert res.config["scenario"]["realism"]["drive"]["supply_voltage"] == 4.0

@@ -208,7 +208,7 @@ def run_one(sc: Scenario) -> dict:
     b = build(sc)
     ctl = TimedController(b.controller)
     wall0 = time.perf_counter()
-    res = simulate(b.plant, ctl, b.reference, b.settings, noise=sc.noise)
+    res = simulate(b.plant, ctl, b.reference, b.settings, **b.loop_options)
     wall = time.perf_counter() - wall0
     step = sc.disturbance
     res.metrics = {}

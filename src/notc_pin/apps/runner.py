@@ -23,7 +23,7 @@ def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> 
         b.settings,
         config={"scenario": described},
         progress=progress,
-        noise=scenario.noise,
+        **b.loop_options,
     )
     step = scenario.disturbance
     result.metrics = standard_metrics(

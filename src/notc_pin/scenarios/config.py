@@ -31,6 +31,7 @@ from notc_pin.models import (
     load_robot,
 )
 from notc_pin.scenarios.overrides import apply_overrides
+from notc_pin.scenarios.realism import Realism
 from notc_pin.scenarios.scenario import (
     FrictionSpec,
     NOTCConfig,
@@ -191,6 +192,9 @@ _TOP = {
     "friction",
     "payload",
     "windows",
+    "drive",
+    "sensors",
+    "mechanics",
 }
 
 
@@ -243,6 +247,9 @@ _TOP_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "friction": ((dict, bool), "a table (or false)"),
     "payload": ((dict,), "a table"),
     "windows": ((dict,), "a table"),
+    "drive": ((dict,), "a table"),
+    "sensors": ((dict,), "a table"),
+    "mechanics": ((dict,), "a table"),
 }
 
 
@@ -416,7 +423,11 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
         t = _only("windows", data["windows"], {"dwell_before", "ramp", "dwell_after"})
         changes.update({f"windows.{k}": list(_array(f"windows.{k} [s]", v)) for k, v in t.items()})
     resolved = ndof_scenario(robot, data.get("name"), log=log, **kw)
-    return replace(resolved, scenario=apply_overrides(resolved.scenario, changes))
+    sc = apply_overrides(resolved.scenario, changes)
+    tables = {k: data[k] for k in ("drive", "sensors", "mechanics") if k in data}
+    if tables:
+        sc = sc.with_(realism=Realism.from_dict(tables, nv))
+    return replace(resolved, scenario=sc)
 
 
 def load_scenario_toml(path: str | Path, robot: str | None = None, log=None) -> Resolved:

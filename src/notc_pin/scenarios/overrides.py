@@ -14,6 +14,10 @@ Keys (a value always *sets* the field):
 * ``disturbance = false``, ``disturbance.time`` [s], ``disturbance.torque`` [N m per joint];
 * ``noise = false``, ``noise.q_std`` [rad], ``noise.seed``;
 * ``friction = false``; ``payload = false``, ``payload.time`` [s], ``payload.mass`` [kg];
+* ``drive = false``, ``drive.<field>`` of :class:`~notc_pin.sim.DriveSpec` (``supply_voltage`` [V],
+  ``current_limit`` [A], ``bits``); ``sensors = false``, ``sensors.<field>`` of
+  :class:`~notc_pin.sim.SensorSpec` (``counts_per_rev``, ``velocity_cutoff_hz``, ``delay_periods``,
+  ...); the mechanics come by TOML (``[mechanics]``, :mod:`notc_pin.scenarios.realism`);
 * ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` moves the
   windows that no longer fit and are not given
   (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
@@ -30,17 +34,20 @@ from notc_pin.analysis.metrics import Windows
 from notc_pin.control import parameter_names, resolve
 from notc_pin.errors import ConfigError
 from notc_pin.models import LinkPerturbation, Payload, Perturbation
+from notc_pin.scenarios.realism import Realism
 from notc_pin.scenarios.scenario import (
     NOTCConfig,
     Scenario,
     StepDisturbance,
 )
-from notc_pin.sim import MeasurementNoise
+from notc_pin.sim import DriveSpec, MeasurementNoise, SensorSpec
 
 SCENARIO_FIELDS = ("name", "description", "duration", "Ts", "h", "electrical", "controller")
 WINDOW_NAMES = ("dwell_before", "ramp", "dwell_after")
 _LINK_FIELDS = tuple(f.name for f in fields(LinkPerturbation))
 _NOTC_FIELDS = tuple(f.name for f in fields(NOTCConfig))
+_DRIVE_FIELDS = tuple(f.name for f in fields(DriveSpec))
+_SENSOR_FIELDS = tuple(f.name for f in fields(SensorSpec))
 
 
 def override_keys() -> list[str]:
@@ -65,6 +72,10 @@ def override_keys() -> list[str]:
         "payload",
         "payload.time",
         "payload.mass",
+        "drive",
+        *(f"drive.{f}" for f in _DRIVE_FIELDS),
+        "sensors",
+        *(f"sensors.{f}" for f in _SENSOR_FIELDS),
         *(f"windows.{w}" for w in WINDOW_NAMES),
     ]
 
@@ -87,6 +98,9 @@ def check_key(key: str) -> None:
     ok = (
         key in SCENARIO_FIELDS
         or key in ("kp", "kd", "notc", "disturbance", "noise", "friction", "payload")
+        or key in ("drive", "sensors")
+        or (head == "drive" and len(parts) == 2 and parts[1] in _DRIVE_FIELDS)
+        or (head == "sensors" and len(parts) == 2 and parts[1] in _SENSOR_FIELDS)
         or (head in ("kp", "kd") and len(parts) == 2)
         or (head == "controller" and len(parts) == 2)
         or (head == "notc" and len(parts) == 2 and parts[1] in _NOTC_FIELDS)
@@ -130,6 +144,7 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
         notc = replace(notc or default_notc(sc), **alias_notc)
     links = sc.perturbation.as_dict()
     dist, noise, friction, payload = sc.disturbance, sc.noise, sc.friction, sc.payload
+    realism = sc.realism or Realism()
     kp, kd = list(sc.kp), list(sc.kd)
     duration = changes.get("duration", sc.duration)
     windows = dict(sc.windows.for_duration(duration).items()) if "duration" in changes else {}
@@ -189,6 +204,14 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
                 else:
                     p = payload.payload
                     payload = replace(payload, payload=Payload(p.frame, val, p.com, p.inertia))
+            elif key in ("drive", "sensors"):
+                if val is not False:
+                    raise ConfigError(f"key {key!r} can only be false (remove it)")
+                realism = replace(realism, **{key: None})
+            elif head in ("drive", "sensors"):
+                part = getattr(realism, head) or (DriveSpec() if head == "drive" else SensorSpec())
+                v = tuple(val) if isinstance(val, list) else val
+                realism = replace(realism, **{head: replace(part, **{parts[1]: v})})
             elif head == "windows":
                 windows[parts[1]] = tuple(val)
         except TypeError as exc:
@@ -203,6 +226,7 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
         noise=noise,
         friction=friction,
         payload=payload,
+        realism=None if realism.is_ideal else realism,
         kp=tuple(kp),
         kd=tuple(kd),
     )

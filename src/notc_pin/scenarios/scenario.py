@@ -48,6 +48,7 @@ from notc_pin.models import (
     paper_reference,
     reference_from_dict,
 )
+from notc_pin.scenarios.realism import Realism
 from notc_pin.sim import (
     ExternalTorque,
     JointFriction,
@@ -230,6 +231,8 @@ class Scenario:
         reference: the desired motion (a Reference, or a factory called once per build), used
             unless ``reference_spec`` is set.
         reference_spec: an n-joint reference built from the robot model (within its limits).
+        realism: the drive, sensing chain and mechanics beyond the ideal loop
+            (:class:`notc_pin.scenarios.realism.Realism`), or None (ideal: the paper's runs).
         setup: the robot set-up the scenario was built from (per-joint table and stability
             check, :meth:`notc_pin.scenarios.setup.RobotSetup.to_dict`), for the record; None for a
             hand-made scenario.
@@ -258,6 +261,7 @@ class Scenario:
     reference: Reference | Callable[[], Reference] = paper_reference
     reference_spec: ReferenceSpec | None = None
     controller_params: tuple = ()
+    realism: Realism | None = None
     setup: dict | None = None
 
     def __post_init__(self) -> None:
@@ -335,6 +339,7 @@ class Scenario:
             "windows_s": asdict(self.windows),
             "reference": _reference_dict(self.reference),
             "reference_spec": None if self.reference_spec is None else asdict(self.reference_spec),
+            "realism": None if self.realism is None else self.realism.to_dict(),
             "setup": self.setup,
         }
 
@@ -397,6 +402,7 @@ class Scenario:
             windows=Windows(**{k: tuple(v) for k, v in d["windows_s"].items()}),
             reference=paper_reference if ref is None else reference_from_dict(ref),
             reference_spec=None if spec is None else reference_from_dict({"type": "spec"} | spec),
+            realism=opt("realism", lambda x: Realism.from_dict(x, len(d["kp_V_per_rad"]))),
             setup=d.get("setup"),
         )
 
@@ -418,6 +424,8 @@ class Built:
     controller: Controller
     reference: Reference
     settings: SimulationSettings
+    loop_options: dict = field(default_factory=dict)
+    """Keyword arguments of :func:`notc_pin.sim.simulate`: ``noise``, ``drive``, ``sensors``."""
 
 
 def build(scenario: Scenario) -> Built:
@@ -446,6 +454,7 @@ def build(scenario: Scenario) -> Built:
             true_model = loaded
         else:
             changes = ((scenario.payload.time, loaded),)
+    realism = scenario.realism or Realism()
     plant = Plant(
         true_model,
         true_motors,
@@ -453,6 +462,7 @@ def build(scenario: Scenario) -> Built:
         electrical=scenario.electrical,
         friction=friction,
         model_changes=changes,
+        **realism.plant_options(),
     )
     if scenario.reference_spec is not None:
         reference = scenario.reference_spec.build(robot.model)
@@ -460,7 +470,8 @@ def build(scenario: Scenario) -> Built:
         ref = scenario.reference
         reference = ref if isinstance(ref, Reference) else ref()
     controller = build_controller(scenario, robot, model_motors, reference)
-    return Built(robot, true_model, plant, controller, reference, scenario.settings())
+    loop = {"noise": scenario.noise, **realism.loop_options()}
+    return Built(robot, true_model, plant, controller, reference, scenario.settings(), loop)
 
 
 def build_controller(
