@@ -556,6 +556,3 @@ def reference_from_dict(data: dict) -> Reference | ReferenceSpec:
         return REFERENCE_KINDS[kind].from_dict(data)
     except (KeyError, TypeError) as exc:
         raise ConfigError(f"reference of type {kind!r}: missing or bad field {exc}") from None
-
-
-_tangent_limits = tangent_limits  # the former private name, still imported by other packages

@@ -170,9 +170,6 @@ def child_link_name(model: pin.Model, j: int) -> str:
     return model.names[j]
 
 
-_child_link_name = child_link_name  # the former private name, still imported by other packages
-
-
 def _missing_inertial_links(root: ET.Element) -> set[str]:
     """Names of the URDF links that have no <inertial> element."""
     return {link.get("name", "?") for link in root.findall("link") if link.find("inertial") is None}

@@ -2,7 +2,7 @@
 
 :func:`ndof_scenario` turns a robot (example-robot-data name or URDF path) into a concrete
 :class:`~notc_pin.scenarios.scenario.Scenario`: reference inside the joint limits, motors with gears sized
-from the reference's peak torque (:func:`~notc_pin.models.motors.size_gears`), PD gains from a
+from the reference's peak torque (:func:`~notc_pin.models.size_gears`), PD gains from a
 bandwidth rule (:func:`~notc_pin.control.paper_law.pd_gains_for_bandwidth`), metric windows that fit
 the reference. :func:`load_scenario_toml` reads the same choices from a TOML file
 (``examples/ur5_notc.toml``).
@@ -439,7 +439,7 @@ def load_scenario_toml(path: str | Path, robot: str | None = None, log=None) -> 
 def load_perturbation_toml(path: str | Path, model: pin.Model | None = None) -> Perturbation:
     """A perturbation file: link tables, ``[default]``, ``[payload]`` (as ``[perturbation]`` of a
     scenario TOML, at top level or under ``[perturbation]``), or ``[random]`` with a seed (drawn
-    from :class:`~notc_pin.models.robots.PerturbationDistribution` for ``model``). With ``model`` the
+    from :class:`~notc_pin.models.PerturbationDistribution` for ``model``). With ``model`` the
     result is validated against it (link names, masses, inertias)."""
     from notc_pin.models import apply_perturbation
 

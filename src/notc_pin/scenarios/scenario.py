@@ -209,7 +209,7 @@ class Scenario:
         name: identifier used in file names.
         description: one line for reports.
         urdf: the controller's (nominal) robot model: a URDF path or an example-robot-data name
-            (see :func:`notc_pin.models.robots.load_robot`).
+            (see :func:`notc_pin.models.load_robot`).
         perturbation: nominal -> true robot (structured uncertainty of the arm).
         true_motors, model_motors: the plant's motors and the controller's estimates.
         kp [V/rad], kd [V s/rad]: PD gains per joint, on motor position.

@@ -427,9 +427,9 @@ def _paper_setup_cached(check: bool) -> RobotSetup:
 
 
 def _limits(model):
-    from notc_pin.models.trajectories import _tangent_limits
+    from notc_pin.models import tangent_limits
 
-    lo, hi = _tangent_limits(model)
+    lo, hi = tangent_limits(model)
     return tuple(float(x) for x in lo), tuple(float(x) for x in hi)
 
 
