@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from notc_pin.analysis.metrics import Windows, standard_metrics
+from notc_pin.analysis.metrics import Windows
+from notc_pin.apps.runner import scenario_metrics
 from notc_pin.control import Controller, controller_names, get_entry, resolve
 from notc_pin.errors import ConfigError
 from notc_pin.scenarios.overrides import apply_overrides
@@ -210,16 +211,7 @@ def run_one(sc: Scenario) -> dict:
     wall0 = time.perf_counter()
     res = simulate(b.plant, ctl, b.reference, b.settings, **b.loop_options)
     wall = time.perf_counter() - wall0
-    step = sc.disturbance
-    res.metrics = {}
-    if res.time.size > 1:
-        res.metrics = standard_metrics(
-            res,
-            sc.windows,
-            step_time=None if step is None else step.time,
-            step_torque=None if step is None else step.torque,
-            gear_ratios=[m.n for m in sc.true_motors],
-        )
+    res.metrics = scenario_metrics(sc, res)
     err = res["q_des"] - res["q"]
     t = res.time
     T = float(t[-1])

@@ -25,8 +25,17 @@ def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> 
         progress=progress,
         **b.loop_options,
     )
+    result.metrics = scenario_metrics(scenario, result)
+    return result
+
+
+def scenario_metrics(scenario: Scenario, result: Result) -> dict:
+    """The metrics of a run of ``scenario``: the standard set in the scenario's windows, the
+    elimination time of its step load, the tracking after its payload attaches."""
+    if result.time.size < 2:
+        return {"status": result.status}
     step = scenario.disturbance
-    result.metrics = standard_metrics(
+    metrics = standard_metrics(
         result,
         scenario.windows,
         step_time=None if step is None else step.time,
@@ -34,5 +43,5 @@ def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> 
         gear_ratios=[m.n for m in scenario.true_motors],
     )
     if scenario.payload is not None and 0.0 < scenario.payload.time < result.time[-1]:
-        result.metrics.update(payload_metrics(result, scenario.payload.time))
-    return result
+        metrics.update(payload_metrics(result, scenario.payload.time))
+    return metrics
