@@ -61,3 +61,41 @@ def test_bad_input_is_refused():
         size_gears([MOTOR], [1.0], V, torque_fraction=-0.1)
     with pytest.raises(ConfigError, match="peak_torque"):
         size_gears([MOTOR, MOTOR], [1.0], V)
+
+
+def test_defaults_are_half_of_stall_and_a_floor_of_one():
+    # default torque_fraction 0.5: 0.3 N m per unit ratio, peak 7.3 -> ceil(24.33) = 25
+    assert size_gears([MOTOR], [7.3], V).gear_ratios == (25.0,)
+    # default min_gear 1: a tiny peak needs ceil(0.01 / 0.3) = 1, a zero peak 0 -> floor of 1
+    assert size_gears([MOTOR, MOTOR], [0.01, 0.0], V).gear_ratios == (1.0, 1.0)
+    # default joint names are joint1, joint2, ... in motor order
+    lines = size_gears([MOTOR, MOTOR], [1.0, 1.0], V).explanation.splitlines()
+    assert [line.split(":")[0] for line in lines] == ["joint1", "joint2"]
+
+
+def test_a_ratio_equal_to_the_floor_is_reported_as_sized():
+    # peak 1.5 N m at 0.3 N m per unit ratio needs exactly 5 = min_gear: the floor does not bind
+    g = size_gears([MOTOR], [1.5], V, torque_fraction=0.5, min_gear=5.0)
+    assert g.gear_ratios == (5.0,)
+    assert g.explanation.startswith("joint1: n = 5 (sized)")
+
+
+def test_explanation_reports_the_target_fraction_in_percent():
+    # fraction 1: ceil(6 / 0.6) = 10, stall 6 N m: 100 % of stall, target <= 100 %
+    g = size_gears([MOTOR], [6.0], V, torque_fraction=1.0)
+    assert g.explanation.endswith("= 6 N m (100 % of stall, target <= 100 %)")
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"supply_voltage": 0.0}, "supply_voltage [V]"),
+        ({"torque_fraction": -0.1}, "torque_fraction"),
+        ({"peak_torque": [1.0, 2.0]}, "peak_torque [N m]"),
+    ],
+)
+def test_errors_start_with_the_field_and_its_unit(kwargs, field):
+    args = {"motors": [MOTOR], "peak_torque": [1.0], "supply_voltage": V} | kwargs
+    with pytest.raises(ConfigError) as info:
+        size_gears(**args)
+    assert str(info.value).startswith(field + " ")
