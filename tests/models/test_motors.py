@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -122,3 +124,130 @@ def test_paper_motor_spec_puts_table_one_in_plant_and_controller():
     for f in MOTOR_FIELDS:
         assert getattr(t[0], f) == getattr(acc, f) and getattr(m[0], f) == getattr(inacc, f)
     assert spec.min_gear == 50.0
+
+
+def _raises_naming(field: str):
+    """ConfigError whose message starts with the field's name (the documented promise)."""
+    return pytest.raises(ConfigError, match="^" + re.escape(field) + " ")
+
+
+def test_paper_motor_back_emf_constants_are_table_one():
+    # Table I: K_b = K_m in SI units (0.047 accurate, 0.053 inaccurate) [V s/rad]
+    assert paper_motor(True, 1.0).K_b == 0.047
+    assert paper_motor(False, 1.0).K_b == 0.053
+
+
+def test_every_bank_array_is_read_only_and_float():
+    bank = MotorBank([DCMotor(R=1, L=1, K_b=1, K_m=2, J_m=1, B_m=0, n=3)])
+    for name in (*MOTOR_FIELDS, "armature", "viscous", "torque_gain"):
+        arr = getattr(bank, name)
+        assert arr.dtype == np.float64, name
+        with pytest.raises(ValueError):
+            arr[0] = 1.0
+    # n^2 J_m = 9, n^2 B_m = 0, n K_m = 6 from integer inputs
+    assert (bank.armature[0], bank.viscous[0], bank.torque_gain[0]) == (9.0, 0.0, 6.0)
+
+
+def test_bank_repr_rebuilds_an_equal_bank():
+    bank = paper_motors(False, (30.0, 40.0))
+    again = eval(repr(bank), {"MotorBank": MotorBank, "DCMotor": DCMotor})
+    assert again.motors == bank.motors
+
+
+def test_bank_refusal_names_the_bank_and_the_wrong_type():
+    with pytest.raises(ConfigError, match="^MotorBank needs at least one DCMotor"):
+        MotorBank([])
+    with pytest.raises(ConfigError, match="motor 0 must be a DCMotor, got str"):
+        MotorBank(["motor"])
+
+
+def test_motor_spec_accepts_a_full_torque_fraction_and_refuses_more():
+    assert MotorSpec(torque_fraction=1.0).torque_fraction == 1.0  # (0, 1] includes 1
+    with pytest.raises(ConfigError, match="torque_fraction must be in"):
+        MotorSpec(torque_fraction=1.0 + 1e-12)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("supply_voltage", 0.0), ("torque_fraction", 0.0), ("min_gear", -1.0)],
+)
+def test_motor_spec_errors_start_with_the_field(field, value):
+    name = f"MotorSpec.{field}" + (" [V]" if field == "supply_voltage" else "")
+    with _raises_naming(name):
+        MotorSpec(**{field: value})
+
+
+def test_motor_spec_from_dict_reads_every_scalar_and_defaults():
+    spec = MotorSpec.from_dict({"supply_voltage": 12.0, "torque_fraction": 0.8, "min_gear": 7.0})
+    assert (spec.supply_voltage, spec.torque_fraction, spec.min_gear) == (12.0, 0.8, 7.0)
+    # missing keys: 24 V, half of stall, a floor of 1 (the class defaults)
+    spec = MotorSpec.from_dict({})
+    assert (spec.supply_voltage, spec.torque_fraction, spec.min_gear) == (24.0, 0.5, 1.0)
+
+
+@pytest.mark.parametrize(
+    "data, field",
+    [
+        ([1.0], "motors"),
+        ({"default": 3.0}, "motors.default"),
+        ({"default": {"R": -1.0}}, "motors.default.R"),
+        ({"joints": 3.0}, "motors.joints"),
+        ({"joints": {"a": {"Kt": 1.0}}}, "motors.joints.a"),
+        ({"joints": {"a": {"R": -1.0}}}, "motors.joints.a.R"),
+        ({"model": 3.0}, "motors.model"),
+        ({"model": {"defaults": {}}}, "motors.model"),
+        ({"model": {"default": {"Kt": 1.0}}}, "motors.model.default"),
+        ({"model": {"joints": 3.0}}, "motors.model.joints"),
+        ({"model": {"joints": {"a": {"Kt": 1.0}}}}, "motors.model.joints.a"),
+    ],
+)
+def test_motor_file_errors_start_with_the_table(data, field):
+    with _raises_naming(field):
+        MotorSpec.from_dict(data)
+
+
+def test_unknown_motor_field_lists_the_fields_with_their_units():
+    with pytest.raises(ConfigError) as info:
+        MotorSpec.from_dict({"default": {"Kt": 1.0}})
+    msg = str(info.value)
+    for unit in ("R [ohm]", "L [H]", "K_b [V s/rad]", "K_m [N m/A]", "J_m [kg m^2]"):
+        assert unit in msg
+    assert "B_m [N m s/rad]" in msg and "n [-]" in msg
+
+
+def test_model_joint_of_an_unknown_name_is_refused_naming_its_table():
+    spec = MotorSpec.from_dict({"model": {"joints": {"c": {"R": 1.0}}}})
+    with _raises_naming("motors.model.joints.c:"):
+        spec.tables(["a", "b"])
+
+
+def test_model_gear_ratio_overrides_the_true_one():
+    # the controller's estimate of n wins over the true n, from [model.default] or a model joint
+    spec = MotorSpec.from_dict(
+        {
+            "default": SPEC["default"] | {"n": 40.0},
+            "joints": {"b": {"n": 60.0}},
+            "model": {"default": {"n": 45.0}, "joints": {"b": {"n": 65.0}}},
+        }
+    )
+    true, model = spec.tables(["a", "b"])
+    assert [t["n"] for t in true] == [40.0, 60.0]
+    assert [m["n"] for m in model] == [45.0, 65.0]
+    only_joint = MotorSpec.from_dict(
+        {"joints": {"a": {"n": 60.0}}, "model": {"joints": {"a": {"n": 65.0}}}}
+    )
+    assert only_joint.tables(["a"])[1][0]["n"] == 65.0
+
+
+def test_a_missing_true_field_names_the_true_motor():
+    partial = {k: v for k, v in SPEC["default"].items() if k != "B_m"}
+    spec = MotorSpec.from_dict({"default": partial | {"n": 5.0}, "model": {"default": {"B_m": 0}}})
+    with pytest.raises(ConfigError, match="^true motor of joint 'a' misses \\['B_m'\\]"):
+        spec.motors(["a"])
+
+
+def test_paper_motor_spec_passes_its_arguments():
+    spec = paper_motor_spec(supply_voltage=48.0, torque_fraction=0.3, min_gear=10.0)
+    assert (spec.supply_voltage, spec.torque_fraction, spec.min_gear) == (48.0, 0.3, 10.0)
+    spec = paper_motor_spec()
+    assert (spec.supply_voltage, spec.torque_fraction) == (24.0, 0.5)
