@@ -11,6 +11,7 @@ from notc_pin.analysis.metrics import (
     payload_metrics,
     rms,
     rms_signal,
+    series,
     standard_metrics,
     window_max_abs,
     window_mean,
@@ -133,3 +134,264 @@ def test_windows_for_a_new_duration():
     assert w.for_duration(3.0) == Windows((2.5, 3.0), (2.5, 2.95), (2.5, 3.0))
     with pytest.raises(ConfigError, match="duration"):
         w.for_duration(0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# windows
+# --------------------------------------------------------------------------------------------
+def test_windows_accept_a_start_at_zero_and_refuse_empty_or_malformed_ones():
+    assert Windows(ramp=(0.0, 0.5)).ramp == (0.0, 0.5)  # 0 <= t0 is allowed
+    for bad in ((1.0, 1.0), (2.0, 1.0), (-0.1, 1.0), (1.0,), (1.0, 2.0, 3.0)):
+        with pytest.raises(ConfigError, match="^Windows.ramp "):
+            Windows(ramp=bad)
+
+
+def test_windows_for_a_short_run_end_with_its_last_half_second():
+    # 0.75 s: nothing fits, every window is [0.25, 0.75)
+    assert Windows().for_duration(0.75) == Windows((0.25, 0.75), (0.25, 0.75), (0.25, 0.75))
+    # 0.3 s: the last half second starts at 0, not before
+    assert Windows().for_duration(0.3).dwell_after == (0.0, 0.3)
+    # 9.75 s: dwell_after no longer fits, the others do
+    assert Windows().for_duration(9.75) == Windows((4.5, 5.0), (2.5, 2.95), (9.25, 9.75))
+    # 4.75 s: dwell_before ends 0.25 s late: replaced; the ramp still fits
+    assert Windows().for_duration(4.75) == Windows((4.25, 4.75), (2.5, 2.95), (4.25, 4.75))
+    # 2.95 s: the ramp window ends exactly at the run's end: kept
+    assert Windows().for_duration(2.95).ramp == (2.5, 2.95)
+    with pytest.raises(ConfigError, match="^duration \\[s\\] "):
+        Windows().for_duration(-1.0)
+
+
+def test_windows_check_inside_the_run():
+    Windows().check_inside(10.0)  # dwell_after ends exactly at the end: inside
+    with pytest.raises(ConfigError, match="^Windows.dwell_after ends at 10.0 s"):
+        Windows().check_inside(9.5)
+    with pytest.raises(ConfigError, match="^Windows.ramp ends at 2.95 s"):
+        Windows(dwell_before=(0.0, 1.0), dwell_after=(0.0, 1.0)).check_inside(2.9)
+
+
+# --------------------------------------------------------------------------------------------
+# series, rms
+# --------------------------------------------------------------------------------------------
+def test_series_sums_the_parts_of_a_derived_signal_or_reads_a_logged_one():
+    t = np.arange(5) * 0.1
+    v_pd, v_ffc = np.stack([t, 2 * t], 1), np.stack([1 + 0 * t, -t], 1)
+    r = Result(t, {"v_pd": v_pd, "v_ffc": v_ffc}, ("a", "b"))
+    np.testing.assert_array_equal(series(r, "v_pd_ffc"), v_pd + v_ffc)
+    np.testing.assert_array_equal(series(r, "v_pd"), v_pd)
+    only_sum = Result(t, {"v_pd_ffc": v_ffc}, ("a", "b"))  # a result that logs the sum itself
+    np.testing.assert_array_equal(series(only_sum, "v_pd_ffc"), v_ffc)
+
+
+def _ramp_result(n=11):
+    """em = (k, -2k) at t = 0.1 k, k = 0..n-1."""
+    t = np.arange(n) * 0.1
+    k = np.arange(n, dtype=float)
+    return Result(t, {"em": np.stack([k, -2 * k], 1)}, ("a", "b"))
+
+
+def _rms_of_k(lo, hi):
+    """RMS of the integers lo..hi-1: sqrt(sum k^2 / count), sum k^2 = (hi-1) hi (2hi-1)/6 - ..."""
+    s = (hi - 1) * hi * (2 * hi - 1) / 6 - (lo - 1) * lo * (2 * lo - 1) / 6
+    return math.sqrt(s / (hi - lo))
+
+
+@pytest.mark.parametrize(
+    "t0, t1, lo, hi",
+    [
+        (None, None, 0, 11),  # the whole run, the last sample included
+        (0.3, None, 3, 11),  # from 0.3 s to the end, the last sample included
+        (None, 0.5, 0, 5),  # from the first sample to 0.5 s (excluded)
+        (0.2, 0.7, 2, 7),
+    ],
+)
+def test_rms_over_a_window_against_the_sum_of_squares(t0, t1, lo, hi):
+    expect = _rms_of_k(lo, hi) * np.array([1.0, 2.0])
+    # a handful of exact integer squares, one division and a square root: a few ulps
+    np.testing.assert_allclose(rms(_ramp_result(), "em", t0, t1), expect, rtol=1e-14)
+
+
+# --------------------------------------------------------------------------------------------
+# elimination time: the band, the horizon, the baseline
+# --------------------------------------------------------------------------------------------
+def test_deviation_on_the_edge_of_the_band_is_inside():
+    # band 0.25 x 1 = 0.25 exactly; a deviation of exactly 0.25 stays within it
+    y = settling(1.0, 1.5, 0.25, base=(0.0, 0.0))
+    y[:, 1] = settling(1.0, 1.5, 0.5, base=(0.0, 0.0))[:, 1]
+    out = elimination_time(result_of(y), 1.0, [1.0, 1.0], tolerance=0.25)
+    np.testing.assert_allclose(out, [0.0, 0.5], atol=1e-12)
+
+
+def test_default_horizon_is_one_second_half_open():
+    y = settling(1.0, 2.5, 0.5)  # back inside 1.5 s after the step
+    assert np.all(np.isinf(elimination_time(result_of(y), 1.0, [0.5, 0.5])))
+    out = elimination_time(result_of(y), 1.0, [0.5, 0.5], horizon=2.0)
+    np.testing.assert_allclose(out, [1.5, 1.5], atol=1e-12)
+    # back inside at exactly step + horizon: that sample is outside [step, step + horizon)
+    y = settling(1.0, 2.0, 0.5)
+    assert np.all(np.isinf(elimination_time(result_of(y), 1.0, [0.5, 0.5])))
+
+
+def test_an_excursion_before_the_step_is_not_counted():
+    y = settling(1.0, 1.0, 0.0)
+    y[500:510] += 1.0  # at 0.5 s, before the baseline window [0.9, 1.0)
+    assert elimination_time(result_of(y), 1.0, [0.5, 0.5]).tolist() == [0.0, 0.0]
+
+
+def test_step_size_needs_one_entry_per_joint():
+    y = settling(1.0, 1.01, 0.5)
+    for bad in ([0.5], [0.5, 0.5, 0.5]):
+        with pytest.raises(ConfigError, match="^step_size must have 2 entries"):
+            elimination_time(result_of(y), 1.0, bad)
+
+
+def test_a_step_after_the_last_sample_has_no_samples():
+    # a 3 s run (last sample 3.0 s): the baseline [2.9, 3.0005) exists, nothing at or after 3.0005
+    with pytest.raises(ConfigError, match="^no samples after the step at 3.0005 s"):
+        elimination_time(result_of(settling(1.0, 1.01, 0.5)), 3.0005, [0.5, 0.5])
+
+
+# --------------------------------------------------------------------------------------------
+# standard metrics: every key against its closed form
+# --------------------------------------------------------------------------------------------
+N_STD = 10001  # 0 .. 10 s at 1 ms
+# a sum of N positive terms is exact to about N eps relative (10001 x 2.2e-16 = 2.2e-12)
+REL_SUM = N_STD * np.finfo(float).eps
+
+
+def _standard_result(n=N_STD, **drop):
+    """Signals with known window means and extremes (t = k TS, k = 0..n-1):
+    em = (t, -2 t) mrad; q_des = (0.2, 0.1), q = q_des - (0.01, -0.03) rad; voltage = (-3, 2) V
+    with one spike of -7 V on joint 1 at 5 s; current = (0.5, -1.5) A with a 4 A spike on joint 2
+    at 1 s; v_pd = (1, 2) V, v_ffc = (t, 0) V; nn_weight_norm = 1 + t (10 - t) / 25 (peak 2 at 5 s,
+    final 1 at 10 s); dist_motor steps by tau / n at 5 s and is back at 5.008 s."""
+    t = np.arange(n) * TS
+    one = np.ones_like(t)
+    gear = np.array([88.0, 210.0])
+    tau = np.array([-2.0, -2.0])
+    volt = np.stack([-3 * one, 2 * one], 1)
+    volt[5000, 0] = -7.0
+    cur = np.stack([0.5 * one, -1.5 * one], 1)
+    cur[1000, 1] = 4.0
+    q_des = np.stack([0.2 * one, 0.1 * one], 1)
+    sig = {
+        "em": 1e-3 * np.stack([t, -2 * t], 1),
+        "q_des": q_des,
+        "q": q_des - np.array([0.01, -0.03]),
+        "voltage": volt,
+        "current": cur,
+        "v_pd": np.stack([one, 2 * one], 1),
+        "v_ffc": np.stack([t, 0 * t], 1),
+        "nn_weight_norm": 1 + t * (10 - t) / 25,
+        "dist_motor": settling(5.0, 5.008, tau / gear, n=n),
+    }
+    for name in drop:
+        del sig[name]
+    return Result(t, sig, ("a", "b")), tau, gear
+
+
+def _mean_t(t0, t1):
+    """Mean of the sample times k TS in [t0, t1): the mean of an arithmetic sequence."""
+    return 0.5 * (t0 + t1 - TS)
+
+
+def test_standard_metrics_every_key_against_its_closed_form():
+    res, tau, gear = _standard_result()
+    m = standard_metrics(res, Windows(), step_time=5.0, step_torque=tau, gear_ratios=gear)
+    assert m["status"] == "ok"
+    for name, (t0, t1) in Windows().items():
+        mt = _mean_t(t0, t1)
+        np.testing.assert_allclose(m[f"em_mean_{name}_rad"], [1e-3 * mt, -2e-3 * mt], rtol=REL_SUM)
+        last = t1 - TS  # largest |em| in the window: its last sample
+        np.testing.assert_allclose(
+            m[f"em_maxabs_{name}_rad"], [1e-3 * last, 2e-3 * last], rtol=1e-14
+        )
+        np.testing.assert_allclose(m[f"dist_motor_mean_{name}_Nm"], [0.1, -0.2], rtol=1e-14)
+        np.testing.assert_allclose(m[f"v_pd_ffc_mean_{name}_V"], [1 + mt, 2.0], rtol=REL_SUM)
+    np.testing.assert_allclose(m["em_maxabs_run_rad"], [1e-2, 2e-2], rtol=1e-14)
+    np.testing.assert_allclose(m["rms_q_error_rad"], [0.01, 0.03], rtol=1e-12)
+    np.testing.assert_allclose(m["max_q_error_rad"], [0.01, 0.03], rtol=1e-12)
+    # rms of t over k = 0..N-1: TS sqrt(sum k^2 / N) = TS sqrt((N - 1)(2N - 1) / 6)
+    rms_t = TS * math.sqrt((N_STD - 1) * (2 * N_STD - 1) / 6)
+    np.testing.assert_allclose(m["rms_em_rad"], [1e-3 * rms_t, 2e-3 * rms_t], rtol=REL_SUM)
+    rms_v1 = math.sqrt((9 * (N_STD - 1) + 49) / N_STD)  # one sample of 49 V^2, the rest 9 V^2
+    np.testing.assert_allclose(m["rms_voltage_V"], [rms_v1, 2.0], rtol=REL_SUM)
+    assert m["peak_voltage_V"] == [7.0, 2.0]
+    assert m["peak_current_A"] == [0.5, 4.0]
+    assert m["nn_weight_norm_max"] == pytest.approx(2.0, rel=1e-14)
+    assert m["nn_weight_norm_final"] == pytest.approx(1.0, rel=1e-14)
+    np.testing.assert_allclose(m["elimination_time_s"], [0.008, 0.008], atol=1e-12)
+    expected_keys = {"status", "elimination_time_s", "nn_weight_norm_max", "nn_weight_norm_final"}
+    expected_keys |= {
+        f"{s}_{w}_{u}"
+        for w, _ in Windows().items()
+        for s, u in (
+            ("em_mean", "rad"),
+            ("em_maxabs", "rad"),
+            ("dist_motor_mean", "Nm"),
+            ("v_pd_ffc_mean", "V"),
+        )
+    }
+    expected_keys |= {"em_maxabs_run_rad", "rms_q_error_rad", "max_q_error_rad", "rms_em_rad"}
+    expected_keys |= {"rms_voltage_V", "peak_voltage_V", "peak_current_A"}
+    assert set(m) == expected_keys
+
+
+def test_standard_metrics_without_optional_signals_or_step():
+    for missing in ("v_pd", "v_ffc"):
+        res, _, _ = _standard_result(**{missing: True, "nn_weight_norm": True})
+        m = standard_metrics(res, Windows())
+        assert not any(k.startswith(("v_pd_ffc", "nn_weight")) for k in m), missing
+        assert "elimination_time_s" not in m
+    res, tau, gear = _standard_result()
+    assert "elimination_time_s" not in standard_metrics(res, Windows(), step_time=5.0)
+    assert "elimination_time_s" not in standard_metrics(res, Windows(), step_torque=tau)
+    # a step in the last 10 ms (or after the run) is not evaluated
+    assert "elimination_time_s" not in standard_metrics(res, Windows(), 10.005, tau, gear)
+    with pytest.raises(ConfigError, match="^gear_ratios "):
+        standard_metrics(res, Windows(), step_time=5.0, step_torque=tau)
+
+
+def test_standard_metrics_skip_the_windows_a_short_run_did_not_sample():
+    # a run of 9.999 s has sampled [9.5, 10.0) up to its last sample: dwell_after is read
+    res, _, _ = _standard_result(n=10000)
+    assert "em_mean_dwell_after_rad" in standard_metrics(res, Windows())
+    # a run of 9.998 s misses the window's last sample: skipped (a diverged run ends early)
+    res, _, _ = _standard_result(n=9999)
+    m = standard_metrics(res, Windows())
+    assert "em_mean_dwell_after_rad" not in m and "em_mean_dwell_before_rad" in m
+    # a skipped first window does not hide the later ones
+    m = standard_metrics(res, Windows(dwell_before=(9.6, 9.9999), dwell_after=(9.6, 9.9999)))
+    assert "em_mean_ramp_rad" in m and "em_mean_dwell_before_rad" not in m
+
+
+def test_standard_metrics_step_horizon_is_the_rest_of_a_short_run():
+    n = np.array([88.0, 210.0])
+    tau = np.array([-2.0, -2.0])
+    z = np.zeros((N_STD, 2))
+    T = np.arange(N_STD) * TS
+
+    def run(y):
+        sig = {"dist_motor": y, "em": z, "q_des": z, "q": z, "voltage": z, "current": z}
+        return Result(T, sig, ("a", "b"))
+
+    # step at 8.5 s, back at 9.7 s: 1.2 s is beyond the 1 s horizon
+    m = standard_metrics(run(settling(8.5, 9.7, tau / n, n=N_STD)), Windows(), 8.5, tau, n)
+    assert np.all(np.isinf(m["elimination_time_s"]))
+    # step at 9.5 s: the horizon is [9.5, 10.0); back only at the last sample (10 s) is never
+    m = standard_metrics(run(settling(9.5, 10.0, tau / n, n=N_STD)), Windows(), 9.5, tau, n)
+    assert np.all(np.isinf(m["elimination_time_s"]))
+    m = standard_metrics(run(settling(9.5, 9.9, tau / n, n=N_STD)), Windows(), 9.5, tau, n)
+    np.testing.assert_allclose(m["elimination_time_s"], [0.4, 0.4], atol=1e-12)
+
+
+def test_payload_metrics_include_the_last_sample():
+    # error e = (k, 0) at t = 0.1 k for k >= 3 (attach at 0.3 s), k = 0..10
+    t = np.arange(11) * 0.1
+    k = np.arange(11, dtype=float)
+    q_des = np.stack([1.0 + 0 * k, 0.5 + 0 * k], 1)
+    e = np.stack([np.where(k >= 3, k, 0.0), 0 * k], 1)
+    m = payload_metrics(Result(t, {"q_des": q_des, "q": q_des - e}, ("a", "b")), 0.3)
+    per = _rms_of_k(3, 11)  # samples 3..10
+    np.testing.assert_allclose(m["rms_q_error_after_payload_rad"], [per, 0.0], rtol=1e-14)
+    assert m["rms_q_error_after_payload_all_rad"] == pytest.approx(per / math.sqrt(2), rel=1e-14)
+    assert m["max_q_error_after_payload_rad"] == 10.0

@@ -179,7 +179,7 @@ def payload_metrics(result: Result, t_attach: float) -> dict:
     (sqrt of the mean over joints of the per-joint mean squares)."""
     import numpy as np
 
-    w = result.window(t_attach, result.time[-1] + 1e-9)
+    w = result.window(t_attach, result.time[-1] + 1e-6)  # through the last sample
     e = result["q_des"][w] - result["q"][w]
     per = np.sqrt(np.mean(e**2, axis=0))
     return {
