@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from notc_pin.control import TwoLayerPerceptron
+from notc_pin.errors import ConfigError
 
 
 def logsig(n):
@@ -193,3 +196,123 @@ def test_weight_norm_and_parameters():
     assert p.size == 3 * 2 + 3 + 2 * 3 + 2
     assert net.weight_norm() == pytest.approx(np.linalg.norm(p), rel=1e-13)
     np.testing.assert_array_equal(p[:6], net.W1.ravel())
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"n_in": 0}, "^TwoLayerPerceptron.n_in must be an integer >= 1, got 0"),
+        ({"n_hidden": 2.0}, "^TwoLayerPerceptron.n_hidden must be an integer >= 1, got 2.0"),
+        ({"n_out": "2"}, "^TwoLayerPerceptron.n_out must be an integer >= 1, got '2'"),
+        ({"learning_rate": 0.0}, "^TwoLayerPerceptron.learning_rate "),
+        ({"init_range": -1.0}, "^TwoLayerPerceptron.init_range "),
+        ({"seed": 1.5}, "^TwoLayerPerceptron.seed must be an integer, got 1.5"),
+        ({"input_offset": (0.0,)}, "^input_offset must have 2 entries"),
+        ({"input_scale": (1.0, 1.0, 1.0)}, "^input_scale must have 2 entries"),
+    ],
+)
+def test_constructor_refuses_bad_input_naming_the_field(kwargs, match):
+    args = {"n_in": 2, "n_hidden": 3, "n_out": 1, "learning_rate": 0.1} | kwargs
+    with pytest.raises(ConfigError, match=match):
+        TwoLayerPerceptron(**args)
+
+
+def test_numpy_integers_are_accepted_sizes_and_seeds():
+    net = TwoLayerPerceptron(np.int64(2), np.int32(3), np.int64(1), 0.1, seed=np.int64(4))
+    assert net.sizes == (2, 3, 1) and all(type(s) is int for s in net.sizes)
+    assert net.seed == 4 and type(net.seed) is int
+    TwoLayerPerceptron(1, 1, 1, 0.1)  # sizes of one are allowed
+
+
+def test_initial_draw_scales_with_init_range_and_fills_it():
+    # W1, b1 ~ U(-r, r): the same seed with twice the range draws exactly twice the weights
+    # (-r + 2 r u is linear in r; doubling is exact in binary)
+    small = TwoLayerPerceptron(4, 200, 1, 0.1, seed=3, init_range=0.1)
+    large = TwoLayerPerceptron(4, 200, 1, 0.1, seed=3, init_range=0.2)
+    np.testing.assert_array_equal(large.W1, 2 * small.W1)
+    np.testing.assert_array_equal(large.b1, 2 * small.b1)
+    # 800 draws of U(-0.1, 0.1): all inside; the largest beyond 0.099 fails with probability
+    # 0.99^800 < 4e-4 for any seed, and this seed is fixed
+    assert np.all(np.abs(small.W1) <= 0.1) and np.abs(small.W1).max() > 0.099
+    assert np.all(np.abs(small.b1) <= 0.1) and np.abs(small.b1).max() > 0.09
+    assert np.any(small.W1 < 0) and np.any(small.W1 > 0)
+    # the default range is +-0.5: five times the weights, to the rounding of -r + 2 r u
+    # (two roundings of numbers up to 0.5: 2 x eps/2 x 0.5 each, 4 eps x 0.5 in all)
+    default = TwoLayerPerceptron(4, 200, 1, 0.1, seed=3)
+    np.testing.assert_allclose(default.W1, 5 * small.W1, rtol=0, atol=4 * np.finfo(float).eps * 0.5)
+
+
+def test_seed_defaults_to_zero():
+    np.testing.assert_array_equal(
+        TwoLayerPerceptron(2, 3, 1, 0.1).W1, TwoLayerPerceptron(2, 3, 1, 0.1, seed=0).W1
+    )
+
+
+def test_layer_assignment_checks_the_shape_and_writes_through():
+    net = TwoLayerPerceptron(2, 3, 2, 0.1, seed=0)
+    for name, shape in (("W1", (3, 2)), ("b1", (3,)), ("W2", (2, 3)), ("b2", (2,))):
+        with pytest.raises(ConfigError, match="^" + re.escape(f"{name} must have shape {shape}")):
+            setattr(net, name, np.zeros((7,)))
+        setattr(net, name, np.full(shape, 0.25))
+        np.testing.assert_array_equal(getattr(net, name), 0.25)
+    # every parameter lives in the flat vector: the norm sees all 6 + 3 + 6 + 2 entries
+    assert net.weight_norm() == pytest.approx(0.25 * np.sqrt(17), rel=1e-15)
+    np.testing.assert_array_equal(net.parameters(), np.full(17, 0.25))
+
+
+def test_sensitivities_by_hand_and_gradients_are_copies():
+    rng = np.random.default_rng(11)
+    net = TwoLayerPerceptron(2, 3, 2, 0.1, seed=0)
+    _randomise(net, rng)
+    x, e = np.array([0.4, -0.9]), np.array([0.3, -0.7])
+    net.forward(x)
+    a1 = logsig(net.W1 @ x + net.b1)
+    S1, S2 = net.sensitivities(e)
+    np.testing.assert_allclose(S2, -2 * e, rtol=1e-15)
+    np.testing.assert_allclose(S1, a1 * (1 - a1) * (net.W2.T @ (-2 * e)), rtol=1e-13)
+    dW1, db1, dW2, db2 = net.gradients(e)
+    np.testing.assert_allclose(dW2, np.outer(-2 * e, a1), rtol=1e-13)
+    np.testing.assert_allclose(db2, -2 * e, rtol=1e-15)
+    np.testing.assert_allclose(db1, a1 * (1 - a1) * (net.W2.T @ (-2 * e)), rtol=1e-13)
+    net.sensitivities(10 * e)  # the buffers change; the returned gradients do not
+    np.testing.assert_allclose(db2, -2 * e, rtol=1e-15)
+    np.testing.assert_allclose(db1, dW1[:, 0] / x[0], rtol=1e-13)
+
+
+def test_train_with_input_scaling_updates_with_the_scaled_input():
+    rng = np.random.default_rng(12)
+    alpha = 0.05
+    off, scl = np.array([0.5, -1.0]), np.array([2.0, 0.25])
+    net = TwoLayerPerceptron(2, 3, 1, alpha, seed=1, input_offset=off, input_scale=scl)
+    _randomise(net, rng)
+    W1, b1, W2 = net.W1.copy(), net.b1.copy(), net.W2.copy()
+    x, e = np.array([0.3, 0.8]), np.array([0.6])
+    xs = (x - off) * scl
+    net.forward(x)
+    net.train(e)
+    a1 = logsig(W1 @ xs + b1)
+    S1 = a1 * (1 - a1) * (W2.T @ (-2 * e))
+    np.testing.assert_allclose(net.W1, W1 - alpha * np.outer(S1, xs), rtol=1e-13)
+    np.testing.assert_allclose(net.b1, b1 - alpha * S1, rtol=1e-13)
+    # an offset alone or a scale alone also transforms the input
+    for kw, xt in (({"input_offset": off}, x - off), ({"input_scale": scl}, x * scl)):
+        n2 = TwoLayerPerceptron(2, 3, 1, alpha, seed=1, **kw)
+        _randomise(n2, np.random.default_rng(12))
+        y = n2.forward(x)[0]
+        assert y == pytest.approx(manual_output(xt, n2.W1, n2.b1, n2.W2, n2.b2)[0], rel=1e-13)
+
+
+def test_learning_rate_scales_the_update():
+    # the update is alpha times the gradient: two nets differing in alpha move by the ratio
+    rng = np.random.default_rng(13)
+    nets = [TwoLayerPerceptron(2, 3, 2, a, seed=0) for a in (0.01, 0.03)]
+    for net in nets:
+        _randomise(net, np.random.default_rng(13))
+    x, e = rng.normal(size=2), rng.normal(size=2)
+    start = nets[0].parameters()
+    steps = []
+    for net in nets:
+        net.forward(x)
+        net.train(e)
+        steps.append(net.parameters() - start)
+    np.testing.assert_allclose(steps[1], 3 * steps[0], rtol=1e-9, atol=1e-15)

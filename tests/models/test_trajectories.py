@@ -10,13 +10,27 @@ case, M_k >= max |q^(k)|, derived by hand), and the check allows twice their sum
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from math import comb
 
 import numpy as np
 import pytest
 
 from notc_pin.errors import ConfigError
-from notc_pin.models import Move, QuinticPointToPoint, RampDwellReference, SumOfSines
+from notc_pin.models import (
+    REFERENCE_KINDS,
+    ConfigurationReference,
+    Move,
+    QuinticPointToPoint,
+    RampDwellReference,
+    Reference,
+    ReferenceSpec,
+    SumOfSines,
+    paper_reference,
+    reference_from_dict,
+    tangent_limits,
+)
 
 H = 1e-4  # [s] finite-difference step
 EPS = np.finfo(float).eps
@@ -227,3 +241,459 @@ def test_sines_refuse_a_reach_outside_the_limits_naming_the_joint():
     SumOfSines(CENTER, AMPS, FREQS, PHASES, RAMP, lower=(-1.0, -1.0), upper=(0.61, 1.0))
     with pytest.raises(ConfigError, match="frequencies > 0 Hz"):
         SumOfSines(CENTER, AMPS, (0.5, 0.0))
+
+
+# --------------------------------------------------------------------------------------------
+# moves and the ramp-dwell reference: validation, closed-form values, tables
+# --------------------------------------------------------------------------------------------
+def test_move_defaults_and_conversions():
+    m = Move(1, 2, [0.5])
+    assert m.blend == 0.05  # the paper's blend [s]
+    assert (type(m.start), type(m.duration), m.velocity) == (float, float, (0.5,))
+    Move(0.0, 1.0, (1.0,), 0.5)  # a blend of exactly half the duration: no cruise, allowed
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"start": float("nan")}, "Move.start"),
+        ({"duration": 0.0}, "Move.duration"),
+        ({"blend": 0.0}, "Move.blend"),
+        ({"velocity": ("fast",)}, "Move.velocity"),
+    ],
+)
+def test_move_errors_start_with_the_field(kwargs, field):
+    args = {"start": 0.0, "duration": 1.0, "velocity": (1.0,), "blend": 0.1} | kwargs
+    with pytest.raises(ConfigError, match=f"^{field} "):
+        Move(**args)
+
+
+def test_ramp_values_inside_the_blends_by_hand():
+    # one joint, V = 2 rad/s, start 1 s, duration 1 s, blend tb = 0.2 s, q0 = 0.5 rad
+    V, tb, q0 = 2.0, 0.2, 0.5
+    ref = RampDwellReference((q0,), [Move(1.0, 1.0, (V,), tb)])
+    # a quarter into the blend in, x = 1/4: v = V (3x^2 - 2x^3) = V 5/32; the position is
+    # V tb (x^3 - x^4 / 2) = V tb 7/512; a = V / tb (6x - 6x^2) = V / tb 9/8; j = V/tb^2 (6 - 12x)
+    q, qd, qdd, qddd = (float(a[0]) for a in ref.sample(1.05))
+    assert q == pytest.approx(q0 + V * tb * 7 / 512, rel=1e-14)
+    assert qd == pytest.approx(V * 5 / 32, rel=1e-14)
+    assert qdd == pytest.approx(V / tb * 9 / 8, rel=1e-14)
+    assert qddd == pytest.approx(V / tb**2 * 3, rel=1e-12)
+    # cruise at tau = 0.5 s: q0 + V (tb / 2 + (tau - tb)), the blend in giving V tb / 2
+    q, qd, qdd, qddd = (float(a[0]) for a in ref.sample(1.5))
+    assert (q, qd, qdd, qddd) == pytest.approx((q0 + V * (0.1 + 0.3), V, 0.0, 0.0), rel=1e-14)
+    # a quarter before the end, w = (D - tau) / tb = 1/4: v = V 5/32, decelerating with
+    # a = -V / tb 9/8, j = V / tb^2 (6 - 12 w) = 3 V / tb^2; the position misses V tb 7/512
+    # of the full displacement V (D - tb)
+    q, qd, qdd, qddd = (float(a[0]) for a in ref.sample(1.95))
+    assert q == pytest.approx(q0 + V * 0.8 - V * tb * 7 / 512, rel=1e-14)
+    assert qd == pytest.approx(V * 5 / 32, rel=1e-13)
+    assert qdd == pytest.approx(-V / tb * 9 / 8, rel=1e-13)
+    assert qddd == pytest.approx(V / tb**2 * 3, rel=1e-12)
+
+
+def test_reference_shapes_for_scalar_and_grid_times():
+    ref = RampDwellReference((0.1, -0.2), MOVES)
+    assert ref.nq == 2
+    assert all(a.shape == (2,) for a in ref.sample(1.0))
+    assert all(a.shape == (3, 2) for a in ref.sample(np.array([0.0, 1.0, 2.0])))
+    grid = ref.sample_grid([[0.0, 1.0], [2.0, 3.0]])  # any shape of times: flattened
+    assert all(a.shape == (4, 2) for a in grid)
+    np.testing.assert_array_equal(grid[0][1], ref.sample(1.0)[0])
+
+
+def test_paper_reference_is_the_published_one():
+    ref = paper_reference()
+    assert ref.q0.tolist() == [0.0, 0.0]
+    assert [(m.start, m.duration, m.velocity, m.blend) for m in ref.moves] == [
+        (1.5, 1.5, (-0.048, -0.048), 0.05),
+        (6.5, 1.5, (-0.048, -0.048), 0.05),
+    ]
+    # each move displaces by -0.048 x (1.5 - 0.05) = -0.0696 rad
+    np.testing.assert_allclose(ref.sample(5.0)[0], [-0.0696] * 2, rtol=1e-13)
+    np.testing.assert_allclose(ref.sample(9.0)[0], [-0.1392] * 2, rtol=1e-13)
+
+
+def test_ramp_dwell_table_round_trip():
+    ref = RampDwellReference((0.1, -0.2), MOVES)
+    d = ref.to_dict()
+    assert d == {
+        "type": "ramp_dwell",
+        "q0": [0.1, -0.2],
+        "moves": [
+            {"start": 0.5, "duration": 1.2, "velocity": [0.4, -0.25], "blend": 0.1},
+            {"start": 2.5, "duration": 0.8, "velocity": [0.4, -0.25], "blend": 0.2},
+        ],
+    }
+    again = reference_from_dict(d)
+    assert isinstance(again, RampDwellReference)
+    times = np.linspace(0, 4, 81)
+    for a, b in zip(again.sample(times), ref.sample(times), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # blend defaults to 0.05 s, moves to none
+    (mv,) = RampDwellReference.from_dict(
+        {"q0": [0.0], "moves": [{"start": 0.0, "duration": 1.0, "velocity": [1.0]}]}
+    ).moves
+    assert mv.blend == 0.05
+    still = RampDwellReference.from_dict({"q0": [0.3]})
+    assert still.moves == () and still.sample(5.0)[0].tolist() == [0.3]
+
+
+def test_ramp_dwell_refuses_a_bad_start():
+    with pytest.raises(ConfigError, match="^RampDwellReference.q0 "):
+        RampDwellReference((0.0, float("inf")), [])
+
+
+def test_base_reference_has_no_table():
+    class Still(Reference):
+        nq = 1
+
+        def sample(self, t):
+            return (np.zeros(1),) * 4
+
+    with pytest.raises(ConfigError, match="Still cannot be described as a table"):
+        Still().to_dict()
+
+
+# --------------------------------------------------------------------------------------------
+# quintic: validation, one waypoint, tables, limits
+# --------------------------------------------------------------------------------------------
+def test_quintic_with_one_waypoint_holds_it():
+    ref = QuinticPointToPoint([(0.3, -0.1)], dwell=0.7)
+    assert ref.nq == 2 and ref.end_time == 0.0
+    assert ref.segments() == [("dwell", 0.0, 0.7)]
+    q, qd, qdd, qddd = ref.sample(np.array([0.0, 5.0]))
+    np.testing.assert_array_equal(q, [[0.3, -0.1]] * 2)
+    assert not np.any(qd) and not np.any(qdd) and not np.any(qddd)
+    assert ref.to_dict()["move_time"] == [1.0]
+
+
+def test_quintic_jerk_and_acceleration_by_hand():
+    # s''' = 60 (1 - 6x + 6x^2): 60 at the ends, -30 in the middle; s''(1/4) = 60 (3/16)(1/2)
+    ref = QuinticPointToPoint([(0.0,), (2.0,)], move_time=0.5, dwell=1.0)
+    T, d = 0.5, 2.0
+    _, _, qdd, qddd = ref.sample(1.0 + T / 2)
+    assert float(qddd[0]) == pytest.approx(-30 * d / T**3, rel=1e-13)
+    _, _, qdd, _ = ref.sample(1.0 + T / 4)
+    assert float(qdd[0]) == pytest.approx(60 * 3 / 16 * 0.5 * d / T**2, rel=1e-13)
+    # scalar move_time applies to every move, per-move ones each to theirs
+    ref = QuinticPointToPoint(WAYPOINTS, 0.4, 0.1)
+    assert ref.move_time.tolist() == [0.4, 0.4]
+    assert ref.starts.tolist() == pytest.approx([0.1, 0.6], abs=1e-15)
+
+
+def test_quintic_table_round_trip_and_defaults():
+    ref = QuinticPointToPoint(WAYPOINTS, MOVE_TIME, DWELL)
+    d = ref.to_dict()
+    assert d == {
+        "type": "quintic",
+        "waypoints": [list(w) for w in WAYPOINTS],
+        "move_time": list(MOVE_TIME),
+        "dwell": DWELL,
+    }
+    again = reference_from_dict(d)
+    times = np.linspace(0, 4, 81)
+    for a, b in zip(again.sample(times), ref.sample(times), strict=True):
+        np.testing.assert_array_equal(a, b)
+    default = QuinticPointToPoint.from_dict({"waypoints": WAYPOINTS})
+    assert default.move_time.tolist() == [1.0, 1.0] and default.dwell == 1.0
+
+
+@pytest.mark.parametrize(
+    "waypoints, match",
+    [
+        ([("a", 1.0)], "must be a \\(k, nq\\) table of numbers"),
+        ([[0.0, 1.0], [1.0]], "must be a \\(k, nq\\) table of numbers"),
+        ([0.0, 1.0], "non-empty \\(k, nq\\) table of finite numbers \\[rad\\], got shape \\(2,\\)"),
+        (np.zeros((0, 2)), "non-empty"),
+        ([(0.0, float("nan"))], "non-empty"),
+    ],
+)
+def test_quintic_refuses_bad_waypoints(waypoints, match):
+    with pytest.raises(ConfigError, match="^QuinticPointToPoint.waypoints .*" + match):
+        QuinticPointToPoint(waypoints)
+
+
+def test_quintic_refuses_bad_timing_naming_the_field():
+    with pytest.raises(ConfigError, match="^QuinticPointToPoint.move_time\\[1\\] \\[s\\] "):
+        QuinticPointToPoint(WAYPOINTS, (1.0, 0.0))
+    with pytest.raises(ConfigError, match="^QuinticPointToPoint.dwell \\[s\\] "):
+        QuinticPointToPoint(WAYPOINTS, 1.0, float("nan"))
+    with pytest.raises(ConfigError, match="^QuinticPointToPoint.dwell must be >= 0 s, got -1"):
+        QuinticPointToPoint(WAYPOINTS, 1.0, -1.0)
+    QuinticPointToPoint(WAYPOINTS, 1.0, 0.0)  # no dwell at all is allowed
+
+
+def test_limits_one_sided_exact_and_sized():
+    # waypoints reach 0.8 and -0.4 on joint 1, 0.5 and -0.4 on joint 2
+    QuinticPointToPoint(WAYPOINTS, lower=(-0.4, -0.4))  # exactly on the limit: inside
+    QuinticPointToPoint(WAYPOINTS, upper=(0.8, 0.5))
+    with pytest.raises(ConfigError, match="joint 1 leaves its limits \\[-inf, 0.7\\] rad "):
+        QuinticPointToPoint(WAYPOINTS, upper=(0.7, 1.0))
+    with pytest.raises(ConfigError, match="joint 2 leaves its limits \\[-0.3, inf\\] rad "):
+        QuinticPointToPoint(WAYPOINTS, lower=(-1.0, -0.3))
+    # the message gives the range the joint reaches
+    with pytest.raises(ConfigError, match="\\(reaches 0 .. 0.8 rad\\)$"):
+        QuinticPointToPoint(WAYPOINTS, upper=(0.7, 1.0))
+    # 1e-12 rad of rounding is tolerated, 1e-9 is not
+    QuinticPointToPoint(WAYPOINTS, upper=(0.8 - 1e-13, 0.5))
+    with pytest.raises(ConfigError, match="joint 1 leaves"):
+        QuinticPointToPoint(WAYPOINTS, upper=(0.8 - 1e-9, 0.5))
+    with pytest.raises(ConfigError, match="joint 1 leaves"):
+        QuinticPointToPoint(WAYPOINTS, lower=(0.0 + 1e-9, -1.0))
+    for lower, upper, sizes in (((-1.0,), None, "1/2"), (None, (1.0, 1.0, 1.0), "2/3")):
+        with pytest.raises(
+            ConfigError,
+            match=f"^QuinticPointToPoint.waypoints: joint limits have {sizes} entries, "
+            "the reference has 2 joints",
+        ):
+            QuinticPointToPoint(WAYPOINTS, lower=lower, upper=upper)
+
+
+# --------------------------------------------------------------------------------------------
+# sum of sines: validation, per-joint frequencies, default phases, tables
+# --------------------------------------------------------------------------------------------
+def test_sines_closed_form_derivatives_after_the_fade():
+    ref = SumOfSines(CENTER, AMPS, FREQS, PHASES, RAMP)
+    t = 2.345
+    a, w, p = np.array(AMPS), 2 * np.pi * np.array(FREQS), np.array(PHASES)
+    arg = w * t + p
+    q, qd, qdd, qddd = ref.sample(t)
+    # q = c + sum a sin(arg): derivatives a w cos, -a w^2 sin, -a w^3 cos (a few ulps each)
+    np.testing.assert_allclose(qd, (a * w * np.cos(arg)).sum(1), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(qdd, (-a * w**2 * np.sin(arg)).sum(1), rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(qddd, (-a * w**3 * np.cos(arg)).sum(1), rtol=1e-13, atol=1e-13)
+
+
+def test_sines_fade_in_by_hand():
+    # one joint, one sine a sin(2 pi f t), f = 0.25 Hz, ramp r = 1 s; at t = r / 2:
+    # w(1/2) = 1/2, w' = 1.875 / r, w'' = 0, w''' = -30 / r^3 (quintic), y = a sin(pi / 4)
+    a, f, r = 0.2, 0.25, 1.0
+    ref = SumOfSines((0.1,), ((a,),), (f,), ramp=r)
+    om = 2 * np.pi * f
+    y = (a * np.sin(om * 0.5), a * om * np.cos(om * 0.5), -a * om**2 * np.sin(om * 0.5))
+    y3 = -a * om**3 * np.cos(om * 0.5)
+    s = (0.5, 1.875 / r, 0.0, -30 / r**3)
+    q, qd, qdd, qddd = (float(v[0]) for v in ref.sample(0.5))
+    assert q == pytest.approx(0.1 + s[0] * y[0], rel=1e-14)
+    assert qd == pytest.approx(s[1] * y[0] + s[0] * y[1], rel=1e-13)
+    assert qdd == pytest.approx(s[2] * y[0] + 2 * s[1] * y[1] + s[0] * y[2], rel=1e-13)
+    expect = s[3] * y[0] + 3 * s[2] * y[1] + 3 * s[1] * y[2] + s[0] * y3
+    assert qddd == pytest.approx(expect, rel=1e-13)
+
+
+def test_sines_per_joint_frequencies_and_zero_phases():
+    freqs = ((0.5, 1.0), (0.25, 2.0))
+    ref = SumOfSines(CENTER, AMPS, freqs, ramp=0.5)
+    assert ref.phases.tolist() == [[0.0, 0.0], [0.0, 0.0]]
+    t = 1.7
+    expect = np.array(CENTER) + (np.array(AMPS) * np.sin(2 * np.pi * np.array(freqs) * t)).sum(1)
+    np.testing.assert_allclose(ref.sample(t)[0], expect, rtol=0, atol=1e-15)
+    assert ref.nq == 2 and all(v.shape == (5, 2) for v in ref.sample(np.arange(5.0)))
+
+
+def test_sines_table_round_trip_and_defaults():
+    ref = SumOfSines(CENTER, AMPS, FREQS, PHASES, RAMP)
+    d = ref.to_dict()
+    assert d == {
+        "type": "sum_of_sines",
+        "center": list(CENTER),
+        "amplitudes": [list(a) for a in AMPS],
+        "frequencies": [list(FREQS)] * 2,
+        "phases": [list(p) for p in PHASES],
+        "ramp": RAMP,
+    }
+    again = reference_from_dict(d)
+    times = np.linspace(0, 4, 81)
+    for a, b in zip(again.sample(times), ref.sample(times), strict=True):
+        np.testing.assert_array_equal(a, b)
+    default = SumOfSines.from_dict({"center": CENTER, "amplitudes": AMPS, "frequencies": FREQS})
+    assert default.ramp == 1.0 and not np.any(default.phases)
+
+
+def test_sines_refuse_bad_tables_naming_the_field():
+    with pytest.raises(ConfigError, match="^SumOfSines.center \\[rad\\] "):
+        SumOfSines((0.0, "x"), AMPS, FREQS)
+    with pytest.raises(ConfigError, match="^SumOfSines.amplitudes must be a \\(2, K\\) table"):
+        SumOfSines(CENTER, ((0.1, 0.2), (0.3,)), FREQS)
+    with pytest.raises(ConfigError, match="^SumOfSines.amplitudes must be a \\(2, K\\) table"):
+        SumOfSines(CENTER, (0.1, 0.2, 0.3), FREQS)  # 3 amplitudes do not split over 2 joints
+    for amps, freqs in (((0.1, float("nan")), (1.0,)), ((0.1, 0.2), (float("inf"),))):
+        with pytest.raises(ConfigError, match="frequencies > 0 Hz"):
+            SumOfSines(CENTER, amps, freqs)
+    with pytest.raises(ConfigError, match="frequencies > 0 Hz"):
+        SumOfSines(CENTER, AMPS, (0.5, -1.0))
+    with pytest.raises(ConfigError, match="^SumOfSines.ramp \\[s\\] "):
+        SumOfSines(CENTER, AMPS, FREQS, ramp=0.0)
+    # the reach check uses |a|: negative amplitudes reach as far
+    with pytest.raises(ConfigError, match="joint 1 leaves"):
+        SumOfSines(CENTER, ((-0.3, -0.1), (0.05, 0.2)), FREQS, lower=(-0.15, -1.0))
+    # joint 2 reaches -0.1 - 0.25 = -0.35 exactly on its lower limit: inside
+    SumOfSines(CENTER, AMPS, FREQS, lower=(-1.0, -0.35), upper=(0.6, 0.15))
+
+
+# --------------------------------------------------------------------------------------------
+# configuration space, joint limits of a model, the configurable spec, tables
+# --------------------------------------------------------------------------------------------
+def _model(limits, continuous=()):
+    """A serial chain of revolute joints about y with position limits (lo, hi) [rad]; the indices
+    in ``continuous`` are continuous (unbounded, stored as cos, sin)."""
+    import pinocchio as pin
+
+    model = pin.Model()
+    parent = 0
+    for k in range(len(limits)):
+        joint = pin.JointModelRUBY() if k in continuous else pin.JointModelRY()
+        parent = model.addJoint(parent, joint, pin.SE3.Identity(), f"j{k}")
+    lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    for k, lim in enumerate(limits):
+        if k not in continuous:
+            iq = model.joints[k + 1].idx_q
+            lo[iq], hi[iq] = lim
+    model.lowerPositionLimit, model.upperPositionLimit = lo, hi
+    return model
+
+
+def test_configuration_reference_maps_continuous_joints_to_cos_sin():
+    model = _model([(-1, 1), None, (-1, 1)], continuous=(1,))
+    angles = QuinticPointToPoint([(0.0, 0.0, 0.0), (0.4, 2.5, -0.3)], 1.0, 0.5)
+    ref = ConfigurationReference(model, angles)
+    assert ref.nq == 4  # 1 + 2 + 1
+    for t in (0.25, 1.0, 3.0):
+        a, da, dda, ddda = angles.sample(t)
+        q, qd, qdd, qddd = ref.sample(t)
+        np.testing.assert_allclose(q, [a[0], np.cos(a[1]), np.sin(a[1]), a[2]], atol=1e-15)
+        for x, y in ((qd, da), (qdd, dda), (qddd, ddda)):  # tangent space: unchanged
+            np.testing.assert_array_equal(x, y)
+    times = np.array([0.25, 1.0, 3.0])
+    q = ref.sample(times)[0]
+    a = angles.sample(times)[0]
+    assert q.shape == (3, 4)
+    np.testing.assert_allclose(q[:, 1:3], np.stack([np.cos(a[:, 1]), np.sin(a[:, 1])], 1))
+    with pytest.raises(
+        ConfigError, match="reference has 2 joint coordinates, the model has nv = 3"
+    ):
+        ConfigurationReference(model, QuinticPointToPoint([(0.0, 0.0)]))
+
+
+def test_tangent_limits_per_velocity_dimension():
+    model = _model([(-1.0, 2.0), None, (0.0, 0.0), (-1e11, 1e11), (-0.5, 0.25)], continuous=(1,))
+    lo, hi = tangent_limits(model)
+    # continuous joint, lower = upper = 0 (no limits given), +-1e11: all unbounded
+    assert lo.tolist() == [-1.0, -np.inf, -np.inf, -np.inf, -0.5]
+    assert hi.tolist() == [2.0, np.inf, np.inf, np.inf, 0.25]
+    lo, hi = tangent_limits(_model([(-1e10, 1e10)]))  # 1e10 itself is still a limit
+    assert (lo.tolist(), hi.tolist()) == ([-1e10], [1e10])
+
+
+def test_spec_defaults_and_validation():
+    s = ReferenceSpec()
+    assert (s.kind, s.home, s.waypoints, s.amplitude, s.moves) == ("quintic", (), (), (0.3,), 4)
+    assert (s.move_time, s.dwell, s.frequencies, s.ramp, s.margin) == (
+        1.0,
+        1.0,
+        (0.2, 0.5),
+        1.0,
+        0.05,
+    )
+    ReferenceSpec(dwell=0.0, margin=0.0, moves=1)  # zero dwell and margin, one move: allowed
+    bad = [
+        ({"kind": "spline"}, "^ReferenceSpec.kind must be 'quintic' or 'sines'"),
+        ({"home": ("x",)}, "^ReferenceSpec.home \\[rad\\] "),
+        ({"amplitude": (float("nan"),)}, "^ReferenceSpec.amplitude \\[rad\\] "),
+        ({"waypoints": (("x",),)}, "^waypoint "),
+        ({"frequencies": ("x",)}, "^ReferenceSpec.frequencies \\[Hz\\] "),
+        ({"moves": 0}, "^ReferenceSpec.moves must be an integer >= 1"),
+        ({"moves": 2.0}, "^ReferenceSpec.moves must be an integer >= 1"),
+        ({"moves": True}, "^ReferenceSpec.moves must be an integer >= 1"),
+        ({"move_time": 0.0}, "^ReferenceSpec.move_time \\[s\\] "),
+        ({"ramp": 0.0}, "^ReferenceSpec.ramp \\[s\\] "),
+        ({"dwell": -1.0}, "^ReferenceSpec.dwell \\[s\\] "),
+        ({"margin": -1.0}, "^ReferenceSpec.margin \\[rad\\] "),
+    ]
+    for kwargs, match in bad:
+        with pytest.raises(ConfigError, match=match):
+            ReferenceSpec(**kwargs)
+    s = ReferenceSpec(home=[0, 1], amplitude=[1], waypoints=[[1, 2]], move_time=2, ramp=3)
+    assert (s.home, s.amplitude, s.waypoints) == ((0.0, 1.0), (1.0,), ((1.0, 2.0),))
+    assert (type(s.move_time), type(s.ramp), type(s.dwell), type(s.margin)) == (float,) * 4
+
+
+# three revolute joints: wide, offset, narrow (0.1 rad wide after the margin)
+LIMITS = [(-1.0, 1.0), (0.2, 2.0), (0.1, 0.3)]
+
+
+def test_spec_home_is_zero_moved_inside_the_limits_or_their_midpoint():
+    # margin 0.05: [-0.95, 0.95], [0.25, 1.95], [0.15, 0.25]; amplitude 0.3 needs
+    # home in [-0.65, 0.65], [0.55, 1.65], and no room on the third: its midpoint 0.2
+    ref = ReferenceSpec(amplitude=(0.3,), moves=2, move_time=0.5, dwell=0.25).build(_model(LIMITS))
+    assert isinstance(ref, QuinticPointToPoint)
+    np.testing.assert_allclose(ref.waypoints[0], [0.0, 0.55, 0.2], atol=1e-15)
+    # automatic waypoints: home + amplitude (+1, -1, +1), then (-1, +1, -1), clipped to the limits
+    np.testing.assert_allclose(ref.waypoints[1], [0.3, 0.25, 0.25], atol=1e-15)
+    np.testing.assert_allclose(ref.waypoints[2], [-0.3, 0.85, 0.15], atol=1e-15)
+    assert ref.waypoints.shape == (3, 3)
+    assert ref.move_time.tolist() == [0.5, 0.5] and ref.dwell == 0.25
+    # the limits passed on are the model's minus the margin: a waypoint outside is refused
+    with pytest.raises(ConfigError, match="joint 2 leaves its limits \\[0.25, 1.95\\] rad"):
+        ReferenceSpec(waypoints=((0.0, 0.22, 0.2),), margin=0.05).build(_model(LIMITS))
+
+
+def test_spec_given_home_per_joint_amplitude_and_explicit_waypoints():
+    spec = ReferenceSpec(home=(0.1, 1.0, 0.2), amplitude=(0.2, 0.4, 0.01), moves=1, margin=0.0)
+    ref = spec.build(_model(LIMITS))
+    np.testing.assert_allclose(ref.waypoints, [[0.1, 1.0, 0.2], [0.3, 0.6, 0.21]], atol=1e-15)
+    wide = _model([(-1.0, 1.0)] * 3)
+    wp = ReferenceSpec(home=(0.0,), waypoints=((0.5, 0.5, 0.2), (0.0,))).build(wide)
+    np.testing.assert_allclose(wp.waypoints, [[0, 0, 0], [0.5, 0.5, 0.2], [0, 0, 0]], atol=0)
+    with pytest.raises(
+        ConfigError, match="^ReferenceSpec.amplitude has 2 entries, the robot has 3"
+    ):
+        ReferenceSpec(amplitude=(0.1, 0.2)).build(_model(LIMITS))
+
+
+def test_spec_sines_split_the_amplitude_and_stagger_the_phases():
+    spec = ReferenceSpec(kind="sines", amplitude=(0.3,), frequencies=(0.2, 0.5, 1.0), ramp=0.5)
+    ref = spec.build(_model([(-1.0, 1.0), (-2.0, 2.0)]))
+    assert isinstance(ref, SumOfSines)
+    np.testing.assert_allclose(ref.amplitudes, np.full((2, 3), 0.1), rtol=1e-15)
+    np.testing.assert_allclose(ref.phases, [[0, 0, 0], [0, 0.7, 1.4]], rtol=1e-15)
+    assert ref.frequencies.tolist() == [[0.2, 0.5, 1.0]] * 2 and ref.ramp == 0.5
+    np.testing.assert_array_equal(ref.center, [0.0, 0.0])
+    # the reach is checked against the limits minus the margin: 0.3 rad does not fit in +-0.25
+    with pytest.raises(ConfigError, match="joint 1 leaves"):
+        ReferenceSpec(kind="sines", margin=0.75).build(_model([(-1.0, 1.0), (-2.0, 2.0)]))
+
+
+def test_spec_on_a_model_with_a_continuous_joint():
+    model = _model([(-1.0, 1.0), None], continuous=(1,))
+    ref = ReferenceSpec(amplitude=(0.3,), moves=1).build(model)
+    assert isinstance(ref, ConfigurationReference) and ref.nq == 3
+    # home 0 on both (the continuous joint is unbounded), then +0.3 and -0.3
+    np.testing.assert_allclose(ref.angles.waypoints, [[0, 0], [0.3, -0.3]], atol=1e-15)
+
+
+def test_spec_table_round_trip():
+    spec = ReferenceSpec(kind="sines", home=(0.1, 0.2), waypoints=((1.0, 2.0),), moves=2)
+    d = spec.to_dict()
+    assert d["type"] == "spec" and d["waypoints"] == [[1.0, 2.0]] and d["home"] == (0.1, 0.2)
+    assert set(d) == {"type", *(f.name for f in dataclasses.fields(ReferenceSpec))}
+    # a JSON round trip turns tuples into lists: reference_from_dict turns them back
+    assert reference_from_dict(json.loads(json.dumps(d))) == spec
+
+
+def test_reference_from_dict_refusals():
+    for bad in ([1.0], {"kind": "quintic"}):
+        with pytest.raises(ConfigError, match="^reference must be a table with a 'type'"):
+            reference_from_dict(bad)
+    with pytest.raises(
+        ConfigError,
+        match="^reference type 'spline' is unknown; choose one of "
+        "\\['quintic', 'ramp_dwell', 'sum_of_sines'\\] or 'spec'",
+    ):
+        reference_from_dict({"type": "spline"})
+    for kind in REFERENCE_KINDS:
+        with pytest.raises(ConfigError, match=f"^reference of type '{kind}': missing or bad field"):
+            reference_from_dict({"type": kind})
+    with pytest.raises(ConfigError, match="^reference of type 'ramp_dwell': missing or bad field"):
+        reference_from_dict({"type": "ramp_dwell", "q0": [0.0], "moves": [{"start": 0.0}]})
