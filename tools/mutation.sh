@@ -5,8 +5,10 @@
 #   tools/mutation.sh models/gears # one module (a path below src/notc_pin, without .py)
 #
 # Runs `mutmut run` in a copy of the tree (mutmut's mutants/ folder), then prints the score per
-# module: killed / (killed + survived + timed out), and the surviving mutants to inspect with
-# `mutmut show NAME`. Needs the test extra (`pip install -e '.[test]'`).
+# module: killed / checked, where checked counts every mutant that was run or had no test to run
+# (a mutant no test covers counts as surviving; skipped and unchecked ones are left out), and
+# the mutants not killed, to inspect with `mutmut show NAME`. Needs the test extra
+# (`pip install -e '.[test]'`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=${PYTHON:-.venv/bin/python}
@@ -19,6 +21,7 @@ fi
 import collections, re, sys
 score = collections.defaultdict(collections.Counter)
 survivors = collections.defaultdict(list)
+left_out = ("skipped", "not checked", "check was interrupted by user")
 for line in sys.stdin:
     m = re.match(r"\s*(\S+)__mutmut_\d+: (\w[\w ]*)", line)
     if not m:
@@ -26,14 +29,16 @@ for line in sys.stdin:
     name, status = line.split(":")[0].strip(), m.group(2).strip()
     module = ".".join(m.group(1).split(".")[:-1])
     score[module][status] += 1
-    if status != "killed":
+    if status not in ("killed", *left_out):
         survivors[module].append(f"{name} ({status})")
-print(f"{'module':40s} {'killed':>7s} {'total':>6s} {'score':>7s}")
+head = ("killed", "survived", "no tests", "timeout", "checked", "score")
+print(f"{'module':40s} " + " ".join(f"{h:>8s}" for h in head))
 for module in sorted(score):
     c = score[module]
-    counted = c["killed"] + c["survived"] + c["timeout"]
+    counted = sum(n for status, n in c.items() if status not in left_out)
     pct = 100.0 * c["killed"] / counted if counted else float("nan")
-    print(f"{module:40s} {c['killed']:7d} {counted:6d} {pct:6.1f} %")
+    cells = [c["killed"], c["survived"], c["no tests"], c["timeout"], counted]
+    print(f"{module:40s} " + " ".join(f"{n:8d}" for n in cells) + f" {pct:8.1f} %")
 for module in sorted(survivors):
     print(f"\nsurviving in {module}:")
     for s in survivors[module]:
