@@ -697,3 +697,67 @@ def test_reference_from_dict_refusals():
             reference_from_dict({"type": kind})
     with pytest.raises(ConfigError, match="^reference of type 'ramp_dwell': missing or bad field"):
         reference_from_dict({"type": "ramp_dwell", "q0": [0.0], "moves": [{"start": 0.0}]})
+
+
+def test_fields_are_stored_converted():
+    assert type(Move(0, 2, (1.0,), 1).blend) is float
+    s = ReferenceSpec(frequencies=[0.2], dwell=1, margin=0)
+    assert s.frequencies == (0.2,) and type(s.dwell) is float and type(s.margin) is float
+    # constructor defaults: 1 s moves and dwells, 1 s fade-in
+    ref = QuinticPointToPoint(WAYPOINTS)
+    assert ref.move_time.tolist() == [1.0, 1.0] and ref.dwell == 1.0
+    assert SumOfSines(CENTER, AMPS, FREQS).ramp == 1.0
+
+
+def test_ramp_edges_take_the_constant_velocity_side():
+    # start 1 s, duration 1 s, blend 0.25 s (all exact in binary): the blends are the open
+    # intervals (1, 1.25) and (1.75, 2); at their edges the velocity is 0 or V, a = j = 0
+    V = 0.5
+    ref = RampDwellReference((0.0,), [Move(1.0, 1.0, (V,), 0.25)])
+    for t, v in ((1.0, 0.0), (1.25, V), (1.75, V), (2.0, 0.0)):
+        _, qd, qdd, qddd = (float(a[0]) for a in ref.sample(t))
+        assert (qd, qdd, qddd) == (v, 0.0, 0.0), t
+    # without moves the reference holds q0, one row per time
+    q, qd, _, _ = RampDwellReference((0.1, 0.2), []).sample(np.arange(3.0))
+    assert q.shape == (3, 2) and qd.shape == (3, 2)
+
+
+def test_quintic_segment_kinds_and_rest_shapes():
+    ref = QuinticPointToPoint(WAYPOINTS, MOVE_TIME, DWELL)
+    assert [k for k, _, _ in ref.segments()] == ["dwell", "move", "dwell", "move", "dwell"]
+    _, qd, qdd, qddd = QuinticPointToPoint([(0.3, -0.1)]).sample(np.array([0.0, 5.0]))
+    for a in (qd, qdd, qddd):
+        assert a.shape == (2, 2) and a.dtype == np.float64
+
+
+def test_limits_name_the_joint_not_the_waypoint():
+    # joint 3 leaves at waypoint 2; joint 2 leaves its upper limit at waypoint 1
+    with pytest.raises(ConfigError, match="joint 3 leaves its limits \\[-0.5, inf\\]"):
+        QuinticPointToPoint([(0.0, 0.0, 0.0), (0.0, 0.0, -1.0)], lower=(-0.5,) * 3)
+    with pytest.raises(ConfigError, match="joint 2 leaves its limits \\[-inf, 0.4\\]"):
+        QuinticPointToPoint(WAYPOINTS, upper=(1.0, 0.4))
+    with pytest.raises(
+        ConfigError, match="^SumOfSines \\(center \\+- sum of \\|amplitudes\\|\\): joint 1 leaves"
+    ):
+        SumOfSines(CENTER, AMPS, FREQS, upper=(0.5, 1.0))
+
+
+def test_sines_are_at_rest_at_and_before_zero():
+    ref = SumOfSines(CENTER, AMPS, FREQS, PHASES, RAMP)
+    for t in (0.0, -0.5):
+        q, qd, qdd, qddd = ref.sample(t)
+        np.testing.assert_array_equal(q, CENTER)
+        assert not np.any(qd) and not np.any(qdd) and not np.any(qddd)
+
+
+def test_spec_home_below_zero_and_sines_limits_on_both_sides():
+    # limits [-2, -1], amplitude 0.3, no margin: home in [-1.7, -1.3]; 0 is clipped to -1.3
+    ref = ReferenceSpec(amplitude=(0.3,), moves=1, margin=0.0).build(_model([(-2.0, -1.0)]))
+    np.testing.assert_allclose(ref.waypoints[0], [-1.3], atol=1e-15)
+    for home in (-0.9, 0.9):  # +-0.3 around +-0.9 leaves [-0.95, 0.95] on one side only
+        with pytest.raises(ConfigError, match="joint 1 leaves"):
+            ReferenceSpec(kind="sines", home=(home,)).build(_model([(-1.0, 1.0)]))
+    for field in ("home", "waypoints"):
+        kwargs = {"home": (0.0, 0.0)} if field == "home" else {"waypoints": ((0.0, 0.0),)}
+        with pytest.raises(ConfigError, match=f"^ReferenceSpec.{field} has 2 entries"):
+            ReferenceSpec(**kwargs).build(_model(LIMITS))
