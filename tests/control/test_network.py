@@ -316,3 +316,24 @@ def test_learning_rate_scales_the_update():
         net.train(e)
         steps.append(net.parameters() - start)
     np.testing.assert_allclose(steps[1], 3 * steps[0], rtol=1e-9, atol=1e-15)
+
+
+def test_uniform_offset_or_scale_is_still_applied():
+    # an offset of all ones (scale 1) or a scale of all twos (offset 0) is not the identity
+    x = np.array([0.3, -0.6])
+    for kw, xt in (({"input_offset": (1.0, 1.0)}, x - 1.0), ({"input_scale": (2.0, 2.0)}, 2 * x)):
+        net = TwoLayerPerceptron(2, 3, 1, 0.1, seed=1, **kw)
+        _randomise(net, np.random.default_rng(14))
+        y = net.forward(x)[0]
+        assert y == pytest.approx(manual_output(xt, net.W1, net.b1, net.W2, net.b2)[0], rel=1e-13)
+
+
+def test_forward_reuses_its_output_array():
+    # documented: the returned array is overwritten by the next call
+    net = TwoLayerPerceptron(2, 3, 2, 0.1, seed=0)
+    _randomise(net, np.random.default_rng(15))
+    y1 = net.forward(np.array([0.1, 0.2]))
+    y2 = net.forward(np.array([-0.5, 0.9]))
+    assert y1 is y2
+    expect = manual_output(np.array([-0.5, 0.9]), net.W1, net.b1, net.W2, net.b2)
+    np.testing.assert_allclose(y1, expect, rtol=1e-13)

@@ -90,21 +90,34 @@ class TwoLayerPerceptron:
         self._W2T = self.W2.T
 
     # The layers are views into one flat vector; assigning a layer writes into it.
-    def _setter(name: str):
-        def set_(self, value) -> None:
-            view = getattr(self, name)
-            value = np.asarray(value, dtype=float)
-            if value.shape != view.shape:
-                raise ConfigError(f"{name[1:]} must have shape {view.shape}, got {value.shape}")
-            view[...] = value
+    def _set_layer(self, name: str, value) -> None:
+        """Write ``value`` into the layer view ``name`` in place (same shape required)."""
+        view = getattr(self, name)
+        value = np.asarray(value, dtype=float)
+        if value.shape != view.shape:
+            raise ConfigError(f"{name[1:]} must have shape {view.shape}, got {value.shape}")
+        view[...] = value
 
-        return set_
-
-    W1 = property(lambda self: self._W1, _setter("_W1"), doc="hidden weights (n_hidden, n_in)")
-    b1 = property(lambda self: self._b1, _setter("_b1"), doc="hidden biases (n_hidden,)")
-    W2 = property(lambda self: self._W2, _setter("_W2"), doc="output weights (n_out, n_hidden)")
-    b2 = property(lambda self: self._b2, _setter("_b2"), doc="output biases (n_out,)")
-    del _setter
+    W1 = property(
+        lambda self: self._W1,
+        lambda self, v: self._set_layer("_W1", v),
+        doc="hidden weights (n_hidden, n_in)",
+    )
+    b1 = property(
+        lambda self: self._b1,
+        lambda self, v: self._set_layer("_b1", v),
+        doc="hidden biases (n_hidden,)",
+    )
+    W2 = property(
+        lambda self: self._W2,
+        lambda self, v: self._set_layer("_W2", v),
+        doc="output weights (n_out, n_hidden)",
+    )
+    b2 = property(
+        lambda self: self._b2,
+        lambda self, v: self._set_layer("_b2", v),
+        doc="output biases (n_out,)",
+    )
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Network output y for input x; caches the activations for :meth:`train`.
