@@ -761,3 +761,7 @@ def test_spec_home_below_zero_and_sines_limits_on_both_sides():
         kwargs = {"home": (0.0, 0.0)} if field == "home" else {"waypoints": ((0.0, 0.0),)}
         with pytest.raises(ConfigError, match=f"^ReferenceSpec.{field} has 2 entries"):
             ReferenceSpec(**kwargs).build(_model(LIMITS))
+
+
+def test_spec_from_a_partial_table_takes_the_defaults():
+    assert reference_from_dict({"type": "spec", "kind": "sines"}) == ReferenceSpec(kind="sines")
