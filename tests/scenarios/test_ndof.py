@@ -388,18 +388,13 @@ def test_scenario_toml_example_and_cli_robot(tmp_path, capsys):
     sc = res.scenario
     assert sc.urdf == "ur5" and sc.notc is not None and sc.payload.time == 5.0
     assert sc.perturbation.default.mass_scale == 1.2
+    # the set-up's friction rule needs effort limits: a robot without them is refused in one line
+    code = main(["run", "ct", "--robot", "double_pendulum", "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "effort limit" in err and len(err.strip().splitlines()) == 1
+    arm3 = ROOT / "tests" / "data" / "arm3.urdf"
     code = main(
-        [
-            "run",
-            "ct",
-            "--robot",
-            "double_pendulum",
-            "--out",
-            str(tmp_path),
-            "--duration",
-            "0.5",
-            "--quiet",
-        ]
+        ["run", "ct", "--robot", str(arm3), "--out", str(tmp_path), "--duration", "0.5", "--quiet"]
     )
     assert code == 0
     code = main(
