@@ -88,6 +88,18 @@ def _check_common(model_hat: pin.Model, motors_hat: MotorBank, reference: Refere
         )
 
 
+def clipped_joints(
+    applied: np.ndarray, commanded: np.ndarray, tolerance: float = 1e-12
+) -> np.ndarray:
+    """Joints whose applied voltage differs from the command, i.e. the drive clipped them:
+    |applied_j - commanded_j| > 1e-9 |commanded_j| + ``tolerance`` [V]. The default 1e-12 V lies
+    far above the rounding of a sum of voltages and far below any clipping; with a b-bit drive
+    pass at least half its quantum, V_s / 2^b, or every rounded period counts as clipped."""
+    a = np.asarray(applied, dtype=float)
+    c = np.asarray(commanded, dtype=float)
+    return np.abs(a - c) > 1e-9 * np.abs(c) + tolerance
+
+
 def _gain_vector(name: str, value, nv: int) -> np.ndarray:
     arr = np.array(check_vector(name, value, nv))
     if np.any(arr < 0):
@@ -110,9 +122,14 @@ class MotorPID(IndependentJointCT):
 
     Anti-windup (clamping): V_i stays within +-``vi_max`` [V]; with ``v_max`` [V] the total output is
     saturated and the integrator holds while the output is saturated in the error's direction.
+    Against the drive's real saturation, by conditional integration (see :meth:`applied`): when
+    the voltage applied in a period was clipped on joint j (:func:`clipped_joints`) and that
+    period's increment pushed the command further past what was applied, the increment is taken
+    back, so V_i_j holds its value from before the clipping and there is no wind-up to unwind.
 
     Args: as :class:`IndependentJointCT`, plus ``omega_i`` [1/s], ``vi_max`` [V], ``v_max`` [V] or
-    None (no output saturation, the plant has none).
+    None (no output saturation, the plant has none), ``clip_tolerance`` [V] of
+    :func:`clipped_joints`.
     """
 
     signal_names = ("v_pd", "v_ffc", "v_ct", "v_i", "em", "dem")
@@ -130,18 +147,26 @@ class MotorPID(IndependentJointCT):
         v_max: float | None = None,
         inductance_feedforward: bool = True,
         computed_torque: bool = True,
+        clip_tolerance: float = 1e-12,
     ) -> None:
         super().__init__(
             model_hat, motors_hat, kp, kd, reference, inductance_feedforward, computed_torque
         )
+        self.clip_tolerance = check_nonnegative("MotorPID.clip_tolerance [V]", clip_tolerance)
         self.omega_i = check_positive("MotorPID.omega_i [1/s]", omega_i)
         self.vi_max = check_positive("MotorPID.vi_max [V]", vi_max)
         self.v_max = None if v_max is None else check_positive("MotorPID.v_max [V]", v_max)
         self._t_prev: float | None = None
+        self._vi_before = np.zeros(self.nv)  # V_i before this period's increment [V]
+        self._command = np.zeros(self.nv)  # this period's output [V]
+        self.saturated = np.zeros(self.nv, dtype=bool)  # last period clipped by the drive
 
     def reset(self) -> None:
         super().reset()
         self._t_prev = None
+        self._vi_before[:] = 0.0
+        self._command[:] = 0.0
+        self.saturated[:] = False
 
     def step(self, t, q, v):
         V = super().step(t, q, v)  # V_pd + V_ffc + V_ct; signals filled
@@ -149,6 +174,7 @@ class MotorPID(IndependentJointCT):
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         vi = s["v_i"]
+        self._vi_before[...] = vi
         if dt > 0.0:
             inc = self.omega_i * dt * s["v_pd"]
             if self.v_max is not None:  # hold where the output is saturated in that direction
@@ -159,7 +185,23 @@ class MotorPID(IndependentJointCT):
         V = V + vi
         if self.v_max is not None:
             V = np.clip(V, -self.v_max, self.v_max)
+        self._command[...] = V
         return V
+
+    def applied(self, voltage: np.ndarray, command: np.ndarray | None = None) -> None:
+        """Conditional integration against the drive: ``voltage`` [V] was applied this period for
+        ``command`` [V] (default: this period's output). On a clipped joint whose increment
+        pointed the way the drive cut (sign(dV_i) == sign(command - voltage)), V_i is put back to
+        its value before the increment; elsewhere the integrator runs as usual."""
+        cmd = self._command if command is None else np.asarray(command, dtype=float)
+        V = np.asarray(voltage, dtype=float)
+        sat = clipped_joints(V, cmd, self.clip_tolerance)
+        self.saturated[...] = sat
+        if sat.any():
+            vi = self.signals["v_i"]
+            inc = vi - self._vi_before
+            back = sat & (np.sign(inc) == np.sign(cmd - V)) & (inc != 0.0)
+            vi[back] = self._vi_before[back]
 
     def describe(self) -> dict:
         d = super().describe()
@@ -362,6 +404,12 @@ class SlotineLi(Controller):
             physical consistency of the inertias, which would need an LMI projection).
         theta_true: the true theta, used only to log ``theta_error_norm`` (the scaled distance
             |(theta^ - theta) / scale|); never used by the control law.
+        clip_tolerance: [V], of :func:`clipped_joints`.
+
+    Under saturation (:meth:`applied`): a joint the drive clipped in a period contributes no
+    s_j to that period's update, theta^ -= dt Gamma Y^T (s masked); with every joint clipped the
+    estimate is frozen. The clipped torque is not Y theta^ - K_D s, so its s_j would be read
+    as a parameter error and drive the estimate away (parameter drift under saturation).
     """
 
     signal_names = ("v_id", "v_emf", "em", "dem", "s")
@@ -379,9 +427,11 @@ class SlotineLi(Controller):
         projection: bool = True,
         min_mass: float = 1e-3,
         theta_true: np.ndarray | None = None,
+        clip_tolerance: float = 1e-12,
     ) -> None:
         super().__init__()
         _check_common(model_hat, motors_hat, reference, "SlotineLi")
+        self.clip_tolerance = check_nonnegative("SlotineLi.clip_tolerance [V]", clip_tolerance)
         self.nv = model_hat.nv
         self.motors = motors_hat
         self.reference = reference
@@ -405,6 +455,10 @@ class SlotineLi(Controller):
         self._mass_idx = np.arange(0, self.regressor.n_body, 10)
         self.theta_hat = self.theta0.copy()
         self._t_prev: float | None = None
+        self._theta_before = self.theta0.copy()  # theta^ before this period's update
+        self._dt = 0.0  # this period's update step [s] (0: no update)
+        self._command = np.zeros(self.nv)  # this period's output [V]
+        self.saturated = np.zeros(self.nv, dtype=bool)  # last period clipped by the drive
         self._init_signals()
 
     def _scales(self, theta: np.ndarray) -> np.ndarray:
@@ -423,7 +477,20 @@ class SlotineLi(Controller):
             arr[:] = 0.0
         self.theta_hat = self.theta0.copy()
         self._t_prev = None
+        self._theta_before[:] = self.theta0
+        self._dt = 0.0
+        self._command[:] = 0.0
+        self.saturated[:] = False
         self._log_theta()
+
+    def _update(self, dt: float, Y: np.ndarray, s: np.ndarray) -> None:
+        """theta^ -= dt Gamma Y^T s, then the projection."""
+        self.theta_hat -= dt * self.Gamma * (Y.T @ s)
+        if self.projection:
+            th = self.theta_hat
+            th[self._mass_idx] = np.maximum(th[self._mass_idx], self.min_mass)
+            nb = self.regressor.n_body
+            np.maximum(th[nb:], 0.0, out=th[nb:])
 
     def _log_theta(self) -> None:
         if self.theta_true is not None:
@@ -443,17 +510,33 @@ class SlotineLi(Controller):
         Y = self.regressor(q, v, vr, ar)
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
+        self._dt = 0.0
         if dt > 0.0 and self.gamma > 0.0:
-            self.theta_hat -= dt * self.Gamma * (Y.T @ s)
-            if self.projection:
-                th = self.theta_hat
-                th[self._mass_idx] = np.maximum(th[self._mass_idx], self.min_mass)
-                nb = self.regressor.n_body
-                np.maximum(th[nb:], 0.0, out=th[nb:])
+            self._theta_before[...] = self.theta_hat
+            self._dt = dt
+            self._update(dt, Y, s)
             self._log_theta()
         tau = Y @ self.theta_hat - self.kd * s
         sig["v_id"][:], sig["v_emf"][:] = self.map.volts(tau, v)
-        return sig["v_id"] + sig["v_emf"]
+        V = sig["v_id"] + sig["v_emf"]
+        self._command[...] = V
+        return V
+
+    def applied(self, voltage: np.ndarray, command: np.ndarray | None = None) -> None:
+        """Freeze the adaptation on the joints the drive clipped: ``voltage`` [V] was applied this
+        period for ``command`` [V] (default: this period's output). With any joint clipped, this
+        period's update is redone from theta^ before it with s_j = 0 on the clipped joints (the
+        estimate this period's output was computed with is kept for the output)."""
+        cmd = self._command if command is None else np.asarray(command, dtype=float)
+        sat = clipped_joints(np.asarray(voltage, dtype=float), cmd, self.clip_tolerance)
+        self.saturated[...] = sat
+        if not sat.any() or self._dt == 0.0:
+            return
+        self.theta_hat[...] = self._theta_before
+        if not sat.all():  # the regressor's buffer still holds this period's Y
+            s = np.where(sat, 0.0, self.signals["s"])
+            self._update(self._dt, self.regressor._Y, s)
+        self._log_theta()
 
     def describe(self) -> dict:
         return {

@@ -12,9 +12,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from notc_pin.control.base import Controller
+from notc_pin.control.baselines import clipped_joints
 from notc_pin.control.network import TwoLayerPerceptron
 from notc_pin.control.registry import register_alias
-from notc_pin.errors import ConfigError
+from notc_pin.errors import ConfigError, check_nonnegative, check_positive
 from notc_pin.models import Reference
 
 NOTC_SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des")
@@ -55,6 +56,20 @@ class NOTC(Controller):
             joint velocity), "q_des", "dq_des", "ddq_des" (reference); "q,v" = "q,dq".
         reference: the desired motion, needed for the "*_des" inputs.
         nq: configuration size (default nv; differs for continuous joints).
+        leakage: sigma >= 0 of the sigma-modification [-]: each update also does
+            theta <- theta - alpha sigma theta (alpha the learning rate); 0: off.
+        dead_zone: e0 >= 0 [V]: a joint with |e_j| <= e0 gives no teaching signal; 0: off.
+        output_limit: [V] or None: V_nn_j = clip(y_j, -limit, limit); while |y_j| > limit, a
+            teaching signal pushing y_j further out (sign(e_j) == sign(y_j)) is dropped.
+        freeze_when_saturated: see below (acts only when the loop reports the applied voltage).
+        clip_tolerance: [V], of :func:`~notc_pin.control.baselines.clipped_joints`.
+
+    Under saturation (:meth:`applied`, called by the loop with a drive): a joint whose command
+    the drive clipped gives no teaching signal that period (e_j = 0; the update is redone from
+    the weights before it), and with every joint clipped the weights do not change at all (no
+    leakage either). The teaching signal is the PD output, i.e. the tracking error; while the
+    drive clips, that error comes from the missing voltage, not from a wrong compensation, and
+    learning from it winds the network's output up as it would an integrator.
     """
 
     scalar_signal_names = ("nn_weight_norm",)
@@ -67,8 +82,24 @@ class NOTC(Controller):
         inputs: str = "q",
         reference: Reference | None = None,
         nq: int | None = None,
+        leakage: float = 0.0,
+        dead_zone: float = 0.0,
+        output_limit: float | None = None,
+        freeze_when_saturated: bool = True,
+        clip_tolerance: float = 1e-12,
     ) -> None:
         super().__init__()
+        self.leakage = check_nonnegative("NOTC.leakage (sigma) [-]", leakage)
+        self.dead_zone = check_nonnegative("NOTC.dead_zone [V]", dead_zone)
+        self.output_limit = (
+            None if output_limit is None else check_positive("NOTC.output_limit [V]", output_limit)
+        )
+        if not isinstance(freeze_when_saturated, bool):
+            raise ConfigError(
+                f"NOTC.freeze_when_saturated must be true or false, got {freeze_when_saturated!r}"
+            )
+        self.freeze_when_saturated = freeze_when_saturated
+        self.clip_tolerance = check_nonnegative("NOTC.clip_tolerance [V]", clip_tolerance)
         self.base = base
         self.nv = base.nv
         self.nq = self.nv if nq is None else int(nq)
@@ -95,6 +126,11 @@ class NOTC(Controller):
         self.signal_names = (*base.signal_names, "v_nn")
         self.compensation_signals = (*base.compensation_signals, "v_nn")
         self._x = np.zeros(n_in)
+        self._plain = self.leakage == 0.0 and self.dead_zone == 0.0 and output_limit is None
+        self._theta_before = np.zeros_like(network._theta)  # weights before this update
+        self._e = np.zeros(self.nv)  # teaching signal used this period [V]
+        self._command = np.zeros(self.nv)  # this period's output [V]
+        self.saturated = np.zeros(self.nv, dtype=bool)  # last period clipped by the drive
         self._init_signals()
         self.signals.update(base.signals)  # share the base's arrays: no copy per step
 
@@ -104,6 +140,10 @@ class NOTC(Controller):
     def reset(self) -> None:
         self.base.reset()
         self.network.reset()
+        self._theta_before = self.network._theta.copy()  # reset() made a new vector
+        self._e[:] = 0.0
+        self._command[:] = 0.0
+        self.saturated[:] = False
         self.signals["v_nn"][:] = 0.0
         self.signals["nn_weight_norm"][0] = self.network.weight_norm()
 
@@ -123,13 +163,59 @@ class NOTC(Controller):
             k += x.size
         return self._x
 
+    def _learn(self, e: np.ndarray) -> None:
+        """One update with teaching signal e [V]: eqs. (1)-(4), then the sigma-modification
+        theta <- theta - alpha sigma theta (theta before the update)."""
+        net = self.network
+        if self.leakage == 0.0:
+            net.train(e)
+            return
+        leak = (net.learning_rate * self.leakage) * net._theta
+        net.train(e)
+        net._theta -= leak
+
     def step(self, t, q, v):
         v_base = self.base.step(t, q, v)
-        y = self.network.forward(self._input(t, q, v))
-        self.signals["v_nn"][:] = y
-        self.network.train(self.base.signals[self.teaching])
-        self.signals["nn_weight_norm"][0] = self.network.weight_norm()
-        return v_base + self.signals["v_nn"]
+        net = self.network
+        y = net.forward(self._input(t, q, v))
+        v_nn = self.signals["v_nn"]
+        v_nn[:] = y
+        e = self._e
+        e[...] = self.base.signals[self.teaching]
+        self._theta_before[...] = net._theta
+        if not self._plain:
+            if self.dead_zone > 0.0:
+                e[np.abs(e) <= self.dead_zone] = 0.0
+            if self.output_limit is not None:
+                out = np.abs(y) > self.output_limit
+                e[out & (np.sign(e) == np.sign(y))] = 0.0
+                np.clip(v_nn, -self.output_limit, self.output_limit, out=v_nn)
+        self._learn(e)
+        self.signals["nn_weight_norm"][0] = net.weight_norm()
+        V = v_base + v_nn
+        self._command[...] = V
+        return V
+
+    def applied(self, voltage: np.ndarray, command: np.ndarray | None = None) -> None:
+        """The drive applied ``voltage`` [V] this period for ``command`` [V] (default: this
+        period's output): undo this period's learning on the clipped joints (see the class), and
+        pass the base controller its share, voltage - V_nn, if it listens too."""
+        cmd = self._command if command is None else np.asarray(command, dtype=float)
+        V = np.asarray(voltage, dtype=float)
+        sat = clipped_joints(V, cmd, self.clip_tolerance)
+        self.saturated[...] = sat
+        hook = getattr(self.base, "applied", None)
+        if hook is not None:
+            v_nn = self.signals["v_nn"]
+            hook(V - v_nn, cmd - v_nn)
+        if not (self.freeze_when_saturated and sat.any()):
+            return
+        net = self.network
+        net._theta[...] = self._theta_before
+        if not sat.all():  # the network still caches this period's forward pass
+            self._e[sat] = 0.0
+            self._learn(self._e)
+        self.signals["nn_weight_norm"][0] = net.weight_norm()
 
     def describe(self) -> dict:
         net = self.network
@@ -144,6 +230,10 @@ class NOTC(Controller):
             "init_range": net.init_range,
             "input_offset": net.input_offset.tolist(),
             "input_scale": net.input_scale.tolist(),
+            "leakage": self.leakage,
+            "dead_zone_V": self.dead_zone,
+            "output_limit_V": self.output_limit,
+            "freeze_when_saturated": self.freeze_when_saturated,
         }
 
 

@@ -75,6 +75,12 @@ class NOTCConfig:
             signal over the run (q and q_des from q_des, dq/dq_des from dq_des, ddq_des from
             ddq_des; r at least ``min_range``).
         min_range: smallest half-range used by the normalisation (rad, rad/s, rad/s^2).
+        leakage: sigma of the sigma-modification, theta <- theta - alpha sigma theta per
+            update [-] (>= 0; 0: off, the paper).
+        dead_zone: e0 [V] (>= 0): no teaching signal from a joint with |e_j| <= e0 (0: off).
+        output_limit: |V_nn_j| <= output_limit [V] (> 0), or None (off, the paper).
+        freeze_when_saturated: no learning from a joint the drive clipped (only with a drive
+            or a delay, see :class:`notc_pin.control.NOTC`).
     """
 
     hidden: int = 3
@@ -84,6 +90,10 @@ class NOTCConfig:
     inputs: str = "q"
     normalise: str = "none"
     min_range: float = 0.1
+    leakage: float = 0.0
+    dead_zone: float = 0.0
+    output_limit: float | None = None
+    freeze_when_saturated: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden, bool) or not isinstance(self.hidden, int) or self.hidden < 1:
@@ -101,6 +111,15 @@ class NOTCConfig:
                 f"NOTCConfig.normalise must be 'none' or 'reference', got {self.normalise!r}"
             )
         check_positive("NOTCConfig.min_range", self.min_range)
+        check_nonnegative("NOTCConfig.leakage (sigma) [-]", self.leakage)
+        check_nonnegative("NOTCConfig.dead_zone [V]", self.dead_zone)
+        if self.output_limit is not None:
+            check_positive("NOTCConfig.output_limit [V]", self.output_limit)
+        if not isinstance(self.freeze_when_saturated, bool):
+            raise ConfigError(
+                f"NOTCConfig.freeze_when_saturated must be true or false, "
+                f"got {self.freeze_when_saturated!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -478,7 +497,16 @@ def build(scenario: Scenario) -> Built:
             input_scale=scale,
         )
         controller = NOTC(
-            controller, net, teaching="v_pd", inputs=cfg.inputs, reference=reference, nq=robot.nq
+            controller,
+            net,
+            teaching="v_pd",
+            inputs=cfg.inputs,
+            reference=reference,
+            nq=robot.nq,
+            leakage=cfg.leakage,
+            dead_zone=cfg.dead_zone,
+            output_limit=cfg.output_limit,
+            freeze_when_saturated=cfg.freeze_when_saturated,
         )
     return Built(robot, true_model, plant, controller, reference, scenario.settings())
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -123,7 +124,9 @@ def simulate(
 
     A controller with a method ``applied(voltage)`` gets, when a drive or a delay is
     configured, the voltage [V] applied to the motors at each control instant, right after
-    ``step`` (for anti-windup or freezing an adaptation under saturation).
+    ``step`` (for anti-windup or freezing an adaptation under saturation); if the method has a
+    parameter ``command``, also the command [V] the drive acted on (the controller's own, d
+    periods old with a delay).
     """
     nv, nq = plant.nv, plant.nq
     if controller.nv != nv:
@@ -307,6 +310,9 @@ class _Chain:
         self.dq_est = None if self.filter is None else np.zeros((N + 1, nv))
         self.v_cmd = np.zeros((N + 1, nv))
         self.hook = getattr(controller, "applied", None)
+        self.hook_takes_command = (
+            self.hook is not None and "command" in inspect.signature(self.hook).parameters
+        )
         self.command = np.zeros(nv)  # the (delayed) command the drive acts on [V]
 
     def _current(self, x: np.ndarray) -> np.ndarray | None:
@@ -337,7 +343,10 @@ class _Chain:
         else:
             out[...] = self.drive.apply(self.command, v, self._current(x))
         if self.hook is not None:
-            self.hook(out.copy())
+            if self.hook_takes_command:  # and the (delayed) command the drive acted on
+                self.hook(out.copy(), self.command.copy())
+            else:
+                self.hook(out.copy())
         return out
 
     def advance(self, stepper, t, m, h, first) -> None:
