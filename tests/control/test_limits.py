@@ -304,3 +304,57 @@ def test_slotine_li_clipped_joint_drops_out_of_the_update():
     want = theta0 - TS * sl.Gamma * (Y.T @ s)
     assert np.all(want[sl._mass_idx] > sl.min_mass)  # projection inactive: the plain update
     np.testing.assert_allclose(sl.theta_hat, want, rtol=1e-12, atol=1e-15 * np.abs(want).max())
+
+
+# ---------------------------------------------------------------------------------------------
+# in the loop
+
+
+def _paper_notc(freeze: bool, **changes):
+    from dataclasses import replace
+
+    from notc_pin.analysis.metrics import Windows
+    from notc_pin.scenarios.scenario import build, paper_scenario
+
+    sc = paper_scenario("notc-disturbed")
+    short = Windows((0.0, 0.05), (0.05, 0.1), (0.1, 0.2))  # the runs here last 0.2 s
+    notc = replace(sc.notc, freeze_when_saturated=freeze)
+    sc = replace(sc, notc=notc, windows=short, **changes)
+    return build(sc)
+
+
+def test_loop_freezes_notc_in_fully_clipped_periods():
+    from notc_pin.sim import DriveSpec, simulate
+
+    norms = {}
+    for freeze in (True, False):
+        b = _paper_notc(freeze, duration=0.2)
+        r = simulate(b.plant, b.controller, b.reference, b.settings, drive=DriveSpec(0.1))
+        assert r.status == "ok"
+        vc, va = r["v_cmd"], r["voltage"]
+        both = clipped_joints(va, vc).all(axis=1)
+        assert both[1:].sum() > 100  # the test needs many fully clipped periods
+        norms[freeze] = (r["nn_weight_norm"], both)
+    w, both = norms[True]
+    # a fully clipped period k leaves the weights as they were after period k - 1
+    np.testing.assert_array_equal(w[1:][both[1:]], w[:-1][both[1:]])
+    w_off, _ = norms[False]
+    assert np.any(w_off[1:][both[1:]] != w_off[:-1][both[1:]])
+
+
+def test_a_pure_delay_is_not_taken_for_saturation():
+    """With a delay and no drive the hook gets the delayed command, which equals the applied
+    voltage: the run is the same with the saturation rule on and off, bit for bit."""
+    from notc_pin.sim import SensorSpec, simulate
+
+    logs = []
+    for freeze in (True, False):
+        b = _paper_notc(freeze, duration=0.2, kd=(1.0, 0.2))
+        r = simulate(
+            b.plant, b.controller, b.reference, b.settings, sensors=SensorSpec(delay_periods=1)
+        )
+        assert r.status == "ok"
+        logs.append(r)
+    for name in ("nn_weight_norm", "voltage", "q"):
+        np.testing.assert_array_equal(logs[0][name], logs[1][name])
+    assert not np.all(logs[0]["v_cmd"] == logs[0]["voltage"])  # the delay did act
