@@ -25,7 +25,8 @@ from notc_pin.models import (
     paper_motors,
     paper_reference,
 )
-from notc_pin.scenarios.scenario import NOTCConfig, Scenario, paper_scenario
+from notc_pin.scenarios.catalogue import paper_scenario
+from notc_pin.scenarios.scenario import NOTCConfig, Scenario
 from notc_pin.sim import Plant, SimulationSettings
 
 URDF_TEXT = PAPER_URDF.read_text(encoding="utf-8")

@@ -21,7 +21,7 @@ from notc_pin.control import (
 )
 from notc_pin.errors import ConfigError
 from notc_pin.models import MotorBank, load_robot
-from notc_pin.scenarios.scenario import paper_scenario
+from notc_pin.scenarios.catalogue import paper_scenario
 
 # Expected behaviour at rest on the paper reference's first dwell (q = q_d = 0, v = 0): the
 # controllers with a model-based gravity term output the nominal gravity hold voltage

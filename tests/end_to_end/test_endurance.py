@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from notc_pin.apps.runner import run
-from notc_pin.scenarios.scenario import endurance_scenario
+from notc_pin.scenarios.catalogue import endurance_scenario
 
 pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
 

@@ -6,7 +6,8 @@ import pytest
 from notc_pin.apps.runner import run
 from notc_pin.control import TwoLayerPerceptron
 from notc_pin.models import Payload, attach_payload
-from notc_pin.scenarios.scenario import PAPER_SCENARIOS, NOTCConfig, build
+from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+from notc_pin.scenarios.scenario import NOTCConfig, build
 from notc_pin.sim import (
     JointFriction,
     Plant,

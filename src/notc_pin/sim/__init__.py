@@ -18,6 +18,10 @@ from notc_pin.sim.friction import (  # noqa: F401
     StribeckFriction,
     deadzone,
 )
+from notc_pin.sim.linearize import (  # noqa: F401
+    Linearisation,
+    linearise,
+)
 from notc_pin.sim.loop import (  # noqa: F401
     MeasurementNoise,
     SimulationSettings,
