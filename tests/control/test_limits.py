@@ -314,7 +314,8 @@ def _paper_notc(freeze: bool, **changes):
     from dataclasses import replace
 
     from notc_pin.analysis.metrics import Windows
-    from notc_pin.scenarios.scenario import build, paper_scenario
+    from notc_pin.scenarios.catalogue import paper_scenario
+    from notc_pin.scenarios.scenario import build
 
     sc = paper_scenario("notc-disturbed")
     short = Windows((0.0, 0.05), (0.05, 0.1), (0.1, 0.2))  # the runs here last 0.2 s
