@@ -359,3 +359,42 @@ def test_a_pure_delay_is_not_taken_for_saturation():
     for name in ("nn_weight_norm", "voltage", "q"):
         np.testing.assert_array_equal(logs[0][name], logs[1][name])
     assert not np.all(logs[0]["v_cmd"] == logs[0]["voltage"])  # the delay did act
+
+
+def _paper_baseline(controller: str):
+    from dataclasses import replace
+
+    from notc_pin.analysis.metrics import Windows
+    from notc_pin.scenarios.catalogue import paper_scenario
+    from notc_pin.scenarios.scenario import build
+
+    sc = paper_scenario("ct-disturbed")
+    short = Windows((0.0, 0.05), (0.05, 0.1), (0.1, 0.2))
+    return build(replace(sc, controller=controller, duration=0.2, windows=short))
+
+
+def test_loop_pid_integral_never_grows_into_the_clip():
+    from notc_pin.sim import DriveSpec, simulate
+
+    b = _paper_baseline("pid")
+    r = simulate(b.plant, b.controller, b.reference, b.settings, drive=DriveSpec(1.0))
+    assert r.status == "ok"
+    vc, va, vi = r["v_cmd"], r["voltage"], r["v_i"]
+    clip = clipped_joints(va, vc)[1:]
+    cut = np.sign(vc - va)[1:]  # the way the drive cut
+    step = np.diff(vi, axis=0)
+    assert clip.sum() > 50
+    # in a clipped period the integral never moves the way the drive cut
+    assert np.all((step * cut)[clip] <= 0.0)
+
+
+def test_loop_slotine_li_frozen_in_fully_clipped_periods():
+    from notc_pin.sim import DriveSpec, simulate
+
+    b = _paper_baseline("slotine-li")
+    r = simulate(b.plant, b.controller, b.reference, b.settings, drive=DriveSpec(0.1))
+    both = clipped_joints(r["voltage"], r["v_cmd"]).all(axis=1)[1:]
+    w = r["theta_error_norm"]
+    assert both.sum() > 50
+    np.testing.assert_array_equal(w[1:][both], w[:-1][both])
+    assert np.any(w[1:][~both] != w[:-1][~both])  # it adapts when not clipped
