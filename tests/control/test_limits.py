@@ -14,8 +14,14 @@ import math
 import numpy as np
 import pytest
 
-from notc_pin.control import NOTC, Controller, MotorPID, SlotineLi, TwoLayerPerceptron
-from notc_pin.control.baselines import clipped_joints
+from notc_pin.control import (
+    NOTC,
+    Controller,
+    MotorPID,
+    SlotineLi,
+    TwoLayerPerceptron,
+    clipped_joints,
+)
 from notc_pin.errors import ConfigError
 from notc_pin.models import RampDwellReference, paper_arm, paper_motors
 from notc_pin.scenarios.scenario import NOTCConfig

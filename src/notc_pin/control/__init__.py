@@ -12,6 +12,7 @@ from notc_pin.control.baselines import (  # noqa: F401
     SlotineLi,
     SlotineLiParams,
     SlotineLiRegressor,
+    clipped_joints,
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
