@@ -75,7 +75,7 @@ def _args(**kw):
     base = dict(
         scenario=None, robot=None, duration=None, Ts=None, h=None, reduced=False,
         no_disturbance=False, step_time=None, step_torque=None, kp=None, kd=None, notc=False,
-        learning_rate=None, seed=None, hidden=None,
+        learning_rate=None, seed=None, hidden=None, set=None,
     )  # fmt: skip
     return argparse.Namespace(**(base | kw))
 
