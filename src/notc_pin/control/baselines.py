@@ -9,7 +9,7 @@
   ``pinocchio.computeJointTorqueRegressor`` (any n-DOF arm), adaptation gain and projection.
 
 Every model-based law maps a desired joint torque tau [N m] to volts through the estimated motor
-model (reduced, L -> 0; DESIGN.md s.2):
+model (reduced, L -> 0; docs/reconstruction.md):
     V = R^ / (K_m^ n) (tau + n^2 B^ q') + K_b^ n q'
 with the estimated rotor inertia n^2 J^ carried in the controller model's ``armature``, so RNEA,
 CRBA and the regressor include it consistently.

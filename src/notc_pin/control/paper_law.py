@@ -22,7 +22,7 @@ from notc_pin.models import MotorBank, Reference
 class IndependentJointCT(Controller):
     """The paper's per-joint PD + feedforward + computed-torque disturbance rejection law.
 
-    V = V_pd + V_ffc + V_ct (DESIGN.md s.2), all from the controller's (estimated) model:
+    V = V_pd + V_ffc + V_ct (docs/reconstruction.md), all from the controller's (estimated) model:
         V_pd  = Kp e_m + Kd e_m',  e_m = n q_d - n q       (motor side, rad)
     (for continuous joints, nq != nv: e_m = n pin.difference(q, q_d), per velocity dimension)
         V_ffc = (R^ (J^ th'' + B^ th') + L^ (J^ th''' + B^ th'')) / K_m^ + K_b^ th',  th = n q_d
