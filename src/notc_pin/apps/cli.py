@@ -189,7 +189,16 @@ def cmd_scenarios(args) -> int:
 
     for name, sc in PAPER_SCENARIOS.items():
         print(f"{name:16s} {sc.description}")
+    from notc_pin.apps.compare import SCENARIO_NAMES
+    from notc_pin.control import describe_controllers, parameter_names
     from notc_pin.models import ERD_ROBOTS, erd_robot_names
+
+    print(f"compare scenarios of any robot (compare --scenarios): {', '.join(SCENARIO_NAMES)}")
+    print("controllers (run --set controller=NAME, compare --controllers; parameters as")
+    print("controller.KEY):")
+    for name, text in describe_controllers():
+        keys = parameter_names(name)
+        print(f"  {name:18s} {text}" + (f" [{', '.join(keys)}]" if keys else ""))
 
     try:
         names = erd_robot_names()
