@@ -19,7 +19,7 @@ import pinocchio as pin
 import tomllib
 
 from notc_pin.analysis.metrics import Windows
-from notc_pin.errors import ConfigError
+from notc_pin.errors import ConfigError, check_nonnegative, check_positive
 from notc_pin.models import (
     GearSizing,
     LinkPerturbation,
@@ -367,9 +367,12 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
     elif "motors" in data:
         kw["motors"] = MotorSpec.from_dict(data["motors"])
     gains = _only("gains", data.get("gains", {}), {"bandwidth", "damping", "kp", "kd"})
-    for key in ("bandwidth", "damping", "kp", "kd"):
+    for key in ("bandwidth", "damping"):
         if key in gains:
-            kw[key] = gains[key]
+            kw[key] = check_positive(f"gains.{key}", gains[key])
+    for key in ("kp", "kd"):
+        if key in gains:
+            kw[key] = _per_joint(f"gains.{key}", gains[key], nv)
     if "notc" in data:
         tab = _only("notc", data["notc"], {f.name for f in fields(NOTCConfig)})
         changes["notc"] = True
@@ -412,7 +415,7 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
         kw["friction"] = None
     if "payload" in data:
         t = dict(_only("payload", data["payload"], {"frame", "mass", "com", "inertia", "time"}))
-        kw["payload_time"] = t.pop("time", 5.0)
+        kw["payload_time"] = check_nonnegative("payload.time [s]", t.pop("time", 5.0))
         if "frame" not in t:
             t["frame"] = load_robot(robot, with_visuals=False).end_effector_frame
         kw["payload"] = Payload.from_dict(t)
