@@ -141,19 +141,13 @@ def cmd_run(args) -> int:
 
 
 def cmd_rerun(args) -> int:
-    import json
-
     from notc_pin.apps.runner import run
     from notc_pin.scenarios.scenario import Scenario
+    from notc_pin.sim.results import read_metadata
 
     path = Path(args.result)
     json_path = path.with_suffix(".json") if path.suffix == ".csv" else path
-    if not json_path.is_file():
-        raise ConfigError(f"result file not found: {json_path}")
-    try:
-        meta = json.loads(json_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
+    meta = read_metadata(json_path)
     recorded = (meta.get("config") or {}).get("scenario")
     if not isinstance(recorded, dict):
         raise ConfigError(f"{json_path} records no scenario (config.scenario)")

@@ -174,10 +174,7 @@ class Result:
         for p in (csv_path, json_path):
             if not p.is_file():
                 raise ConfigError(f"result file not found: {p}")
-        try:
-            meta = json.loads(json_path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
+        meta = read_metadata(json_path)
         for key in ("joint_names", "samples", "signals"):
             if key not in meta:
                 raise ConfigError(f"result metadata {json_path} has no '{key}' field")
@@ -217,6 +214,18 @@ class Result:
             meta.get("status", "ok"),
             meta.get("message", ""),
         )
+
+
+def read_metadata(json_path: str | Path) -> dict:
+    """The JSON of a result (its configuration, metrics, signal list); ConfigError names a
+    missing or unreadable file."""
+    json_path = Path(json_path)
+    if not json_path.is_file():
+        raise ConfigError(f"result file not found: {json_path}")
+    try:
+        return json.loads(json_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
 
 
 def _jsonable(obj):
