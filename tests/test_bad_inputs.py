@@ -102,6 +102,7 @@ def test_binary_garbage_result_file_is_refused(tmp_path):
         Result.load(csv_path)
 
 
+@pytest.mark.slow
 def test_cli_debug_shows_the_traceback():
     base = [sys.executable, "-m", "notc_pin.apps.cli"]
     plain = subprocess.run([*base, "run", "nope", "--out", "x"], capture_output=True, text=True)

@@ -10,6 +10,7 @@ from notc_pin.apps.compare import compare
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", ["arm3.urdf", "arm4.urdf"])
 def test_hand_written_arms_do_not_diverge(arm, tmp_path):
     """Before the set-up's sampled design these arms diverged in every row within 30 ms."""

@@ -166,6 +166,7 @@ def test_sweep_cli_and_examples_parse(tmp_path, capsys):
     assert main(["sweep", str(tmp_path / "missing.toml"), "--out", "x"]) == 2
 
 
+@pytest.mark.slow
 def test_bench_smoke():
     from notc_pin.apps.bench import bench
 

@@ -85,6 +85,7 @@ def test_polarised_regressor_is_christoffel_coriolis(robot):
     assert swapped == pytest.approx(expected - motors.viscous * v, rel=1e-9, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_pid_dwell_errors_below_0p01_rad():
     res = run(paper_scenario("ct-disturbed").with_(controller="pid", name="pid"))
     assert res.status == "ok"
@@ -96,6 +97,7 @@ def _five_seconds(sc):
     return sc.with_(duration=5.0, windows=Windows((4.5, 5.0), (2.5, 2.95), (4.5, 5.0)))
 
 
+@pytest.mark.slow
 def test_adaptive_dwell_error_below_0p01_rad_before_the_step():
     """Before 5 s the uncertainty is parametric (arm, armature, viscous, motor constants)."""
     sc = _five_seconds(paper_scenario("ct-structured").with_(controller="slotine-li", name="sl"))
@@ -104,6 +106,7 @@ def test_adaptive_dwell_error_below_0p01_rad_before_the_step():
     assert max(res.metrics["em_maxabs_dwell_before_rad"]) < 0.01
 
 
+@pytest.mark.slow
 def test_ctc_shows_the_steady_state_error_of_missing_integral_action():
     sc = _five_seconds(paper_scenario("ct-structured").with_(controller="ctc", name="ctc"))
     res = run(sc)
@@ -124,6 +127,7 @@ def test_ctc_shows_the_steady_state_error_of_missing_integral_action():
     assert np.all(np.abs(res["em"][w]).max(axis=0) > 0.01)
 
 
+@pytest.mark.slow
 def test_adaptive_estimate_moves_toward_true_parameters_on_exciting_trajectory():
     """On a sum of sines, the estimate's error in the identifiable directions (torque prediction
     error over the trajectory) falls; only the base parameters are identifiable."""
@@ -167,6 +171,7 @@ def test_fast_reference_derivatives_match_finite_differences_and_start_at_rest()
         ReferenceFactory("sines", (0.9, 0.0), (-1.0, -1.0), (1.0, 1.0))()
 
 
+@pytest.mark.slow
 def test_compare_writes_table_and_plots(tmp_path):
     rows = compare("paper", ["paper"], ["ct", "pid"], tmp_path, duration=1.0, plots=True, log=None)
     assert [r["controller"] for r in rows] == ["ct", "pid"]
@@ -208,6 +213,7 @@ def test_compare_bad_input_one_line(argv, culprit, capsys):
     assert len(err) == 1 and culprit in err[0]
 
 
+@pytest.mark.slow
 def test_adaptive_stays_bounded_with_measurement_noise():
     """Viscous columns on the measured v: no noise-squared drift of the estimate."""
     sc = replace(scenario_set(paper_setup())["noise"], controller="slotine-li", name="sl-noise")
@@ -219,6 +225,7 @@ def test_adaptive_stays_bounded_with_measurement_noise():
     assert max(res.metrics["peak_voltage_V"]) < 20.0
 
 
+@pytest.mark.slow
 def test_pid_anti_windup_clamps_and_holds():
     from notc_pin.control import MotorPID
     from notc_pin.models import paper_reference
@@ -243,6 +250,7 @@ def test_pid_anti_windup_clamps_and_holds():
     assert np.all(np.abs(sat.step(2.0, qd, vd)) < 12.0)
 
 
+@pytest.mark.slow
 def test_robot_setup_takes_example_robot_data_names():
     """Any name of robots.ERD_ROBOTS is a --robot (loaded by robots.load_robot, joints locked)."""
     setup = robot_setup("panda")
@@ -252,6 +260,7 @@ def test_robot_setup_takes_example_robot_data_names():
     assert sc.reference_spec.build(load_robot("panda", with_visuals=False).model).nq == 7
 
 
+@pytest.mark.slow
 def test_baselines_run_on_the_ur5(tmp_path):
     """The controllers are written for any nv: a short UR5 comparison runs and tracks."""
     rows = compare("ur5", ["paper"], ["pid", "ctc", "slotine-li"], tmp_path, 0.5, plots=False)

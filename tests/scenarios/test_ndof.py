@@ -276,6 +276,7 @@ def _matched(name, duration=1.5, ct_inductance=False, **kw):
     return r.scenario.with_(controller_params={"inductance": ct_inductance})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda", "double_pendulum"])
 def test_matched_model_ct_error_at_discretisation_level(name):
     """No perturbation, no disturbance, full electrical model matched (with the CT's inductance
@@ -293,6 +294,7 @@ def test_matched_model_ct_error_at_discretisation_level(name):
     assert np.abs(bad["q_des"] - bad["q"]).max() > 20 * errs[0]
 
 
+@pytest.mark.slow
 def test_continuous_joints_integrate_on_the_manifold():
     """kinova has 3 continuous joints (nq = 9, nv = 6): states move by pin.integrate, errors by
     pin.difference; the matched CT still tracks at the integration-error level."""
@@ -313,6 +315,7 @@ def test_continuous_joints_integrate_on_the_manifold():
             assert np.hypot(*q[jm.idx_q : jm.idx_q + 2]) == pytest.approx(1.0, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_payload_attaches_mid_run_and_torques_are_summed():
     r = ndof_scenario(
         "double_pendulum",
@@ -333,6 +336,7 @@ def test_payload_attaches_mid_run_and_torques_are_summed():
     np.testing.assert_allclose(res["tau_ext"][225], (0.01, 0.02), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_notc_rich_inputs_normalised_on_ur5_short():
     cfg = NOTCConfig(
         hidden=20, learning_rate=0.005, inputs="q,dq,q_des,dq_des,ddq_des", normalise="reference"
@@ -369,6 +373,7 @@ def test_notc_input_size_errors():
     assert res.status == "ok"
 
 
+@pytest.mark.slow
 def test_peak_torque_and_sizing_default_rule():
     r = ndof_scenario("ur5", duration=2.0, reference=ReferenceSpec(moves=1))
     sc = r.scenario
@@ -381,6 +386,7 @@ def test_peak_torque_and_sizing_default_rule():
     assert np.all(reference_peak_torque(model, ref, 2.0) > 0)
 
 
+@pytest.mark.slow
 def test_scenario_toml_example_and_cli_robot(tmp_path, capsys):
     from notc_pin.apps.cli import main
 

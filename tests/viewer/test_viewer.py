@@ -496,6 +496,7 @@ def test_n_dof_robot_with_meshes(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # a real browser
 # ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_headless_browser_shows_the_arm_moving(paper_run, tmp_path):
     browser = _find_chromium()
     if browser is None:
