@@ -4,6 +4,9 @@ Read from the source with the AST (module-level imports and imports inside funct
 the test does not depend on what happens to be imported at run time."""
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -126,3 +129,66 @@ def test_lower_layers_do_not_reach_up(layer):
     above = {k for k, v in LAYERS.items() if v > LAYERS[layer]}
     reach = {d for m, deps in graph().items() if m.startswith(f"{PKG}.{layer}") for d in deps}
     assert {_layer(d) for d in reach} & above == set()
+
+
+# --- the top-level package: outside the layers, lazy, exporting the API ------------------------
+
+
+def test_no_module_imports_the_top_level_names():
+    """The lazy top level imports from the layers; a layer importing its names back would be a
+    cycle (``from notc_pin import viewer``, a subpackage, is fine)."""
+    modules = _modules()
+    bad = []
+    for name, path in modules.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module == PKG:
+                bad += [f"{name}: {a.name}" for a in node.names if f"{PKG}.{a.name}" not in modules]
+    assert bad == []
+
+
+def test_import_notc_pin_loads_nothing_else():
+    code = (
+        "import sys; import notc_pin; "
+        "print(sorted(m for m in sys.modules if m.startswith('notc_pin') "
+        "or m.split('.')[0] in ('numpy', 'pinocchio', 'matplotlib', 'scipy')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env=dict(os.environ, PYTHONPATH=str(SRC)),
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout
+    assert out.strip() == "['notc_pin']"
+
+
+@pytest.mark.slow  # imports every layer (a few seconds on its own)
+def test_top_level_names_are_the_layers_public_objects():
+    import notc_pin as nc
+    import notc_pin.analysis.plots
+    import notc_pin.apps.runner
+    import notc_pin.control
+    import notc_pin.models
+    import notc_pin.scenarios.catalogue
+    import notc_pin.scenarios.scenario
+    import notc_pin.sim
+
+    expected = {
+        "Result": notc_pin.sim.Result,
+        "simulate": notc_pin.sim.simulate,
+        "Controller": notc_pin.control.Controller,
+        "BuildContext": notc_pin.control.BuildContext,
+        "register_controller": notc_pin.control.register_controller,
+        "load_robot": notc_pin.models.load_robot,
+        "Scenario": notc_pin.scenarios.scenario.Scenario,
+        "paper_scenario": notc_pin.scenarios.catalogue.paper_scenario,
+        "run": notc_pin.apps.runner.run,
+        "plots": notc_pin.analysis.plots,
+    }
+    for name, obj in expected.items():
+        assert getattr(nc, name) is obj, name
+    assert set(expected) | {"ConfigError", "__version__"} == set(nc.__all__)
+    assert set(nc.__all__) <= set(dir(nc))
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        nc.simulat  # noqa: B018

@@ -1,4 +1,48 @@
 """notc-pin: Pinocchio-backed trajectory-tracking control research with geared DC motors and the
-Neural Online Torque Compensator (NOTC)."""
+Neural Online Torque Compensator (NOTC).
+
+The names below are the library's entry points; each is imported from its layer on first use, so
+``import notc_pin`` stays light and has no side effects::
+
+    import notc_pin as nc
+    result = nc.run(nc.paper_scenario("notc-disturbed"))  # simulated, metrics filled
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
+
+# name -> (module, attribute); attribute None: the module itself.
+_EXPORTS = {
+    "Scenario": ("notc_pin.scenarios.scenario", "Scenario"),
+    "paper_scenario": ("notc_pin.scenarios.catalogue", "paper_scenario"),
+    "run": ("notc_pin.apps.runner", "run"),
+    "Result": ("notc_pin.sim.results", "Result"),
+    "simulate": ("notc_pin.sim.loop", "simulate"),
+    "Controller": ("notc_pin.control.base", "Controller"),
+    "BuildContext": ("notc_pin.control.registry", "BuildContext"),
+    "register_controller": ("notc_pin.control.registry", "register_controller"),
+    "load_robot": ("notc_pin.models.catalogue", "load_robot"),
+    "ConfigError": ("notc_pin.errors", "ConfigError"),
+    "plots": ("notc_pin.analysis.plots", None),
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    try:
+        module, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'notc_pin' has no attribute {name!r}") from None
+    value = importlib.import_module(module)
+    if attr is not None:
+        value = getattr(value, attr)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
