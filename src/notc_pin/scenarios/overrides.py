@@ -18,7 +18,7 @@ Keys (a value always *sets* the field):
   ``current_limit`` [A], ``bits``); ``sensors = false``, ``sensors.<field>`` of
   :class:`~notc_pin.sim.SensorSpec` (``counts_per_rev``, ``velocity_cutoff_hz``, ``delay_periods``,
   ...); the mechanics come by TOML (``[mechanics]``, :mod:`notc_pin.scenarios.realism`);
-* ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` moves the
+* ``windows.<dwell_before|ramp|dwell_after>`` = ``[t0, t1]`` [s]. A new ``duration`` moves the
   windows that no longer fit and are not given
   (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
 """

@@ -42,7 +42,7 @@ class ExternalTorque(ABC):
         return self.torque(t0)
 
     def constant_on(self, t0: float, t1: float) -> bool:
-        """True if :meth:`torque` is the same at every time in [t0, t1] [s] (lets the integrator
+        """True if :meth:`torque` is the same at every time in ``[t0, t1]`` [s] (lets the integrator
         evaluate it once per control period). The default, False, is always safe."""
         return False
 

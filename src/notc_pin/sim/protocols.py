@@ -101,7 +101,7 @@ class RK4Plant(PlantBackend, Protocol):
         """(model, data) of the true arm in force at time t [s]."""
 
     def constant_on(self, t0: float, t1: float) -> bool:
-        """True if the inputs are the same at every time in [t0, t1] [s]."""
+        """True if the inputs are the same at every time in ``[t0, t1]`` [s]."""
 
     def rk4_step(self, t: float, x: np.ndarray, voltage: np.ndarray, h: float) -> np.ndarray:
         """One classical RK4 step of length h [s] from time t [s]."""
