@@ -4,6 +4,9 @@ docs_dir: docs
 strict: true
 exclude_docs: |
   api_pages.py
+  hooks.py
+hooks:
+  - docs/hooks.py
 
 theme:
   name: material

@@ -75,6 +75,19 @@ def test_generated_pages_and_nav_are_up_to_date():
     assert pages == {f"{m}.md" for m in _modules_by_pkgutil()} | {"index.md"}
 
 
+def test_the_hook_links_sphinx_roles():
+    spec = importlib.util.spec_from_file_location("hooks", DOCS / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    out = hooks.on_page_content(
+        "see :class:<code>~notc_pin.sim.Result</code> and :func: <code>f</code>"
+    )
+    assert out == (
+        'see <autoref identifier="notc_pin.sim.Result" optional><code>Result</code></autoref>'
+        ' and <autoref identifier="f" optional><code>f</code></autoref>'
+    )
+
+
 def test_every_docs_page_is_in_the_nav():
     nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
     listed = set(re.findall(r"^\s*- (?:[^:\n]+: )?(\S+\.md)\s*$", nav, re.M))
@@ -170,3 +183,4 @@ def test_mkdocs_build_strict_offline(tmp_path):
     for page in (p for p in site.rglob("*.html") if p.is_file()):  # a module is named html
         text = page.read_text(encoding="utf-8")
         assert "fonts.googleapis.com" not in text and "fonts.gstatic.com" not in text, page
+        assert re.search(r":(class|func|meth|mod):\s*<code>", text) is None, page  # docs/hooks.py
