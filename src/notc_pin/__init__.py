@@ -1,8 +1,8 @@
 """notc-pin: Pinocchio-backed trajectory-tracking control research with geared DC motors and the
 Neural Online Torque Compensator (NOTC).
 
-The names below are the library's entry points; each is imported from its layer on first use, so
-``import notc_pin`` stays light and has no side effects::
+The names of ``__all__`` are the library's entry points; each is imported from its layer on first
+use, so ``import notc_pin`` stays light and has no side effects:
 
     import notc_pin as nc
     result = nc.run(nc.paper_scenario("notc-disturbed"))  # simulated, metrics filled
