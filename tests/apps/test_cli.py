@@ -22,6 +22,15 @@ def test_run_short_scenario_writes_result(tmp_path, capsys):
     assert meta["status"] == "ok"
     assert meta["config"]["scenario"]["notc"]["learning_rate"] == 0.045
     assert "em_maxabs_run_rad" in meta["metrics"]
+    assert capsys.readouterr() == ("", "")  # --quiet is silent
+
+
+def test_progress_lines_never_show_an_unknown_time_left():
+    from notc_pin.apps.cli import progress_line
+
+    assert progress_line("run", 0.0, 0.0) == "  run:   0 % (0.0 s elapsed)"
+    assert progress_line("run", 0.25, 1.0) == "  run:  25 % (1.0 s elapsed, ~3.0 s left)"
+    assert progress_line("run", 1.0, 4.0) == "  run: 100 % (4.0 s elapsed)"
 
 
 @pytest.mark.parametrize(

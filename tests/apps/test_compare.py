@@ -49,7 +49,9 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
     ]
     assert main(argv) == 1
     out = capsys.readouterr()
-    assert "diverged:" in out.out and " at t=" in out.out
-    assert "1 of 1 runs did not end ok" in out.err
+    table = (tmp_path / "a" / "compare.md").read_text()
+    assert "diverged:" in table and " at t=" in table
+    assert out.out == ""  # --quiet: only the reason of the exit status, on stderr
+    assert out.err.startswith("1 of 1 runs did not end ok")
     argv[-1] = str(tmp_path / "b")
     assert main([*argv, "--allow-diverged"]) == 0

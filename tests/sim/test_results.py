@@ -83,3 +83,80 @@ def test_round_trip_keeps_metrics_and_config(tmp_path, short_result):
     assert back.config["scenario"]["name"] == "notc-disturbed"
     for name, arr in short_result.signals.items():
         np.testing.assert_array_equal(back[name], arr)
+
+
+def test_stems_with_dots_are_kept_whole(tmp_path, short_result):
+    csv_path, json_path = short_result.save(tmp_path / "notc.lr0.01")
+    assert (csv_path.name, json_path.name) == ("notc.lr0.01.csv", "notc.lr0.01.json")
+    for given in ("notc.lr0.01", "notc.lr0.01.csv", "notc.lr0.01.json"):
+        back = Result.load(tmp_path / given)
+        np.testing.assert_array_equal(back["em"], short_result["em"])
+    assert short_result.save(tmp_path / "x.csv")[1].name == "x.json"
+
+
+def test_files_get_the_usual_permissions(tmp_path, short_result):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        paths = short_result.save(tmp_path, "run")
+    finally:
+        os.umask(old)
+    assert [oct(p.stat().st_mode & 0o777) for p in paths] == ["0o644", "0o644"]
+
+
+def test_json_records_the_sha256_of_the_csv(tmp_path, short_result):
+    import hashlib
+
+    csv_path, json_path = short_result.save(tmp_path, "run")
+    meta = json.loads(json_path.read_text())
+    assert meta["csv_sha256"] == hashlib.sha256(csv_path.read_bytes()).hexdigest()
+
+
+def test_one_edited_value_is_refused(tmp_path, short_result):
+    csv_path, _ = short_result.save(tmp_path, "run")
+    lines = csv_path.read_text().splitlines(keepends=True)
+    cells = lines[5].split(",")
+    cells[3] = repr(float(cells[3]) + 1.0)
+    lines[5] = ",".join(cells)
+    csv_path.write_text("".join(lines))
+    with pytest.raises(ConfigError, match="changed after it was written"):
+        Result.load(csv_path)
+
+
+def test_a_cell_that_is_not_a_number_gets_a_one_line_message(tmp_path, short_result):
+    csv_path, _ = short_result.save(tmp_path, "run")
+    lines = csv_path.read_text().splitlines(keepends=True)
+    lines[3] = lines[3].replace(",", ",abc", 1)
+    csv_path.write_text("".join(lines))
+    with pytest.raises(ConfigError) as info:
+        Result.load(csv_path)
+    assert str(info.value) == (
+        f"result table {csv_path} is corrupt: line 4 holds a value that is not a number"
+    )
+
+
+def test_never_eliminated_is_one_word_in_json_on_screen_and_in_csv(tmp_path):
+    from notc_pin.sim.results import NEVER, csv_cell, format_value
+
+    t = np.arange(4) * 1e-3
+    res = Result(t, {"em": np.zeros((4, 2))}, ("a", "b"))
+    res.metrics = {"elimination_time_s": [np.inf, 0.008], "other": float("nan")}
+    _, json_path = res.save(tmp_path, "r")
+    stored = json.loads(json_path.read_text())["metrics"]
+    assert stored == {"elimination_time_s": ["never", 0.008], "other": None}
+    assert Result.load(json_path).metrics["elimination_time_s"] == [np.inf, 0.008]
+    assert NEVER == "never"
+    assert format_value([np.inf, 0.008]) == "[never, 0.008]"
+    assert csv_cell(np.inf) == "never"
+    assert csv_cell(0.1) == "0.1"
+
+
+def test_metrics_print_with_four_significant_digits():
+    from notc_pin.sim.results import format_value
+
+    assert format_value([0.5253076496166406, 0.11824605642283295]) == "[0.5253, 0.1182]"
+    assert format_value(-1.796e-10) == "-1.796e-10"
+    assert format_value(3) == "3"
+    assert format_value(float("nan")) == "n/a"
+    assert format_value("ok") == "ok"

@@ -12,9 +12,26 @@ from pathlib import Path
 
 from notc_pin.errors import ConfigError, SimulationDiverged
 
+_QUIET = {"on": False}  # --quiet: no output but errors (set by main for one command)
+
 
 def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    if not _QUIET["on"]:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _say(msg: str) -> None:
+    """A line of the command's report on stdout (none with --quiet)."""
+    if not _QUIET["on"]:
+        print(msg)
+
+
+def progress_line(name: str, frac: float, elapsed: float) -> str:
+    """``name: pct % (elapsed, time left)``; the time left only once it can be estimated."""
+    line = f"  {name}: {int(frac * 100):3d} % ({elapsed:.1f} s elapsed"
+    if 0.0 < frac < 1.0 and elapsed > 0.0:
+        line += f", ~{elapsed * (1 - frac) / frac:.1f} s left"
+    return line + ")"
 
 
 def _progress_printer(name: str):
@@ -24,9 +41,7 @@ def _progress_printer(name: str):
         pct = int(frac * 100)
         if pct // 10 != state["last"] // 10 or pct == 100:
             state["last"] = pct
-            el = time.perf_counter() - state["t0"]
-            eta = el * (1 - frac) / frac if frac > 0 else float("nan")
-            _log(f"  {name}: {pct:3d} % ({el:.1f} s elapsed, ~{eta:.1f} s left)")
+            _log(progress_line(name, frac, time.perf_counter() - state["t0"]))
 
     return progress
 
@@ -122,6 +137,7 @@ def _scenario_from_args(args):
 
 def cmd_run(args) -> int:
     from notc_pin.apps.runner import run
+    from notc_pin.sim.results import format_value
 
     sc = _scenario_from_args(args)
     if args.scenario is None and args.robot is None:
@@ -132,32 +148,31 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     res.config["wall_time_s"] = wall
     csv_path, json_path = res.save(args.out, args.name or sc.name)
-    print(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
+    _say(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
     if res.status != "ok":
-        print(f"  {res.message}")
+        print(f"  {res.message}", file=sys.stderr if _QUIET["on"] else sys.stdout)
     for key, val in res.metrics.items():
-        print(f"  {key}: {val}")
+        _say(f"  {key}: {format_value(val)}")
     return 0 if res.status == "ok" else 1
 
 
 def cmd_rerun(args) -> int:
     from notc_pin.apps.runner import run
     from notc_pin.scenarios.scenario import Scenario
-    from notc_pin.sim.results import read_metadata
+    from notc_pin.sim.results import read_metadata, result_paths
 
-    path = Path(args.result)
-    json_path = path.with_suffix(".json") if path.suffix == ".csv" else path
+    json_path = result_paths(args.result)[1]
     meta = read_metadata(json_path)
     recorded = (meta.get("config") or {}).get("scenario")
     if not isinstance(recorded, dict):
         raise ConfigError(f"{json_path} records no scenario (config.scenario)")
     sc = Scenario.from_dict(recorded)
     res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
-    stem = args.name or json_path.stem
+    stem = args.name or json_path.name[: -len(".json")]
     csv_path, out_json = res.save(args.out, stem)
-    print(f"{sc.name}: status {res.status}; wrote {csv_path} and {out_json}")
+    _say(f"{sc.name}: status {res.status}; wrote {csv_path} and {out_json}")
     if res.status != "ok":
-        print(f"  {res.message}")
+        print(f"  {res.message}", file=sys.stderr if _QUIET["on"] else sys.stdout)
     return 0 if res.status == "ok" else 1
 
 
@@ -226,11 +241,11 @@ def cmd_compare(args) -> int:
         setup_log=_log,
         controller_params=params,
     )
-    print((Path(args.out) / "compare.md").read_text())
+    _say((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
     bad = diverged_summary(rows)
     if bad:
-        _log(bad.rstrip())
+        print(bad.rstrip(), file=sys.stderr)  # the reason of a non-zero exit, even with --quiet
     return 0 if not bad or args.allow_diverged else 1
 
 
@@ -319,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
         "notc.learning_rate=0.02, perturbation.link1.mass_scale=1.1, windows.ramp=[2.5,2.9] "
         "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides)",
     )
-    u.add_argument("--quiet", action="store_true", help="no progress lines")
+    u.add_argument("--quiet", action="store_true", help="no output but errors")
     u.set_defaults(func=cmd_run)
 
     rr = sub.add_parser(
@@ -331,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("result", help="a result's JSON (or CSV) written by run, reproduce, compare")
     rr.add_argument("--out", required=True, type=Path, help="output folder")
     rr.add_argument("--name", help="file stem (default: the result's own stem)")
-    rr.add_argument("--quiet", action="store_true", help="no progress lines")
+    rr.add_argument("--quiet", action="store_true", help="no output but errors")
     rr.set_defaults(func=cmd_rerun)
 
     v = sub.add_parser(
@@ -384,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="exit 0 even when a run diverged (by default such a run makes the exit status 1)",
     )
-    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.add_argument("--quiet", action="store_true", help="no output but errors")
     c.set_defaults(func=cmd_compare)
     b = sub.add_parser(
         "bench",
@@ -436,6 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _QUIET["on"] = bool(getattr(args, "quiet", False))
     try:
         return int(args.func(args) or 0)
     except (ConfigError, SimulationDiverged, FileNotFoundError) as exc:

@@ -42,7 +42,7 @@ from notc_pin.scenarios.setup import (  # noqa: F401 (re-exported)
     urdf_setup,
 )
 from notc_pin.sim import MeasurementNoise, simulate
-from notc_pin.sim.results import Result, _atomic_write_text
+from notc_pin.sim.results import NEVER, Result, _atomic_write_text, csv_cell
 
 # ---------------------------------------------------------------------------------------------
 # robots: the one set-up of notc_pin.scenarios.setup (re-exported for callers of this module)
@@ -253,7 +253,7 @@ def _fmt(key: str, x: float) -> str:
     if isinstance(x, float) and math.isnan(x):
         return "-"
     if isinstance(x, float) and math.isinf(x):
-        return "never"
+        return NEVER
     if key in ("rms_V", "peak_V"):
         return f"{x:.2f}"
     if key == "step_us":
@@ -335,7 +335,7 @@ def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
     keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s", "message"]
     lines = [",".join(keys)]
     for r in rows:
-        cells = [str(r[k]) for k in keys[:-1]]
+        cells = [csv_cell(r[k]) if isinstance(r[k], float) else str(r[k]) for k in keys[:-1]]
         msg = str(r.get("message", "")).replace('"', "'")
         lines.append(",".join([*cells, f'"{msg}"' if msg else ""]))
     _atomic_write_text(out / "compare.csv", "\n".join(lines) + "\n")

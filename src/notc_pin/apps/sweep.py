@@ -55,6 +55,7 @@ from notc_pin.errors import ConfigError
 from notc_pin.scenarios.catalogue import paper_scenario
 from notc_pin.scenarios.overrides import apply_overrides, check_key
 from notc_pin.scenarios.scenario import Scenario
+from notc_pin.sim.results import csv_cell
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -306,7 +307,7 @@ def _fmt(v) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)
+        return csv_cell(v)
     if isinstance(v, bool):
         return "true" if v else "false"
     return str(v)

@@ -3,11 +3,13 @@
 CSV layout: a header line of column names, then one row per control instant. The first column is
 ``t`` [s]; per-joint signals are named ``<signal><joint>`` with joints counted from 1 (``em1``,
 ``v_pd2``); scalar signals keep their name (``nn_weight_norm``). The JSON beside it holds the
-configuration, the metrics, the status ("ok" or "diverged") and the signal list.
+configuration, the metrics, the status ("ok" or "diverged"), the signal list and the SHA-256 of
+the CSV (``csv_sha256``), so an edited table is refused on load.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -20,6 +22,8 @@ import numpy as np
 from notc_pin.errors import ConfigError
 
 FORMAT_VERSION = 1
+NEVER = "never"
+"""How an infinite time (a disturbance never eliminated) is written on screen, in JSON and CSV."""
 
 # Units of the logged signals (joint side unless "motor side").
 SIGNAL_UNITS = {
@@ -51,10 +55,19 @@ SIGNAL_UNITS = {
 }
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it into place; the file gets
+    the usual permissions (0666 less the umask: 0644 under umask 022), not mkstemp's 0600."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
         os.replace(tmp, path)
@@ -142,8 +155,10 @@ class Result:
         lines.extend(",".join(repr(float(x)) for x in row) for row in table)
         return "\n".join(lines) + "\n"
 
-    def meta(self) -> dict:
-        return {
+    def meta(self, csv_text: str | None = None) -> dict:
+        """The JSON table; ``csv_text`` (the CSV as written) adds its SHA-256."""
+        extra = {} if csv_text is None else {"csv_sha256": _sha256(csv_text)}
+        return extra | {
             "format_version": FORMAT_VERSION,
             "status": self.status,
             "message": self.message,
@@ -157,20 +172,23 @@ class Result:
             "metrics": _jsonable(self.metrics),
         }
 
-    def save(self, directory: str | Path, stem: str) -> tuple[Path, Path]:
-        """Write ``stem.csv`` and ``stem.json`` in ``directory`` (each atomically); return paths."""
-        directory = Path(directory)
-        csv_path, json_path = directory / f"{stem}.csv", directory / f"{stem}.json"
-        _atomic_write_text(csv_path, self.to_csv_text())
-        _atomic_write_text(json_path, json.dumps(self.meta(), indent=2, sort_keys=True) + "\n")
+    def save(self, path: str | Path, stem: str | None = None) -> tuple[Path, Path]:
+        """Write ``path.csv`` and ``path.json`` (each atomically) and return both paths. The stem
+        is kept whole (``out/notc.lr0.01`` -> ``out/notc.lr0.01.csv``); a trailing ``.csv`` or
+        ``.json`` is dropped. With ``stem``, ``path`` is a folder: ``save(folder, stem)``."""
+        csv_path, json_path = result_paths(Path(path) / stem if stem is not None else path)
+        text = self.to_csv_text()
+        _atomic_write_text(csv_path, text)
+        meta = json.dumps(self.meta(text), indent=2, sort_keys=True) + "\n"
+        _atomic_write_text(json_path, meta)
         return csv_path, json_path
 
     @classmethod
     def load(cls, path: str | Path) -> Result:
-        """Read a result from its CSV (and the JSON beside it, required)."""
-        path = Path(path)
-        csv_path = path.with_suffix(".csv")
-        json_path = path.with_suffix(".json")
+        """Read a result saved by :meth:`save`: ``path`` is its stem (kept whole, dots included)
+        or its ``.csv`` or ``.json`` file; both files are required, and a CSV whose SHA-256
+        differs from the one its JSON records is refused."""
+        csv_path, json_path = result_paths(path)
         for p in (csv_path, json_path):
             if not p.is_file():
                 raise ConfigError(f"result file not found: {p}")
@@ -178,12 +196,14 @@ class Result:
         for key in ("joint_names", "samples", "signals"):
             if key not in meta:
                 raise ConfigError(f"result metadata {json_path} has no '{key}' field")
+        raw = csv_path.read_bytes()
         try:
-            with open(csv_path, encoding="utf-8") as f:
-                header = f.readline().strip().split(",")
-                table = np.loadtxt(f, delimiter=",", ndmin=2)
-        except (ValueError, UnicodeDecodeError) as exc:  # UnicodeDecodeError is a ValueError
-            raise ConfigError(f"result table {csv_path} is corrupt: {exc}") from None
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ConfigError(f"result table {csv_path} is corrupt: not UTF-8 text") from None
+        lines = text.splitlines()
+        header = lines[0].strip().split(",") if lines else [""]
+        table = _parse_table(csv_path, lines[1:], len(header))
         if header[0] != "t":
             raise ConfigError(f"result table {csv_path}: first column must be 't', got {header[0]}")
         if table.shape[0] != meta["samples"]:
@@ -205,15 +225,58 @@ class Result:
                 raise ConfigError(f"result table {csv_path} lacks columns {missing}")
             cols = table[:, [index[n] for n in names]]
             signals[key] = cols[:, 0] if kind == "scalar" else cols
+        expected = meta.get("csv_sha256")
+        if expected is not None and _sha256(text) != expected:
+            raise ConfigError(
+                f"result table {csv_path} was changed after it was written (its SHA-256 differs "
+                f"from the one {json_path.name} records)"
+            )
         return cls(
             table[:, 0],
             signals,
             tuple(meta["joint_names"]),
             meta.get("config", {}),
-            meta.get("metrics", {}),
+            _from_json(meta.get("metrics", {})),
             meta.get("status", "ok"),
             meta.get("message", ""),
         )
+
+
+def result_paths(path: str | Path) -> tuple[Path, Path]:
+    """The CSV and JSON paths of a result: ``path`` is the stem (kept whole, dots included) or
+    either file (a trailing ``.csv`` or ``.json`` is dropped)."""
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix in (".csv", ".json") else path
+    return stem.with_name(stem.name + ".csv"), stem.with_name(stem.name + ".json")
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _parse_table(csv_path: Path, rows: list[str], ncol: int) -> np.ndarray:
+    """The numbers of the CSV rows; ConfigError naming the first bad line (1 = the header)."""
+    if not rows:
+        return np.empty((0, ncol))
+    try:
+        return np.loadtxt(rows, delimiter=",", ndmin=2)
+    except ValueError:
+        pass  # find the bad line for the message
+    for k, line in enumerate(rows):
+        cells = line.split(",")
+        if len(cells) != ncol:
+            raise ConfigError(
+                f"result table {csv_path} is corrupt: line {k + 2} has {len(cells)} values, "
+                f"the header has {ncol}"
+            )
+        try:
+            [float(c) for c in cells]
+        except ValueError:
+            raise ConfigError(
+                f"result table {csv_path} is corrupt: line {k + 2} holds a value that is not a "
+                "number"
+            ) from None
+    raise ConfigError(f"result table {csv_path} is corrupt: it is not a table of numbers")
 
 
 def read_metadata(json_path: str | Path) -> dict:
@@ -228,6 +291,35 @@ def read_metadata(json_path: str | Path) -> dict:
         raise ConfigError(f"result metadata {json_path} is not valid JSON: {exc}") from None
 
 
+def format_value(x) -> str:
+    """A metric for the screen: numbers with 4 significant digits, lists element by element,
+    an infinite time as :data:`NEVER`, NaN as "n/a"."""
+    if isinstance(x, list | tuple | np.ndarray):
+        return "[" + ", ".join(format_value(v) for v in x) + "]"
+    if isinstance(x, bool) or not isinstance(x, int | float | np.integer | np.floating):
+        return str(x)
+    if isinstance(x, int | np.integer):
+        return str(int(x))
+    x = float(x)
+    if math.isnan(x):
+        return "n/a"
+    return f"{x:.4g}" if math.isfinite(x) else csv_cell(x)
+
+
+def csv_cell(x: float) -> str:
+    """A number as a table cell: ``repr`` (every digit), :data:`NEVER` for +inf."""
+    return NEVER if math.isinf(x) and x > 0 else repr(float(x))
+
+
+def _from_json(obj):
+    """Metrics read back from JSON: :data:`NEVER` -> inf, so they compare as numbers."""
+    if isinstance(obj, dict):
+        return {k: _from_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_from_json(v) for v in obj]
+    return math.inf if obj == NEVER else obj
+
+
 def _jsonable(obj):
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -237,6 +329,8 @@ def _jsonable(obj):
         return _jsonable(obj.tolist())
     if isinstance(obj, float | np.floating):
         x = float(obj)
+        if math.isinf(x) and x > 0:
+            return NEVER
         return x if math.isfinite(x) else None
     if isinstance(obj, np.integer):
         return int(obj)
