@@ -127,15 +127,6 @@ def test_standard_metrics_scale_the_joint_step_to_the_motor_side():
     np.testing.assert_allclose(m["dist_motor_mean_dwell_after_Nm"], [0.1, -0.2], atol=1e-12)
 
 
-def test_windows_for_a_new_duration():
-    w = Windows()
-    assert w.for_duration(10.0) is w
-    assert w.for_duration(6.0) == Windows((4.5, 5.0), (2.5, 2.95), (5.5, 6.0))
-    assert w.for_duration(3.0) == Windows((2.5, 3.0), (2.5, 2.95), (2.5, 3.0))
-    with pytest.raises(ConfigError, match="duration"):
-        w.for_duration(0.0)
-
-
 # --------------------------------------------------------------------------------------------
 # windows
 # --------------------------------------------------------------------------------------------
@@ -146,19 +137,11 @@ def test_windows_accept_a_start_at_zero_and_refuse_empty_or_malformed_ones():
             Windows(ramp=bad)
 
 
-def test_windows_for_a_short_run_end_with_its_last_half_second():
-    # 0.75 s: nothing fits, every window is [0.25, 0.75)
-    assert Windows().for_duration(0.75) == Windows((0.25, 0.75), (0.25, 0.75), (0.25, 0.75))
-    # 0.3 s: the last half second starts at 0, not before
-    assert Windows().for_duration(0.3).dwell_after == (0.0, 0.3)
-    # 9.75 s: dwell_after no longer fits, the others do
-    assert Windows().for_duration(9.75) == Windows((4.5, 5.0), (2.5, 2.95), (9.25, 9.75))
-    # 4.75 s: dwell_before ends 0.25 s late: replaced; the ramp still fits
-    assert Windows().for_duration(4.75) == Windows((4.25, 4.75), (2.5, 2.95), (4.25, 4.75))
-    # 2.95 s: the ramp window ends exactly at the run's end: kept
-    assert Windows().for_duration(2.95).ramp == (2.5, 2.95)
-    with pytest.raises(ConfigError, match="^duration \\[s\\] "):
-        Windows().for_duration(-1.0)
+def test_a_window_left_out_is_not_read_out():
+    w = Windows(ramp=None)
+    assert [name for name, _ in w.items()] == ["dwell_before", "dwell_after"]
+    w.check_inside(10.0)  # no ramp to check
+    assert Windows(None, None, None).items() == ()
 
 
 def test_windows_check_inside_the_run():

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_run_short_scenario_writes_result(tmp_path, capsys):
-    code = main(["run", "notc-disturbed", "--out", str(tmp_path), "--duration", "1", "--quiet"])
+    argv = ["run", "notc-disturbed", "--out", str(tmp_path), "--duration", "1", "--quiet"]
+    code = main([*argv, "--step-time", "0.5"])
     assert code == 0
     res = Result.load(tmp_path / "notc-disturbed.csv")
     assert res.time[-1] == pytest.approx(1.0)
@@ -42,6 +43,10 @@ def test_progress_lines_never_show_an_unknown_time_left():
         (["run", "ct-disturbed", "--out", "x", "--learning-rate", "0.1"], "--notc"),
         (["run", "notc-disturbed", "--out", "x", "--learning-rate", "-1"], "learning_rate"),
         (["view", "missing.csv", "--html", "x.html"], "not found"),
+        (["run", "ct-disturbed", "--out", "x", "--duration", "3"], "5 s is outside the run"),
+        (["run", "ct-disturbed", "--out", "x", "--step-time", "20"], "20 s is outside the run"),
+        (["run", "ct-disturbed", "--out", "x", "--duration", "0"], "duration must be > 0"),
+        (["compare", "--out", "x", "--duration", "2"], "'paper', duration 2 s: the event"),
     ],
 )
 def test_bad_input_one_line_exit_2(argv, culprit, capsys):

@@ -16,13 +16,13 @@ def test_hand_written_arms_do_not_diverge(arm, tmp_path):
     """Before the set-up's sampled design these arms diverged in every row within 30 ms."""
     rows = compare(
         str(DATA / arm),
-        ["paper", "payload", "friction"],
+        ["friction", "fast"],  # 0.3 s: the step and the payload at 5 s would be outside the run
         ["ct", "notc", "pid", "ctc", "slotine-li"],
         tmp_path,
         duration=0.3,
         plots=False,
     )
-    assert [r["status"] for r in rows] == ["ok"] * 15
+    assert [r["status"] for r in rows] == ["ok"] * 10
     # the reference's excursion is 0.3 rad: tracking stays well inside it
     assert max(r["max_err_rad"] for r in rows) < 0.3
 
@@ -39,7 +39,7 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         "--controllers",
         "slotine-li",
         "--duration",
-        "1.0",
+        "5.5",  # the step at 5 s inside the run; the run diverges long before
         "--no-plots",
         "--quiet",
         "--adaptation-gain",

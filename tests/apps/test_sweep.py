@@ -22,6 +22,7 @@ seed = 3
 draws = 4
 [set]
 duration = 0.3
+disturbance = false
 [grid]
 notc = [true, false]
 [random]
@@ -136,7 +137,9 @@ def test_resume_skips_finished_runs(spec, tmp_path):
 def test_resume_refuses_another_spec(spec, tmp_path):
     with InProcess() as e:
         run_sweep(spec, tmp_path / "x", e, limit=1, progress=False, log=_quiet)
-    other = SweepSpec({"sweep": {"seed": 4, "draws": 1}, "set": {"duration": 0.3}})
+    other = SweepSpec(
+        {"sweep": {"seed": 4, "draws": 1}, "set": {"duration": 0.3, "disturbance": False}}
+    )
     with pytest.raises(ConfigError, match="different sweep"):
         with InProcess() as e:
             run_sweep(other, tmp_path / "x", e, progress=False, log=_quiet)

@@ -173,7 +173,7 @@ def test_fast_reference_derivatives_match_finite_differences_and_start_at_rest()
 
 @pytest.mark.slow
 def test_compare_writes_table_and_plots(tmp_path):
-    rows = compare("paper", ["paper"], ["ct", "pid"], tmp_path, duration=1.0, plots=True, log=None)
+    rows = compare("paper", ["paper"], ["ct", "pid"], tmp_path, duration=5.5, plots=True, log=None)
     assert [r["controller"] for r in rows] == ["ct", "pid"]
     assert all(r["status"] == "ok" for r in rows)
     md = (tmp_path / "compare.md").read_text()
@@ -187,7 +187,7 @@ def test_compare_runs_any_registered_controller_with_parameters(tmp_path):
     """Beyond the default set, any registry name runs; parameters reach the controller."""
     rows = compare(
         "paper",
-        ["paper"],
+        ["friction"],  # no event: a 0.5 s run is whole
         ["pid-noct", "pid"],
         tmp_path,
         duration=0.5,

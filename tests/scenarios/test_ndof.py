@@ -375,7 +375,7 @@ def test_notc_input_size_errors():
 
 @pytest.mark.slow
 def test_peak_torque_and_sizing_default_rule():
-    r = ndof_scenario("ur5", duration=2.0, reference=ReferenceSpec(moves=1))
+    r = ndof_scenario("ur5", duration=2.0, payload_time=1.0, reference=ReferenceSpec(moves=1))
     sc = r.scenario
     assert all(m.n >= 50 for m in sc.true_motors)
     stall = [m.stall_torque(24.0) for m in sc.true_motors]
@@ -401,6 +401,7 @@ def test_scenario_toml_example_and_cli_robot(tmp_path, capsys):
     arm3 = ROOT / "tests" / "data" / "arm3.urdf"
     code = main(
         ["run", "ct", "--robot", str(arm3), "--out", str(tmp_path), "--duration", "0.5", "--quiet"]
+        + ["--set", "payload.time=0.25"]  # the event inside the run
     )
     assert code == 0
     code = main(
@@ -413,6 +414,8 @@ def test_scenario_toml_example_and_cli_robot(tmp_path, capsys):
             str(tmp_path),
             "--duration",
             "0.5",
+            "--set",
+            "payload.time=0.25",
             "--quiet",
             "--name",
             "dp",

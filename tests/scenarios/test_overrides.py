@@ -1,7 +1,9 @@
 """One way to change a scenario: dotted keys (run --set, run's options, sweeps)."""
 
 import json
+import re
 
+import numpy as np
 import pytest
 
 from notc_pin.analysis.metrics import Windows
@@ -78,6 +80,72 @@ def test_duration_moves_only_windows_that_no_longer_fit():
     # explicit windows win over the duration rule
     sc = apply_overrides(base, {"duration": 6.0, "windows.dwell_after": [5.0, 6.0]})
     assert sc.windows.dwell_after == (5.0, 6.0)
+    assert apply_overrides(base, {"windows.ramp": False}).windows.ramp is None
+
+
+def _dq_des(times):
+    from notc_pin.models import paper_reference
+
+    return paper_reference().sample_grid(np.asarray(times))[1]
+
+
+def test_paper_segments_are_where_the_reference_rests_and_cruises():
+    from notc_pin.models import paper_reference
+    from notc_pin.scenarios.setup import reference_segments
+
+    segs = reference_segments(paper_reference())
+    assert [(k, a, b) for k, a, b, _, _ in segs] == [
+        ("dwell", 0.0, 1.5),
+        ("move", 1.5, 3.0),
+        ("dwell", 3.0, 6.5),
+        ("move", 6.5, 8.0),
+        ("dwell", 8.0, np.inf),
+    ]
+    for kind, _, _, s0, s1 in segs:  # steady parts: at rest in a dwell, -0.048 rad/s cruising
+        t = np.linspace(s0, min(s1, 10.0), 50)
+        np.testing.assert_allclose(_dq_des(t), 0.0 if kind == "dwell" else -0.048, atol=1e-12)
+
+
+@pytest.mark.parametrize("duration", [5.5, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0])
+@pytest.mark.parametrize("step", [2.0, 4.0, 5.0])
+def test_windows_follow_the_segments_when_the_run_changes(duration, step):
+    """Each window lies where the reference rests (dwells) or cruises (ramp), on its side of
+    the event and inside the run, or is left out."""
+    sc = apply_overrides(
+        PAPER_SCENARIOS["ct-disturbed"], {"duration": duration, "disturbance.time": step}
+    )
+    w = sc.windows
+    for name, (t0, t1) in w.items():
+        assert 0.0 <= t0 < t1 <= duration
+        assert t1 <= step if name != "dwell_after" else t0 >= step
+        expect = -0.048 if name == "ramp" else 0.0
+        np.testing.assert_allclose(_dq_des(np.linspace(t0, t1, 20)), expect, atol=1e-12)
+
+
+def test_the_cases_that_used_to_read_the_ramp_as_a_dwell():
+    base = PAPER_SCENARIOS["ct-disturbed"]
+    # 8 s: the last 0.5 s of the run is the second ramp; dwell_after is the dwell after 5 s
+    assert apply_overrides(base, {"duration": 8.0}).windows.dwell_after == (6.0, 6.5)
+    # 5.05 s: no dwell of 0.1 s after the step: no dwell_after window (not a ramp's)
+    assert apply_overrides(base, {"duration": 5.05}).windows.dwell_after is None
+    # no step, 1 s: no move in the first half: no ramp window
+    sc = apply_overrides(base, {"duration": 1.0, "disturbance": False})
+    assert sc.windows == Windows((0.0, 0.5), None, (0.5, 1.0))
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"duration": 3.0}, "event (step load or payload) at 5 s is outside the run [0, 3] s"),
+        ({"disturbance.time": 20.0}, "at 20 s is outside the run [0, 10] s"),
+        ({"disturbance.time": 0.0}, "at 0 s is outside the run"),
+        ({"duration": 0.0}, "^duration must be > 0"),
+    ],
+)
+def test_an_event_outside_the_run_is_refused(changes, message):
+    pattern = message if message.startswith("^") else re.escape(message)
+    with pytest.raises(ConfigError, match=pattern):
+        apply_overrides(PAPER_SCENARIOS["ct-disturbed"], changes)
 
 
 @pytest.mark.parametrize(

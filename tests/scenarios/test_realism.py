@@ -88,7 +88,8 @@ def test_a_drive_in_a_scenario_logs_the_command_and_respects_the_supply():
     from notc_pin.scenarios.overrides import apply_overrides
 
     sc = apply_overrides(
-        PAPER_SCENARIOS["ct-disturbed"], {"duration": 0.3, "drive.supply_voltage": 4.0}
+        PAPER_SCENARIOS["ct-disturbed"],
+        {"duration": 0.3, "disturbance": False, "drive.supply_voltage": 4.0},
     )
     res = run(sc)
     assert res.status == "ok" and "v_cmd" in res

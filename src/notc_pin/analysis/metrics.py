@@ -16,7 +16,9 @@ from notc_pin.sim import Result
 
 @dataclass(frozen=True)
 class Windows:
-    """Read-out windows [s], each (t0, t1) with t0 < t1.
+    """Read-out windows [s], each (t0, t1) with t0 < t1, or None (no such window: its metrics
+    are not reported). :func:`notc_pin.scenarios.setup.reference_segments` places them on a
+    reference's segments when a run's duration or event changes.
 
     Attributes:
         dwell_before: a dwell before the disturbance step.
@@ -24,9 +26,9 @@ class Windows:
         dwell_after: a dwell after the step.
     """
 
-    dwell_before: tuple[float, float] = (4.5, 5.0)
-    ramp: tuple[float, float] = (2.5, 2.95)
-    dwell_after: tuple[float, float] = (9.5, 10.0)
+    dwell_before: tuple[float, float] | None = (4.5, 5.0)
+    ramp: tuple[float, float] | None = (2.5, 2.95)
+    dwell_after: tuple[float, float] | None = (9.5, 10.0)
 
     def __post_init__(self) -> None:
         for name, w in self.items():
@@ -36,25 +38,16 @@ class Windows:
             object.__setattr__(self, name, (t0, t1))
 
     def items(self):
-        return (
-            ("dwell_before", self.dwell_before),
-            ("ramp", self.ramp),
-            ("dwell_after", self.dwell_after),
+        """(name, (t0, t1)) of the windows that are set."""
+        return tuple(
+            (name, w)
+            for name, w in (
+                ("dwell_before", self.dwell_before),
+                ("ramp", self.ramp),
+                ("dwell_after", self.dwell_after),
+            )
+            if w is not None
         )
-
-    def for_duration(self, duration: float) -> Windows:
-        """The windows of a run shortened or lengthened to ``duration`` [s]: windows that still fit
-        are kept, the others become the run's last 0.5 s; dwell_after is always the last 0.5 s
-        when the old one no longer fits."""
-        d = check_positive("duration [s]", duration)
-        end = (max(0.0, d - 0.5), d)
-        if all(t1 <= d + 1e-9 for _, (_, t1) in self.items()):
-            return self
-
-        def fit(win):
-            return win if win[1] <= d + 1e-9 else end
-
-        return Windows(fit(self.dwell_before), fit(self.ramp), end)
 
     def check_inside(self, duration: float) -> None:
         """ConfigError unless every window ends by ``duration`` [s]."""

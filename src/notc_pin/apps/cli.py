@@ -151,6 +151,11 @@ def cmd_run(args) -> int:
     _say(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
     if res.status != "ok":
         print(f"  {res.message}", file=sys.stderr if _QUIET["on"] else sys.stdout)
+    wins = {n: getattr(sc.windows, n) for n in ("dwell_before", "ramp", "dwell_after")}
+    _say(
+        "  windows [s]: "
+        + ", ".join(f"{n} {format_value(w) if w else 'none'}" for n, w in wins.items())
+    )
     for key, val in res.metrics.items():
         _say(f"  {key}: {format_value(val)}")
     return 0 if res.status == "ok" else 1

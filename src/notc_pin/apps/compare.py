@@ -297,10 +297,18 @@ def compare(
                 sc.reference()
         except ConfigError as exc:
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
+    base = {}
+    for s in sc_names:  # a duration the scenario's event or windows do not fit: one line
+        try:
+            base[s] = (
+                all_sc[s]
+                if duration is None
+                else apply_overrides(all_sc[s], {"duration": duration})
+            )
+        except ConfigError as exc:
+            raise ConfigError(f"scenario {s!r}, duration {duration:g} s: {exc}") from None
     if setup_log is not None:
         setup_log("\n".join(setup.lines()))
-    base = {s: all_sc[s] if duration is None else apply_overrides(all_sc[s], {"duration": duration})
-            for s in sc_names}  # fmt: skip
     params = dict(controller_params or {})
     tasks = [
         (controller_scenario(base[s], c, params.get(c)), s, c) for s in sc_names for c in ctl_names

@@ -139,7 +139,7 @@ def ndof_scenario(
     kd = setup.kd if kd is None else _per_joint("kd [V s/rad]", kd, nv)
     event = None if setup.payload is None else PayloadEvent(setup.payload, payload_time)
     ref = setup.reference()
-    win = windows or _windows_for(ref, payload_time if event else duration / 2, duration)
+    win = windows or _windows_for(ref, payload_time if event else None, duration)
     sc = setup.scenario(
         name or f"{rob.name}-{'notc' if notc else controller}",
         description

@@ -18,9 +18,10 @@ Keys (a value always *sets* the field):
   ``current_limit`` [A], ``bits``); ``sensors = false``, ``sensors.<field>`` of
   :class:`~notc_pin.sim.SensorSpec` (``counts_per_rev``, ``velocity_cutoff_hz``, ``delay_periods``,
   ...); the mechanics come by TOML (``[mechanics]``, :mod:`notc_pin.scenarios.realism`);
-* ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` moves the
-  windows that no longer fit and are not given
-  (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
+* ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s], or ``false`` (no such window).
+  A new ``duration``, ``disturbance`` or ``payload`` moves the windows that are not given and no
+  longer lie on their segment of the reference, and refuses an event outside the run
+  (:func:`notc_pin.scenarios.setup._windows_for`).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import tomllib
 from notc_pin.analysis.metrics import Windows
 from notc_pin.control import parameter_names, resolve
 from notc_pin.errors import ConfigError
-from notc_pin.models import LinkPerturbation, Payload, Perturbation
+from notc_pin.models import LinkPerturbation, Payload, Perturbation, Reference, load_robot
 from notc_pin.scenarios.realism import Realism
 from notc_pin.scenarios.scenario import (
     NOTCConfig,
@@ -146,9 +147,7 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
     dist, noise, friction, payload = sc.disturbance, sc.noise, sc.friction, sc.payload
     realism = sc.realism or Realism()
     kp, kd = list(sc.kp), list(sc.kd)
-    duration = changes.get("duration", sc.duration)
-    windows = dict(sc.windows.for_duration(duration).items()) if "duration" in changes else {}
-    windows = windows or dict(sc.windows.items())
+    given: dict = {}  # windows.* keys
     for key in sorted(changes):
         val = changes[key]
         parts = key.split(".")
@@ -213,11 +212,16 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
                 v = tuple(val) if isinstance(val, list) else val
                 realism = replace(realism, **{head: replace(part, **{parts[1]: v})})
             elif head == "windows":
-                windows[parts[1]] = tuple(val)
+                if val is True:
+                    raise ConfigError(f"key {key!r} is [t0, t1] [s] or false, got true")
+                given[parts[1]] = None if val is False else tuple(val)
         except TypeError as exc:
             raise ConfigError(f"key {key!r}: bad value {val!r} ({exc})") from None
+    windows = {n: getattr(sc.windows, n) for n in WINDOW_NAMES}
+    if any(k == "duration" or k.split(".")[0] in ("disturbance", "payload") for k in changes):
+        windows = _follow_segments(sc, fields_.get("duration", sc.duration), dist, payload)
     fields_.update(
-        windows=Windows(**windows),
+        windows=Windows(**(windows | given)),
         controller=base,
         controller_params=tuple(sorted(params.items())),
         notc=notc,
@@ -231,6 +235,21 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
         kd=tuple(kd),
     )
     return sc.with_(**fields_)
+
+
+def _follow_segments(sc: Scenario, duration, dist, payload) -> dict:
+    """The windows of ``sc`` moved onto its reference's segments for a new duration or event."""
+    from notc_pin.scenarios.setup import _windows_for, event_time
+
+    if isinstance(duration, bool) or not isinstance(duration, int | float):
+        raise ConfigError(f"key 'duration' must be a number of seconds, got {duration!r}")
+    if sc.reference_spec is not None:
+        reference = sc.reference_spec.build(load_robot(sc.urdf, with_visuals=False).model)
+    else:
+        ref = sc.reference
+        reference = ref if isinstance(ref, Reference) else ref()
+    win = _windows_for(reference, event_time(dist, payload), float(duration), sc.windows)
+    return {n: getattr(win, n) for n in WINDOW_NAMES}
 
 
 def parse_assignment(text: str) -> tuple[str, object]:

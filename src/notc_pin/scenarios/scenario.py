@@ -418,7 +418,7 @@ class Scenario:
             duration=d["duration_s"],
             Ts=d["Ts_s"],
             h=d["h_s"],
-            windows=Windows(**{k: tuple(v) for k, v in d["windows_s"].items()}),
+            windows=Windows(**{k: v and tuple(v) for k, v in d["windows_s"].items()}),
             reference=paper_reference if ref is None else reference_from_dict(ref),
             reference_spec=None if spec is None else reference_from_dict({"type": "spec"} | spec),
             realism=opt("realism", lambda x: Realism.from_dict(x, len(d["kp_V_per_rad"]))),
