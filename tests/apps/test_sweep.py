@@ -100,7 +100,7 @@ def test_engines_give_identical_tables(spec, tmp_path):
     assert (tmp_path / "b" / "results.csv").read_bytes() == ref
     assert (tmp_path / "c" / "results.csv").read_bytes() == ref
     header = ref.decode().splitlines()[0].split(",")
-    assert header[:7] == [
+    assert header[:8] == [
         "run_id",
         "grid",
         "draw",
@@ -108,6 +108,7 @@ def test_engines_give_identical_tables(spec, tmp_path):
         "controller_label",
         "status",
         "error",
+        "same_as",
     ]
     assert "rms_em_rad_1" in header and "rms_em_rad_2" in header
     assert (tmp_path / "a" / "summary.png").stat().st_size > 5000
@@ -163,7 +164,8 @@ def test_sweep_cli_and_examples_parse(tmp_path, capsys):
     code = main(argv)
     assert code == 1  # the spec has a diverging draw: reported in the summary, exit status 1
     assert "1 diverged and 4 failed of 8 runs" in capsys.readouterr().err
-    assert main([*argv, "--allow-diverged"]) == 0  # resumed: nothing new to run
+    # resumed, nothing new to run; the failed runs keep the status 1 with --allow-diverged
+    assert main([*argv, "--allow-diverged"]) == 1
     rows = [json.loads(x) for x in (tmp_path / "o" / "rows.jsonl").read_text().splitlines()]
     assert len(rows) == 8
     assert main(["sweep", str(tmp_path / "missing.toml"), "--out", "x"]) == 2
@@ -187,3 +189,66 @@ def test_sweep_sets_controller_parameters_and_names_a_bad_one():
     assert sorted(rates) == [30.0, 60.0]
     with pytest.raises(ConfigError, match=r"no parameter 'omega'.*valid keys"):
         SweepSpec({"set": {"controller": "pid"}, "grid": {"controller.omega": [30.0]}})
+
+
+def test_a_draw_range_that_makes_invalid_models_is_refused_before_any_run():
+    data = {
+        "sweep": {"scenario": "ct-disturbed"},
+        "random": {"perturbation.link1.mass_scale": {"uniform": [-1.0, 0.5]}},
+    }
+    with pytest.raises(ConfigError, match=r"the value -1\.0 is refused: .*mass_scale must be > 0"):
+        SweepSpec(data)
+    data["random"] = {"notc.seed": {"integers": [0, 10]}, "Ts": {"choice": [1e-3, -1.0]}}
+    with pytest.raises(ConfigError, match=r"'Ts' .* the value -1\.0 is refused"):
+        SweepSpec(data)
+    data["random"] = {"perturbation.link1.mass_scale": {"uniform": [1.2, 1.0]}}
+    with pytest.raises(ConfigError, match="needs lo < hi"):
+        SweepSpec(data)
+
+
+@pytest.mark.slow
+def test_repeated_grid_points_run_once_and_are_mapped(tmp_path, capsys):
+    """CT ignores the learning rate: of the 4 grid points 3 scenarios differ; the repeat copies
+    its run's row and says which (same_as); the failed run makes the exit status 1."""
+    spec_path = tmp_path / "dup.toml"
+    spec_path.write_text(
+        '[sweep]\nscenario = "ct-disturbed"\n[set]\nduration = 0.2\ndisturbance = false\n'
+        '[grid]\nnotc = [true, false]\n"notc.learning_rate" = [0.02, 0.045]\n'
+    )
+    spec = SweepSpec.load(spec_path)
+    pts = {p["run_id"]: p for p in spec.points()}
+    from notc_pin.apps.sweep import duplicates, grid_labels
+
+    same = duplicates(list(pts.values()))
+    assert len(same) == 1
+    ((copy_id, run_id),) = same.items()
+    assert pts[copy_id]["params"]["notc"] is False and pts[run_id]["params"]["notc"] is False
+    msgs = []
+    with InProcess() as e:
+        rows = run_sweep(spec, tmp_path / "o", e, progress=False, log=msgs.append)
+    assert "3 to run" in msgs[0] and "1 repeat the scenario" in msgs[0]
+    by_id = {r["run_id"]: r for r in rows}
+    assert len(by_id) == 4 and by_id[copy_id]["same_as"] == run_id
+    assert by_id[copy_id]["rms_em_rad_1"] == by_id[run_id]["rms_em_rad_1"]
+    assert by_id[copy_id]["param.notc.learning_rate"] != by_id[run_id]["param.notc.learning_rate"]
+    labels = grid_labels([r for r in rows if not r.get("same_as")])
+    assert len(set(labels.values())) == 3  # every distinct grid point its own box
+    assert "ct, notc=false" in labels.values()  # no learning rate on the run without NOTC
+    assert (tmp_path / "o" / "summary.png").stat().st_size > 5000
+
+
+def test_failed_runs_set_the_exit_status_and_the_summary_says_why():
+    from notc_pin.apps.sweep import _axis_label, not_ok_summary
+
+    rows = [
+        {"run_id": "a", "status": "failed", "error": "ConfigError: bad mass (sweep.py:1)"},
+        {"run_id": "b", "status": "failed", "error": "ConfigError: bad mass (sweep.py:1)"},
+        {"run_id": "c", "status": "ok"},
+    ]
+    text = not_ok_summary(rows)
+    assert text.splitlines()[:2] == [
+        "0 diverged and 2 failed of 3 runs:",
+        "  failed x2: ConfigError: bad mass",
+    ]
+    assert _axis_label("rms_em_rad") == "rms_em [rad]"
+    assert _axis_label("dist_motor_mean_dwell_after_Nm") == "dist_motor_mean_dwell_after [N m]"

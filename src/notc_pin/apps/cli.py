@@ -430,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
         "into OUT/results.csv (and results.parquet if pyarrow is installed) and a summary "
         "figure OUT/summary.png. Runs already logged in OUT/rows.jsonl are skipped (resume after an "
         "interruption: run the same command again). Failed "
-        "runs are recorded with their error and the sweep goes on.",
+        "runs are recorded with their error and the sweep goes on; the exit status is then 1.",
     )
     w.add_argument("spec", type=Path, help="sweep description (TOML), see examples/")
     w.add_argument("--out", required=True, type=Path, help="output folder")

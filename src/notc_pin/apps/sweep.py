@@ -30,7 +30,12 @@ only on the file and its run id, never on the engine or the order runs finish in
 Output in ``--out``: ``rows.jsonl`` (one line per finished run, appended as runs finish: the
 resume log), ``results.csv`` (tidy: one row per run, sorted by run id; per-joint metrics as
 ``<metric>_<joint>`` with joints from 1), ``results.parquet`` if pyarrow is installed, and
-``summary.png`` (metric distributions per controller).
+``summary.png`` (metric distributions, one box per grid point, over its draws).
+
+Bounded draw ranges (uniform, loguniform, integers, choice) are checked at their bounds before
+the first run. A grid point whose scenario equals an earlier one's in the same draw (a learning
+rate of a run without NOTC) is not run again: its row copies that run's, ``same_as`` naming it.
+The command's exit status is 1 when a run failed (or diverged, unless ``--allow-diverged``).
 """
 
 from __future__ import annotations
@@ -140,13 +145,40 @@ class SweepSpec:
             sort_keys=True,
         )
         self.text_hash = hashlib.sha256(norm.encode()).hexdigest()[:16]
-        # fixed and grid values must build (a random draw may fail: that run is a failed row)
+        # fixed and grid values must build, and so must the bounds of every bounded draw range
+        # (a normal draw may still fail: that run is a failed row)
         for key in self.random:
             check_key(key)
         for g, point in enumerate(self.points(with_random=False)):
             if g >= 64:
                 break
             scenario_for(point)
+            if g == 0:
+                self._check_ranges(point)
+
+    def _check_ranges(self, point: Mapping) -> None:
+        """ConfigError, naming the key and the bound, when a bound of a uniform, loguniform or
+        integers range (or a choice) makes a scenario the validation refuses."""
+        for key, (kind, args) in sorted(self.random.items()):
+            if kind == "normal":
+                continue
+            if kind in ("uniform", "loguniform") and not all(
+                isinstance(a, int | float) and not isinstance(a, bool) for a in args
+            ):
+                raise ConfigError(f"sweep file: [random] {key!r}: {kind} bounds must be numbers")
+            if kind in ("uniform", "loguniform", "integers") and not args[0] < args[1]:
+                raise ConfigError(f"sweep file: [random] {key!r}: {kind} = {args!r} needs lo < hi")
+            if kind == "loguniform" and args[0] <= 0:
+                raise ConfigError(f"sweep file: [random] {key!r}: loguniform needs 0 < lo")
+            values = args if kind == "choice" else [args[0], args[1] - (kind == "integers")]
+            for val in values:
+                try:
+                    scenario_for(point | {"params": {**point["params"], key: val}})
+                except ConfigError as exc:
+                    raise ConfigError(
+                        f"sweep file: [random] {key!r} = {{ {kind} = {args!r} }}: the value {val!r} "
+                        f"is refused: {exc}"
+                    ) from None
 
     @classmethod
     def load(cls, path: str | Path) -> SweepSpec:
@@ -267,7 +299,7 @@ def _cell(v):
 
 
 # --- the table ------------------------------------------------------------------------------
-LEAD = ("run_id", "grid", "draw", "scenario", "controller_label", "status", "error")
+LEAD = ("run_id", "grid", "draw", "scenario", "controller_label", "status", "error", "same_as")
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -353,40 +385,75 @@ SUMMARY_METRICS = (
 )
 
 
+def grid_labels(rows: list[dict]) -> dict[int, str]:
+    """grid index -> a short label: the controller and the grid parameters that vary (the NOTC
+    ones only for runs with NOTC)."""
+    by_grid: dict[int, dict] = {}
+    for r in rows:
+        by_grid.setdefault(r["grid"], r)
+    params = sorted({k for r in by_grid.values() for k in r if k.startswith("param.")})
+    varying = [k for k in params if len({_fmt(r.get(k)) for r in by_grid.values()}) > 1]
+    out = {}
+    for g, r in sorted(by_grid.items()):
+        label = str(r.get("controller_label") or r.get("scenario"))
+        used = [k for k in varying if "+notc" in label or not k.startswith("param.notc.")]
+        out[g] = ", ".join([label] + [f"{k.rsplit('.', 1)[-1]}={_fmt(r.get(k))}" for k in used])
+    return out
+
+
 def summary_figure(rows: list[dict], path: Path) -> Path | None:
-    """Box plots of the main metrics per controller (one panel per metric and joint)."""
+    """Box plots of the main metrics, one box per grid point (over its draws; a grid point that
+    repeats another's scenario is left out), one panel per metric and joint."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [r for r in rows if r.get("status") == "ok"]
+    ok = [r for r in rows if r.get("status") == "ok" and not r.get("same_as")]
     if not ok:
         return None
     cols = [c for m in SUMMARY_METRICS for c in sorted(ok[0]) if c.startswith(m + "_")]
     cols = [c for c in cols if c[len(c.rsplit("_", 1)[0]) + 1 :].isdigit()][:8]
-    labels = sorted({r["controller_label"] for r in ok})
+    labels = grid_labels(ok)
+    grids = sorted(labels)
     ncol = min(4, len(cols)) or 1
     nrow = max(1, math.ceil(len(cols) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    width = max(3.6, 0.5 * len(grids) + 1.5)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width * ncol, 3.4 * nrow), squeeze=False)
     for ax, c in zip(axes.flat, cols, strict=False):
-        data = [[r[c] for r in ok if r["controller_label"] == lab and c in r] for lab in labels]
-        ax.boxplot(data, showfliers=True)
-        flat = [x for d in data for x in d if math.isfinite(x)]
+        data = [[r[c] for r in ok if r["grid"] == g and c in r] for g in grids]
+        finite = [[x for x in d if math.isfinite(x)] for d in data]
+        ax.boxplot([d or [math.nan] for d in finite], showfliers=True)
+        flat = [x for d in finite for x in d]
         if flat and min(flat) > 0 and max(flat) > 100 * min(flat):
             ax.set_yscale("log")  # e.g. errors with and without the compensator
-        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, fontsize=8)
+        ax.set_xticks(range(1, len(grids) + 1), [labels[g] for g in grids], rotation=30,
+                      ha="right", fontsize=7)  # fmt: skip
         metric, joint = c.rsplit("_", 1)
         ax.set_title(f"{metric}, joint {joint}", fontsize=9)
+        ax.set_xlabel("grid point", fontsize=8)
+        ax.set_ylabel(_axis_label(metric), fontsize=8)
         ax.tick_params(axis="y", labelsize=8)
     for ax in list(axes.flat)[len(cols) :]:
         ax.axis("off")
     n_fail = sum(1 for r in rows if r.get("status") != "ok")
-    fig.suptitle(f"{len(ok)} ok runs, {n_fail} failed or diverged", fontsize=10)
+    n_draws = len({r["draw"] for r in ok})
+    fig.suptitle(
+        f"{len(ok)} ok runs ({len(grids)} grid points x up to {n_draws} draws), "
+        f"{n_fail} failed or diverged",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _axis_label(metric: str) -> str:
+    """A metric column's quantity and unit, from its name's suffix (``rms_em_rad`` -> [rad])."""
+    units = {"rad": "rad", "V": "V", "A": "A", "s": "s", "Nm": "N m"}
+    head, _, unit = metric.rpartition("_")
+    return f"{head} [{units[unit]}]" if unit in units and head else metric
 
 
 # --- running a sweep ------------------------------------------------------------------------
@@ -410,13 +477,27 @@ def run_sweep(
             f"this file {spec.text_hash}); use another --out folder"
         )
     _drop_torn_tail(log_path)
-    finished = {r["run_id"] for r in done}
-    todo = [p for p in spec.points() if p["run_id"] not in finished]
+    finished = {r["run_id"]: r for r in done}
+    points = list(spec.points())
+    same_as = duplicates(points)
+    todo = [p for p in points if p["run_id"] not in finished]
     if limit is not None:
         todo = todo[: max(0, limit)]
+    copies = [p for p in todo if p["run_id"] in same_as]
+    todo = [p for p in todo if p["run_id"] not in same_as]
+    # a copy needs its run: run the ones a copy points at, even beyond --limit
+    wanted = {same_as[p["run_id"]] for p in copies} - set(finished)
+    queued = {p["run_id"] for p in todo}
+    todo += [p for p in points if p["run_id"] in wanted and p["run_id"] not in queued]
     log(
         f"sweep '{spec.name}': {len(spec)} runs, {len(finished)} already done, "
         f"{len(todo)} to run on {engine.describe()}"
+        + (
+            f"; {len(copies)} repeat the scenario of another grid point (e.g. a learning rate "
+            "of a run without NOTC) and copy its row (column same_as)"
+            if copies
+            else ""
+        )
     )
     bar = None
     if progress and todo:
@@ -430,14 +511,19 @@ def run_sweep(
             f.write(json.dumps(row, sort_keys=True) + "\n")
             f.flush()
             done.append(row)
+            finished[row["run_id"]] = row
             n_bad += row["status"] != "ok"
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=n_bad, refresh=False)
+        new_rows = done[len(done) - len(todo) :] if todo else []
+        for p in copies:
+            row = copy_row(finished[same_as[p["run_id"]]], p)
+            f.write(json.dumps(row, sort_keys=True) + "\n")
+            done.append(row)
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
-    new_rows = done[len(done) - len(todo) :] if todo else []
     run_wall = sum(r.get("timing", {}).get("wall_s", 0.0) for r in new_rows)
     run_cpu = sum(r.get("timing", {}).get("cpu_s", 0.0) for r in new_rows)
     paths = write_table(out, done)
@@ -453,6 +539,34 @@ def run_sweep(
     return done
 
 
+def duplicates(points: list[dict]) -> dict[str, str]:
+    """run id -> the run id of the first point of the same draw whose scenario is the same
+    (e.g. grid points that differ only in a learning rate of a run without NOTC)."""
+    first: dict = {}
+    out = {}
+    for p in points:
+        try:
+            key = (p["draw"], json.dumps(scenario_for(p).to_dict(), sort_keys=True, default=str))
+        except Exception:  # a bad point: run it, it becomes a failed row
+            continue
+        if key in first:
+            out[p["run_id"]] = first[key]
+        else:
+            first[key] = p["run_id"]
+    return out
+
+
+def copy_row(row: Mapping, point: Mapping) -> dict:
+    """The row of ``point``, a repeat of the run of ``row``: its metrics, the point's ids and
+    parameters, and ``same_as`` = the run id it copies."""
+    out = {k: v for k, v in row.items() if not k.startswith("param.") and k != "timing"}
+    out.update(run_id=point["run_id"], grid=point["grid"], draw=point["draw"])
+    out.update({f"param.{k}": _cell(v) for k, v in sorted(point["params"].items())})
+    out["same_as"] = row["run_id"]
+    out["timing"] = {"wall_s": 0.0, "cpu_s": 0.0, "pid": os.getpid()}
+    return out
+
+
 def not_ok_summary(rows: list[dict], limit: int = 20) -> str:
     """The runs that did not end 'ok' (diverged: signal, joint and time of the simulation's
     message; failed: the error), one line each (at most ``limit``), or ''."""
@@ -461,6 +575,13 @@ def not_ok_summary(rows: list[dict], limit: int = 20) -> str:
         return ""
     n_div = sum(1 for r in bad if r.get("status") == "diverged")
     lines = [f"{n_div} diverged and {len(bad) - n_div} failed of {len(rows)} runs:"]
+    reasons: dict[str, int] = {}
+    for r in bad:
+        if r.get("status") == "failed":
+            why = str(r.get("error", "")).rsplit(" (", 1)[0]  # without the source line
+            reasons[why] = reasons.get(why, 0) + 1
+    for why, n in sorted(reasons.items(), key=lambda kv: -kv[1]):
+        lines.append(f"  failed x{n}: {why}")
     for r in bad[:limit]:
         lines.append(f"  {r.get('run_id')} ({r.get('scenario')}): {r['status']}: {r.get('error')}")
     if len(bad) > limit:
@@ -481,5 +602,6 @@ def sweep_command(args) -> int:
             progress=not args.no_progress,
             log=lambda m: print(m, file=sys.stderr, flush=True),
         )
+    failed = any(r.get("status") == "failed" for r in rows)
     diverged = any(r.get("status") == "diverged" for r in rows)
-    return 1 if diverged and not getattr(args, "allow_diverged", False) else 0
+    return 1 if failed or (diverged and not getattr(args, "allow_diverged", False)) else 0
