@@ -47,6 +47,7 @@ def test_progress_lines_never_show_an_unknown_time_left():
         (["run", "ct-disturbed", "--out", "x", "--step-time", "20"], "20 s is outside the run"),
         (["run", "ct-disturbed", "--out", "x", "--duration", "0"], "duration must be > 0"),
         (["compare", "--out", "x", "--duration", "2"], "'paper', duration 2 s: the event"),
+        (["run", "notc", "--out", "x"], "add --robot NAME|PATH"),
     ],
 )
 def test_bad_input_one_line_exit_2(argv, culprit, capsys):
@@ -66,6 +67,25 @@ def test_help_mentions_units():
     ).stdout
     for unit in ("[s]", "[N m]", "[V/rad"):
         assert unit in out
+
+
+def test_every_help_states_its_defaults():
+    from notc_pin.apps.cli import build_parser, undocumented_defaults
+
+    assert undocumented_defaults(build_parser()) == []
+    text = build_parser()._subparsers._group_actions[0].choices["view"].format_help()
+    assert "(default: 25.0)" in " ".join(text.split())  # --fps, from its argparse default
+
+
+@pytest.mark.slow
+def test_scenarios_lists_the_paper_compare_and_ndof_scenarios(capsys):
+    from notc_pin.apps.compare import SCENARIO_NAMES
+
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in ("ct-structured", "ct-disturbed", "notc-disturbed", *SCENARIO_NAMES):
+        assert name in out
+    assert "run ct|notc --robot NAME|PATH" in out
 
 
 def test_readme_commands_are_what_ci_runs():

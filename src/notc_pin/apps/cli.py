@@ -64,6 +64,10 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+NDOF_NAMES = ("ct", "notc")
+"""What ``run NAME --robot ROBOT`` accepts for a robot's default n-DOF set-up."""
+
+
 def _base_scenario(args):
     """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
     or (with --robot) the robot's set-up (:func:`notc_pin.scenarios.setup.setup_for`: the
@@ -84,6 +88,12 @@ def _base_scenario(args):
         return ndof_scenario(robot, notc=notc, friction="rule").scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    if name in NDOF_NAMES and robot is None:
+        raise ConfigError(
+            f"'{name}' runs the default set-up of a robot: add --robot NAME|PATH (ur5, panda, "
+            "a URDF file; `notc-pin scenarios` lists the robots), or run the paper's "
+            f"'{name}-disturbed'"
+        )
     return paper_scenario(name)
 
 
@@ -208,6 +218,11 @@ def cmd_scenarios(args) -> int:
     from notc_pin.models import ERD_ROBOTS, erd_robot_names
 
     print(f"compare scenarios of any robot (compare --scenarios): {', '.join(SCENARIO_NAMES)}")
+    print(
+        f"n-DOF scenarios of any robot (run {'|'.join(NDOF_NAMES)} --robot NAME|PATH): the "
+        "robot's default set-up (20 % mass error, 1 kg payload at 5 s, joint friction), "
+        "without or with NOTC; a scenario TOML file (run FILE.toml) sets every choice"
+    )
     print("controllers (run --set controller=NAME, compare --controllers; parameters as")
     print("controller.KEY):")
     for name, text in describe_controllers():
@@ -267,6 +282,32 @@ def cmd_sweep(args) -> int:
     return sweep_command(args)
 
 
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Help that states every default: ``(default: X)`` after an option whose help does not
+    already say it (flags default to off)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return text + " (default: %(default)s)"
+
+
+def undocumented_defaults(parser: argparse.ArgumentParser) -> list[str]:
+    """``command --option`` of every option (not a flag, not required) whose help does not state
+    its default."""
+    out = []
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sp in sub.choices.items():
+        fmt = sp._get_formatter()
+        for a in sp._actions:
+            if not a.option_strings or a.required or a.nargs == 0:
+                continue
+            if "default" not in (fmt._get_help_string(a) or ""):
+                out.append(f"{name} {a.option_strings[-1]}")
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="notc-pin",
@@ -306,7 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME|PATH",
         help="robot: an example-robot-data name (ur5, panda, double_pendulum, ...) or a URDF "
         "path; alone it runs the default n-DOF set-up (20 %% mass error, 1 kg payload at 5 s, "
-        "joint friction), with a TOML it replaces the file's robot",
+        "joint friction), with a TOML it replaces the file's robot (default: the paper arm, or "
+        "the TOML's robot)",
     )
     u.add_argument("--out", required=True, type=Path, help="output folder")
     u.add_argument("--name", help="file stem of the result (default: the scenario name)")
@@ -325,8 +367,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TAU",
         help="joint torque step per joint [N m] (default -2 -2, a load acting with gravity)",
     )
-    u.add_argument("--kp", type=float, nargs="+", help="PD gains per joint [V/rad, motor side]")
-    u.add_argument("--kd", type=float, nargs="+", help="PD gains per joint [V s/rad, motor side]")
+    u.add_argument(
+        "--kp",
+        type=float,
+        nargs="+",
+        help="PD gains per joint [V/rad, motor side] (default: the set-up's, printed before the run)",
+    )
+    u.add_argument(
+        "--kd",
+        type=float,
+        nargs="+",
+        help="PD gains per joint [V s/rad, motor side] (default: the set-up's, printed before the run)",
+    )
     u.add_argument("--notc", action="store_true", help="add the NOTC compensator")
     u.add_argument("--learning-rate", type=float, help="NOTC learning rate alpha (default 0.045)")
     u.add_argument("--seed", type=int, help="NOTC initial-weight seed (default 0)")
@@ -337,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="change any field of the scenario by its dotted key, e.g. controller.omega_i=50, "
         "notc.learning_rate=0.02, perturbation.link1.mass_scale=1.1, windows.ramp=[2.5,2.9] "
-        "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides)",
+        "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides; default: no change)",
     )
     u.add_argument("--quiet", action="store_true", help="no output but errors")
     u.set_defaults(func=cmd_run)
@@ -362,13 +414,17 @@ def build_parser() -> argparse.ArgumentParser:
         "nothing opens a browser by itself. With --html, write one self-contained HTML file.",
     )
     v.add_argument("result", help="result CSV written by `notc-pin run` or `reproduce`")
-    v.add_argument("--html", help="write a self-contained HTML playback to this file and exit")
+    v.add_argument(
+        "--html",
+        help="write a self-contained HTML playback to this file and exit (default: start the live "
+        "viewer)",
+    )
     v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
     v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
     v.add_argument(
         "--robot",
         help="the robot to draw instead of the one the result names: a catalogue name "
-        "(paper, ur5, ...) or a URDF path",
+        "(paper, ur5, ...) or a URDF path (default: the robot the result's JSON names)",
     )
     v.set_defaults(func=cmd_view)
 
@@ -396,7 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--adaptation-gain",
         type=float,
         metavar="GAMMA",
-        help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
+        help="Slotine-Li adaptation gain gamma [1/(N m rad)] (default: the gain rule)",
     )
     c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
     c.add_argument(
@@ -437,9 +493,19 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument(
         "--workers", type=int, help="local processes (default: all cores; 1 runs in-process)"
     )
-    w.add_argument("--scheduler", help="address of a dask.distributed scheduler (tcp://host:port)")
-    w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
-    w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
+    w.add_argument(
+        "--scheduler",
+        help="address of a dask.distributed scheduler (tcp://host:port) (default: no Dask)",
+    )
+    w.add_argument(
+        "--dask-local",
+        type=int,
+        metavar="N",
+        help="start a local Dask cluster of N workers (default: no Dask)",
+    )
+    w.add_argument(
+        "--limit", type=int, help="run at most this many new runs, then stop (default: all)"
+    )
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument(
         "--allow-diverged",
@@ -450,6 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("scenarios", help="list the scenarios")
     s.set_defaults(func=cmd_scenarios)
+    for sp in sub.choices.values():
+        sp.formatter_class = _DefaultsFormatter
     return p
 
 
