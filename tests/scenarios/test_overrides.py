@@ -205,3 +205,21 @@ def test_scenario_toml_goes_through_the_same_keys():
         scenario_from_dict({**data, "controller": {"name": "pid", "omega": 1.0}})
     with pytest.raises(ConfigError, match=r"\[controller\] needs name"):
         scenario_from_dict({**data, "controller": {"omega_i": 1.0}})
+
+
+def test_a_scenario_toml_with_its_payload_after_the_run_is_refused_before_the_set_up(
+    tmp_path, monkeypatch
+):
+    from pathlib import Path
+
+    from notc_pin.scenarios import config
+
+    def no_set_up(*args, **kwargs):
+        raise AssertionError("the set-up was built")
+
+    monkeypatch.setattr(config, "ndof_scenario", no_set_up)
+    arm = Path(__file__).resolve().parents[1] / "data" / "arm3.urdf"
+    p = tmp_path / "late.toml"
+    p.write_text(f'robot = "{arm}"\nduration = 3.0\n[payload]\nmass = 0.2\ntime = 5.0\n')
+    with pytest.raises(ConfigError, match=re.escape("at 5 s is outside the run [0, 3] s")):
+        config.load_scenario_toml(p)

@@ -40,7 +40,11 @@ from notc_pin.scenarios.scenario import (
     SineDisturbance,
     StepDisturbance,
 )
-from notc_pin.scenarios.setup import _windows_for, reference_peak_torque  # noqa: F401
+from notc_pin.scenarios.setup import (  # noqa: F401
+    _windows_for,
+    check_event,
+    reference_peak_torque,
+)
 
 DEFAULT_MASS_ERROR = Perturbation(default=LinkPerturbation(mass_scale=1.2))
 """The issue's structured uncertainty: every link of the true arm 20 % heavier than modelled."""
@@ -425,6 +429,9 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
     if "windows" in data:
         t = _only("windows", data["windows"], {"dwell_before", "ramp", "dwell_after"})
         changes.update({f"windows.{k}": list(_array(f"windows.{k} [s]", v)) for k, v in t.items()})
+    dur = data.get("duration")
+    if isinstance(dur, int | float) and not isinstance(dur, bool):  # refused before the set-up
+        check_event(kw.get("payload_time", 5.0) if "payload" in data else None, dur)
     resolved = ndof_scenario(robot, data.get("name"), log=log, **kw)
     sc = apply_overrides(resolved.scenario, changes)
     tables = {k: data[k] for k in ("drive", "sensors", "mechanics") if k in data}

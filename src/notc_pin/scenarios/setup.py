@@ -128,6 +128,17 @@ def event_time(disturbance, payload) -> float | None:
     return None
 
 
+def check_event(event: float | None, duration: float) -> None:
+    """ConfigError unless ``duration`` [s] > 0 and the event time [s] (if any) is inside the run."""
+    if not duration > 0:
+        raise ConfigError(f"duration must be > 0, got {duration!r} s")
+    if event is not None and not 0.0 < event < duration:
+        raise ConfigError(
+            f"the event (step load or payload) at {event:g} s is outside the run [0, {duration:g}] "
+            "s: move it (--step-time, disturbance.time, payload.time) or lengthen the run"
+        )
+
+
 def _windows_for(
     reference, event: float | None, duration: float, given: Windows | None = None
 ) -> Windows:
@@ -143,13 +154,7 @@ def _windows_for(
     reported). A reference without segments (sines) keeps the given windows that fit, else takes
     0.5 s before the split and the run's last 0.5 s. ConfigError when the event is outside the
     run."""
-    if not duration > 0:
-        raise ConfigError(f"duration must be > 0, got {duration!r} s")
-    if event is not None and not 0.0 < event < duration:
-        raise ConfigError(
-            f"the event (step load or payload) at {event:g} s is outside the run [0, {duration:g}] "
-            "s: move it (--step-time, disturbance.time, payload.time) or lengthen the run"
-        )
+    check_event(event, duration)
     split = duration / 2 if event is None else event
     old = dict(given.items()) if given is not None else {}
     eps = 1e-9
