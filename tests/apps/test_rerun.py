@@ -3,6 +3,7 @@
 import pytest
 
 from notc_pin.apps.cli import main
+from notc_pin.sim import Result
 
 
 def _run(argv):
@@ -79,3 +80,15 @@ def test_run_set_unknown_key_is_one_line(capsys):
     assert main(["run", "ct-disturbed", "--set", "colour=red", "--out", "x"]) == 2
     err = capsys.readouterr().err
     assert "unknown key 'colour'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_rerun_of_a_run_with_a_window_left_out_and_a_dotted_stem(tmp_path):
+    """No step, 0.3 s: no move before mid-run, so no ramp window; rerun rebuilds it and the
+    result's stem keeps its dots."""
+    argv = ["run", "ct-disturbed", "--duration", "0.3", "--no-disturbance", "--quiet"]
+    _run([*argv, "--out", str(tmp_path / "a"), "--name", "ct.short"])
+    json_path = tmp_path / "a" / "ct.short.json"
+    assert Result.load(json_path).config["scenario"]["windows_s"]["ramp"] is None
+    _run(["rerun", str(json_path), "--out", str(tmp_path / "b"), "--quiet"])
+    again = tmp_path / "b" / "ct.short.csv"
+    assert again.read_bytes() == (tmp_path / "a" / "ct.short.csv").read_bytes()

@@ -41,6 +41,7 @@ from notc_pin.scenarios.setup import (  # noqa: F401 (re-exported)
     setup_for,
     urdf_setup,
 )
+from notc_pin.scenarios.setup import event_time as setup_event_time
 from notc_pin.sim import MeasurementNoise, simulate
 from notc_pin.sim.results import NEVER, Result, _atomic_write_text, csv_cell
 
@@ -167,11 +168,7 @@ class TimedController(Controller):
 
 def event_time(sc: Scenario) -> float | None:
     """Time [s] of the scenario's step load or payload change, if any."""
-    if sc.disturbance is not None:
-        return sc.disturbance.time
-    if sc.payload is not None and sc.payload.time > 0:
-        return sc.payload.time
-    return None
+    return setup_event_time(sc.disturbance, sc.payload)
 
 
 def error_elimination_time(
