@@ -223,3 +223,14 @@ def test_a_scenario_toml_with_its_payload_after_the_run_is_refused_before_the_se
     p.write_text(f'robot = "{arm}"\nduration = 3.0\n[payload]\nmass = 0.2\ntime = 5.0\n')
     with pytest.raises(ConfigError, match=re.escape("at 5 s is outside the run [0, 3] s")):
         config.load_scenario_toml(p)
+
+
+def test_windows_of_a_reference_without_segments_fit_a_short_run():
+    from notc_pin.models import SumOfSines
+    from notc_pin.scenarios.setup import _windows_for
+
+    sines = SumOfSines((0.0, 0.0), ((0.2, 0.1), (0.2, 0.1)), (0.5, 1.0), ramp=1.0)
+    assert _windows_for(sines, None, 0.3) == Windows((0.0, 0.15), None, (0.0, 0.3))
+    assert _windows_for(sines, 5.0, 10.0) == Windows((4.5, 5.0), (3.5, 4.0), (9.5, 10.0))
+    kept = Windows((1.0, 2.0), (2.0, 3.0), (8.0, 9.0))
+    assert _windows_for(sines, 5.0, 10.0, kept) == kept

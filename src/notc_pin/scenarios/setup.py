@@ -152,8 +152,8 @@ def _windows_for(
     A window of ``given`` that still lies in a segment of its kind on its side of the event is
     kept; a window no segment offers (at least 0.1 s long) is None (its metrics are not
     reported). A reference without segments (sines) keeps the given windows that fit, else takes
-    0.5 s before the split and the run's last 0.5 s. ConfigError when the event is outside the
-    run."""
+    the 0.5 s before the split, [split - 1.5, split - 1] s (if the run is long enough) and the
+    run's last 0.5 s. ConfigError when the event is outside the run."""
     check_event(event, duration)
     split = duration / 2 if event is None else event
     old = dict(given.items()) if given is not None else {}
@@ -163,7 +163,7 @@ def _windows_for(
     if segs is None:
         fallback = {
             "dwell_before": (max(0.0, split - WINDOW_LENGTH), split),
-            "ramp": (max(0.0, split - 1.5), max(0.5, split - 1.0)),
+            "ramp": (max(0.0, split - 1.5), split - 1.0) if split >= 1.0 + MIN_WINDOW else None,
             "dwell_after": (max(0.0, duration - WINDOW_LENGTH), duration),
         }
         out = {}
