@@ -1,5 +1,6 @@
 """`compare` on the hand-written arms (no diverged row) and its report of diverged runs."""
 
+import os
 from pathlib import Path
 
 import pytest
@@ -47,7 +48,13 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         "--out",
         str(tmp_path / "a"),
     ]
-    assert main(argv) == 1
+    old = os.umask(0o022)
+    try:
+        assert main(argv) == 1
+    finally:
+        os.umask(old)
+    for name in ("compare.csv", "compare.md"):  # the usual permissions, not a temp file's 0600
+        assert (tmp_path / "a" / name).stat().st_mode & 0o777 == 0o644
     out = capsys.readouterr()
     table = (tmp_path / "a" / "compare.md").read_text()
     assert "diverged:" in table and " at t=" in table

@@ -17,8 +17,8 @@ from notc_pin.sim import Result
 @dataclass(frozen=True)
 class Windows:
     """Read-out windows [s], each (t0, t1) with t0 < t1, or None (no such window: its metrics
-    are not reported). :func:`notc_pin.scenarios.setup.reference_segments` places them on a
-    reference's segments when a run's duration or event changes.
+    are not reported). The scenarios place them on the reference's segments
+    (:func:`notc_pin.scenarios.setup.reference_segments`) when a run's duration or event changes.
 
     Attributes:
         dwell_before: a dwell before the disturbance step.
