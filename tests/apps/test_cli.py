@@ -46,7 +46,7 @@ def test_progress_lines_never_show_an_unknown_time_left():
         (["run", "ct-disturbed", "--out", "x", "--duration", "3"], "5 s is outside the run"),
         (["run", "ct-disturbed", "--out", "x", "--step-time", "20"], "20 s is outside the run"),
         (["run", "ct-disturbed", "--out", "x", "--duration", "0"], "duration must be > 0"),
-        (["compare", "--out", "x", "--duration", "2"], "'paper', duration 2 s: the event"),
+        (["compare", "--out", "x", "--duration", "2"], "'paper' has its event at 5 s, outside"),
         (["run", "notc", "--out", "x"], "add --robot NAME|PATH"),
     ],
 )

@@ -296,6 +296,14 @@ def compare(
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
     base = {}
     for s in sc_names:  # a duration the scenario's event or windows do not fit: one line
+        te = event_time(all_sc[s])
+        if duration is not None and te is not None and not te < duration:
+            others = [n for n in sc_names if event_time(all_sc[n]) is None]
+            raise ConfigError(
+                f"scenario {s!r} has its event at {te:g} s, outside a {duration:g} s run (its "
+                f"rows would be those of a run without it): give --duration > {te:g}"
+                + (f" or --scenarios {','.join(others)}" if others else "")
+            )
         try:
             base[s] = (
                 all_sc[s]
