@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from notc_pin.errors import ConfigError, SimulationDiverged
@@ -526,7 +527,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _QUIET["on"] = bool(getattr(args, "quiet", False))
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            if _QUIET["on"]:  # e.g. NumPy's overflow warnings in a diverging run
+                warnings.simplefilter("ignore")
+            return int(args.func(args) or 0)
     except (ConfigError, SimulationDiverged, FileNotFoundError) as exc:
         if args.debug:
             raise
