@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_run_short_scenario_writes_result(tmp_path, capsys):
-    code = main(["run", "notc-disturbed", "--out", str(tmp_path), "--duration", "1", "--quiet"])
+    argv = ["run", "notc-disturbed", "--out", str(tmp_path), "--duration", "1", "--quiet"]
+    code = main([*argv, "--step-time", "0.5"])
     assert code == 0
     res = Result.load(tmp_path / "notc-disturbed.csv")
     assert res.time[-1] == pytest.approx(1.0)
@@ -22,6 +23,15 @@ def test_run_short_scenario_writes_result(tmp_path, capsys):
     assert meta["status"] == "ok"
     assert meta["config"]["scenario"]["notc"]["learning_rate"] == 0.045
     assert "em_maxabs_run_rad" in meta["metrics"]
+    assert capsys.readouterr() == ("", "")  # --quiet is silent
+
+
+def test_progress_lines_never_show_an_unknown_time_left():
+    from notc_pin.apps.cli import progress_line
+
+    assert progress_line("run", 0.0, 0.0) == "  run:   0 % (0.0 s elapsed)"
+    assert progress_line("run", 0.25, 1.0) == "  run:  25 % (1.0 s elapsed, ~3.0 s left)"
+    assert progress_line("run", 1.0, 4.0) == "  run: 100 % (4.0 s elapsed)"
 
 
 @pytest.mark.parametrize(
@@ -33,6 +43,11 @@ def test_run_short_scenario_writes_result(tmp_path, capsys):
         (["run", "ct-disturbed", "--out", "x", "--learning-rate", "0.1"], "--notc"),
         (["run", "notc-disturbed", "--out", "x", "--learning-rate", "-1"], "learning_rate"),
         (["view", "missing.csv", "--html", "x.html"], "not found"),
+        (["run", "ct-disturbed", "--out", "x", "--duration", "3"], "5 s is outside the run"),
+        (["run", "ct-disturbed", "--out", "x", "--step-time", "20"], "20 s is outside the run"),
+        (["run", "ct-disturbed", "--out", "x", "--duration", "0"], "duration must be > 0"),
+        (["compare", "--out", "x", "--duration", "2"], "'paper' has its event at 5 s, outside"),
+        (["run", "notc", "--out", "x"], "add --robot NAME|PATH"),
     ],
 )
 def test_bad_input_one_line_exit_2(argv, culprit, capsys):
@@ -52,6 +67,25 @@ def test_help_mentions_units():
     ).stdout
     for unit in ("[s]", "[N m]", "[V/rad"):
         assert unit in out
+
+
+def test_every_help_states_its_defaults():
+    from notc_pin.apps.cli import build_parser, undocumented_defaults
+
+    assert undocumented_defaults(build_parser()) == []
+    text = build_parser()._subparsers._group_actions[0].choices["view"].format_help()
+    assert "(default: 25.0)" in " ".join(text.split())  # --fps, from its argparse default
+
+
+@pytest.mark.slow
+def test_scenarios_lists_the_paper_compare_and_ndof_scenarios(capsys):
+    from notc_pin.apps.compare import SCENARIO_NAMES
+
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in ("ct-structured", "ct-disturbed", "notc-disturbed", *SCENARIO_NAMES):
+        assert name in out
+    assert "run ct|notc --robot NAME|PATH" in out
 
 
 def test_readme_commands_are_what_ci_runs():

@@ -1,5 +1,6 @@
 """`compare` on the hand-written arms (no diverged row) and its report of diverged runs."""
 
+import os
 from pathlib import Path
 
 import pytest
@@ -16,13 +17,13 @@ def test_hand_written_arms_do_not_diverge(arm, tmp_path):
     """Before the set-up's sampled design these arms diverged in every row within 30 ms."""
     rows = compare(
         str(DATA / arm),
-        ["paper", "payload", "friction"],
+        ["friction", "fast"],  # 0.3 s: the step and the payload at 5 s would be outside the run
         ["ct", "notc", "pid", "ctc", "slotine-li"],
         tmp_path,
         duration=0.3,
         plots=False,
     )
-    assert [r["status"] for r in rows] == ["ok"] * 15
+    assert [r["status"] for r in rows] == ["ok"] * 10
     # the reference's excursion is 0.3 rad: tracking stays well inside it
     assert max(r["max_err_rad"] for r in rows) < 0.3
 
@@ -39,7 +40,7 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         "--controllers",
         "slotine-li",
         "--duration",
-        "1.0",
+        "5.5",  # the step at 5 s inside the run; the run diverges long before
         "--no-plots",
         "--quiet",
         "--adaptation-gain",
@@ -47,9 +48,17 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
         "--out",
         str(tmp_path / "a"),
     ]
-    assert main(argv) == 1
+    old = os.umask(0o022)
+    try:
+        assert main(argv) == 1
+    finally:
+        os.umask(old)
+    for name in ("compare.csv", "compare.md"):  # the usual permissions, not a temp file's 0600
+        assert (tmp_path / "a" / name).stat().st_mode & 0o777 == 0o644
     out = capsys.readouterr()
-    assert "diverged:" in out.out and " at t=" in out.out
-    assert "1 of 1 runs did not end ok" in out.err
+    table = (tmp_path / "a" / "compare.md").read_text()
+    assert "diverged:" in table and " at t=" in table
+    assert out.out == ""  # --quiet: only the reason of the exit status, on stderr
+    assert out.err.startswith("1 of 1 runs did not end ok")
     argv[-1] = str(tmp_path / "b")
     assert main([*argv, "--allow-diverged"]) == 0

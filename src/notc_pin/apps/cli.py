@@ -8,13 +8,31 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from notc_pin.errors import ConfigError, SimulationDiverged
 
+_QUIET = {"on": False}  # --quiet: no output but errors (set by main for one command)
+
 
 def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    if not _QUIET["on"]:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _say(msg: str) -> None:
+    """A line of the command's report on stdout (none with --quiet)."""
+    if not _QUIET["on"]:
+        print(msg)
+
+
+def progress_line(name: str, frac: float, elapsed: float) -> str:
+    """``name: pct % (elapsed, time left)``; the time left only once it can be estimated."""
+    line = f"  {name}: {int(frac * 100):3d} % ({elapsed:.1f} s elapsed"
+    if 0.0 < frac < 1.0 and elapsed > 0.0:
+        line += f", ~{elapsed * (1 - frac) / frac:.1f} s left"
+    return line + ")"
 
 
 def _progress_printer(name: str):
@@ -24,9 +42,7 @@ def _progress_printer(name: str):
         pct = int(frac * 100)
         if pct // 10 != state["last"] // 10 or pct == 100:
             state["last"] = pct
-            el = time.perf_counter() - state["t0"]
-            eta = el * (1 - frac) / frac if frac > 0 else float("nan")
-            _log(f"  {name}: {pct:3d} % ({el:.1f} s elapsed, ~{eta:.1f} s left)")
+            _log(progress_line(name, frac, time.perf_counter() - state["t0"]))
 
     return progress
 
@@ -49,6 +65,10 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+NDOF_NAMES = ("ct", "notc")
+"""What ``run NAME --robot ROBOT`` accepts for a robot's default n-DOF set-up."""
+
+
 def _base_scenario(args):
     """The scenario before the option overrides: a paper scenario by name, a scenario TOML,
     or (with --robot) the robot's set-up (:func:`notc_pin.scenarios.setup.setup_for`: the
@@ -69,6 +89,12 @@ def _base_scenario(args):
         return ndof_scenario(robot, notc=notc, friction="rule").scenario
     if name is None:
         raise ConfigError("give a scenario name, a scenario TOML file, or --robot NAME|PATH")
+    if name in NDOF_NAMES and robot is None:
+        raise ConfigError(
+            f"'{name}' runs the default set-up of a robot: add --robot NAME|PATH (ur5, panda, "
+            "a URDF file; `notc-pin scenarios` lists the robots), or run the paper's "
+            f"'{name}-disturbed'"
+        )
     return paper_scenario(name)
 
 
@@ -122,6 +148,7 @@ def _scenario_from_args(args):
 
 def cmd_run(args) -> int:
     from notc_pin.apps.runner import run
+    from notc_pin.sim.results import format_value
 
     sc = _scenario_from_args(args)
     if args.scenario is None and args.robot is None:
@@ -132,32 +159,36 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - t0
     res.config["wall_time_s"] = wall
     csv_path, json_path = res.save(args.out, args.name or sc.name)
-    print(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
+    _say(f"{sc.name}: status {res.status} ({wall:.1f} s wall); wrote {csv_path} and {json_path}")
     if res.status != "ok":
-        print(f"  {res.message}")
+        print(f"  {res.message}", file=sys.stderr if _QUIET["on"] else sys.stdout)
+    wins = {n: getattr(sc.windows, n) for n in ("dwell_before", "ramp", "dwell_after")}
+    _say(
+        "  windows [s]: "
+        + ", ".join(f"{n} {format_value(w) if w else 'none'}" for n, w in wins.items())
+    )
     for key, val in res.metrics.items():
-        print(f"  {key}: {val}")
+        _say(f"  {key}: {format_value(val)}")
     return 0 if res.status == "ok" else 1
 
 
 def cmd_rerun(args) -> int:
     from notc_pin.apps.runner import run
     from notc_pin.scenarios.scenario import Scenario
-    from notc_pin.sim.results import read_metadata
+    from notc_pin.sim.results import read_metadata, result_paths
 
-    path = Path(args.result)
-    json_path = path.with_suffix(".json") if path.suffix == ".csv" else path
+    json_path = result_paths(args.result)[1]
     meta = read_metadata(json_path)
     recorded = (meta.get("config") or {}).get("scenario")
     if not isinstance(recorded, dict):
         raise ConfigError(f"{json_path} records no scenario (config.scenario)")
     sc = Scenario.from_dict(recorded)
     res = run(sc, progress=None if args.quiet else _progress_printer(sc.name))
-    stem = args.name or json_path.stem
+    stem = args.name or json_path.name[: -len(".json")]
     csv_path, out_json = res.save(args.out, stem)
-    print(f"{sc.name}: status {res.status}; wrote {csv_path} and {out_json}")
+    _say(f"{sc.name}: status {res.status}; wrote {csv_path} and {out_json}")
     if res.status != "ok":
-        print(f"  {res.message}")
+        print(f"  {res.message}", file=sys.stderr if _QUIET["on"] else sys.stdout)
     return 0 if res.status == "ok" else 1
 
 
@@ -188,6 +219,11 @@ def cmd_scenarios(args) -> int:
     from notc_pin.models import ERD_ROBOTS, erd_robot_names
 
     print(f"compare scenarios of any robot (compare --scenarios): {', '.join(SCENARIO_NAMES)}")
+    print(
+        f"n-DOF scenarios of any robot (run {'|'.join(NDOF_NAMES)} --robot NAME|PATH): the "
+        "robot's default set-up (20 % mass error, 1 kg payload at 5 s, joint friction), "
+        "without or with NOTC; a scenario TOML file (run FILE.toml) sets every choice"
+    )
     print("controllers (run --set controller=NAME, compare --controllers; parameters as")
     print("controller.KEY):")
     for name, text in describe_controllers():
@@ -226,11 +262,11 @@ def cmd_compare(args) -> int:
         setup_log=_log,
         controller_params=params,
     )
-    print((Path(args.out) / "compare.md").read_text())
+    _say((Path(args.out) / "compare.md").read_text())
     _log(f"{len(rows)} runs in {time.perf_counter() - t0:.1f} s; wrote compare.csv, compare.md")
     bad = diverged_summary(rows)
     if bad:
-        _log(bad.rstrip())
+        print(bad.rstrip(), file=sys.stderr)  # the reason of a non-zero exit, even with --quiet
     return 0 if not bad or args.allow_diverged else 1
 
 
@@ -245,6 +281,32 @@ def cmd_sweep(args) -> int:
     from notc_pin.apps.sweep import sweep_command
 
     return sweep_command(args)
+
+
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Help that states every default: ``(default: X)`` after an option whose help does not
+    already say it (flags default to off)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return text + " (default: %(default)s)"
+
+
+def undocumented_defaults(parser: argparse.ArgumentParser) -> list[str]:
+    """``command --option`` of every option (not a flag, not required) whose help does not state
+    its default."""
+    out = []
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sp in sub.choices.items():
+        fmt = sp._get_formatter()
+        for a in sp._actions:
+            if not a.option_strings or a.required or a.nargs == 0:
+                continue
+            if "default" not in (fmt._get_help_string(a) or ""):
+                out.append(f"{name} {a.option_strings[-1]}")
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -286,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME|PATH",
         help="robot: an example-robot-data name (ur5, panda, double_pendulum, ...) or a URDF "
         "path; alone it runs the default n-DOF set-up (20 %% mass error, 1 kg payload at 5 s, "
-        "joint friction), with a TOML it replaces the file's robot",
+        "joint friction), with a TOML it replaces the file's robot (default: the paper arm, or "
+        "the TOML's robot)",
     )
     u.add_argument("--out", required=True, type=Path, help="output folder")
     u.add_argument("--name", help="file stem of the result (default: the scenario name)")
@@ -305,8 +368,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TAU",
         help="joint torque step per joint [N m] (default -2 -2, a load acting with gravity)",
     )
-    u.add_argument("--kp", type=float, nargs="+", help="PD gains per joint [V/rad, motor side]")
-    u.add_argument("--kd", type=float, nargs="+", help="PD gains per joint [V s/rad, motor side]")
+    u.add_argument(
+        "--kp",
+        type=float,
+        nargs="+",
+        help="PD gains per joint [V/rad, motor side] (default: the set-up's, printed before the run)",
+    )
+    u.add_argument(
+        "--kd",
+        type=float,
+        nargs="+",
+        help="PD gains per joint [V s/rad, motor side] (default: the set-up's, printed before the run)",
+    )
     u.add_argument("--notc", action="store_true", help="add the NOTC compensator")
     u.add_argument("--learning-rate", type=float, help="NOTC learning rate alpha (default 0.045)")
     u.add_argument("--seed", type=int, help="NOTC initial-weight seed (default 0)")
@@ -317,9 +390,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="change any field of the scenario by its dotted key, e.g. controller.omega_i=50, "
         "notc.learning_rate=0.02, perturbation.link1.mass_scale=1.1, windows.ramp=[2.5,2.9] "
-        "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides)",
+        "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides; default: no change)",
     )
-    u.add_argument("--quiet", action="store_true", help="no progress lines")
+    u.add_argument("--quiet", action="store_true", help="no output but errors")
     u.set_defaults(func=cmd_run)
 
     rr = sub.add_parser(
@@ -331,7 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("result", help="a result's JSON (or CSV) written by run, reproduce, compare")
     rr.add_argument("--out", required=True, type=Path, help="output folder")
     rr.add_argument("--name", help="file stem (default: the result's own stem)")
-    rr.add_argument("--quiet", action="store_true", help="no progress lines")
+    rr.add_argument("--quiet", action="store_true", help="no output but errors")
     rr.set_defaults(func=cmd_rerun)
 
     v = sub.add_parser(
@@ -342,13 +415,17 @@ def build_parser() -> argparse.ArgumentParser:
         "nothing opens a browser by itself. With --html, write one self-contained HTML file.",
     )
     v.add_argument("result", help="result CSV written by `notc-pin run` or `reproduce`")
-    v.add_argument("--html", help="write a self-contained HTML playback to this file and exit")
+    v.add_argument(
+        "--html",
+        help="write a self-contained HTML playback to this file and exit (default: start the live "
+        "viewer)",
+    )
     v.add_argument("--speed", type=float, default=1.0, help="playback speed, 1 = real time")
     v.add_argument("--fps", type=float, default=25.0, help="animation frames per second")
     v.add_argument(
         "--robot",
         help="the robot to draw instead of the one the result names: a catalogue name "
-        "(paper, ur5, ...) or a URDF path",
+        "(paper, ur5, ...) or a URDF path (default: the robot the result's JSON names)",
     )
     v.set_defaults(func=cmd_view)
 
@@ -376,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--adaptation-gain",
         type=float,
         metavar="GAMMA",
-        help="Slotine-Li adaptation gain gamma [1/(N m rad)] instead of the gain rule",
+        help="Slotine-Li adaptation gain gamma [1/(N m rad)] (default: the gain rule)",
     )
     c.add_argument("--no-plots", action="store_true", help="skip the overlay plots")
     c.add_argument(
@@ -384,7 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="exit 0 even when a run diverged (by default such a run makes the exit status 1)",
     )
-    c.add_argument("--quiet", action="store_true", help="no progress lines")
+    c.add_argument("--quiet", action="store_true", help="no output but errors")
     c.set_defaults(func=cmd_compare)
     b = sub.add_parser(
         "bench",
@@ -410,16 +487,26 @@ def build_parser() -> argparse.ArgumentParser:
         "into OUT/results.csv (and results.parquet if pyarrow is installed) and a summary "
         "figure OUT/summary.png. Runs already logged in OUT/rows.jsonl are skipped (resume after an "
         "interruption: run the same command again). Failed "
-        "runs are recorded with their error and the sweep goes on.",
+        "runs are recorded with their error and the sweep goes on; the exit status is then 1.",
     )
     w.add_argument("spec", type=Path, help="sweep description (TOML), see examples/")
     w.add_argument("--out", required=True, type=Path, help="output folder")
     w.add_argument(
         "--workers", type=int, help="local processes (default: all cores; 1 runs in-process)"
     )
-    w.add_argument("--scheduler", help="address of a dask.distributed scheduler (tcp://host:port)")
-    w.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N")
-    w.add_argument("--limit", type=int, help="run at most this many new runs (then stop)")
+    w.add_argument(
+        "--scheduler",
+        help="address of a dask.distributed scheduler (tcp://host:port) (default: no Dask)",
+    )
+    w.add_argument(
+        "--dask-local",
+        type=int,
+        metavar="N",
+        help="start a local Dask cluster of N workers (default: no Dask)",
+    )
+    w.add_argument(
+        "--limit", type=int, help="run at most this many new runs, then stop (default: all)"
+    )
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument(
         "--allow-diverged",
@@ -430,14 +517,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("scenarios", help="list the scenarios")
     s.set_defaults(func=cmd_scenarios)
+    for sp in sub.choices.values():
+        sp.formatter_class = _DefaultsFormatter
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _QUIET["on"] = bool(getattr(args, "quiet", False))
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            if _QUIET["on"]:  # e.g. NumPy's overflow warnings in a diverging run
+                warnings.simplefilter("ignore")
+            return int(args.func(args) or 0)
     except (ConfigError, SimulationDiverged, FileNotFoundError) as exc:
         if args.debug:
             raise

@@ -41,8 +41,9 @@ from notc_pin.scenarios.setup import (  # noqa: F401 (re-exported)
     setup_for,
     urdf_setup,
 )
+from notc_pin.scenarios.setup import event_time as setup_event_time
 from notc_pin.sim import MeasurementNoise, simulate
-from notc_pin.sim.results import Result, _atomic_write_text
+from notc_pin.sim.results import NEVER, Result, _atomic_write_text, csv_cell
 
 # ---------------------------------------------------------------------------------------------
 # robots: the one set-up of notc_pin.scenarios.setup (re-exported for callers of this module)
@@ -167,11 +168,7 @@ class TimedController(Controller):
 
 def event_time(sc: Scenario) -> float | None:
     """Time [s] of the scenario's step load or payload change, if any."""
-    if sc.disturbance is not None:
-        return sc.disturbance.time
-    if sc.payload is not None and sc.payload.time > 0:
-        return sc.payload.time
-    return None
+    return setup_event_time(sc.disturbance, sc.payload)
 
 
 def error_elimination_time(
@@ -253,7 +250,7 @@ def _fmt(key: str, x: float) -> str:
     if isinstance(x, float) and math.isnan(x):
         return "-"
     if isinstance(x, float) and math.isinf(x):
-        return "never"
+        return NEVER
     if key in ("rms_V", "peak_V"):
         return f"{x:.2f}"
     if key == "step_us":
@@ -297,10 +294,26 @@ def compare(
                 sc.reference()
         except ConfigError as exc:
             raise ConfigError(f"robot {setup.name!r}, scenario {s!r}: {exc}") from None
+    base = {}
+    for s in sc_names:  # a duration the scenario's event or windows do not fit: one line
+        te = event_time(all_sc[s])
+        if duration is not None and te is not None and not te < duration:
+            others = [n for n in sc_names if event_time(all_sc[n]) is None]
+            raise ConfigError(
+                f"scenario {s!r} has its event at {te:g} s, outside a {duration:g} s run (its "
+                f"rows would be those of a run without it): give --duration > {te:g}"
+                + (f" or --scenarios {','.join(others)}" if others else "")
+            )
+        try:
+            base[s] = (
+                all_sc[s]
+                if duration is None
+                else apply_overrides(all_sc[s], {"duration": duration})
+            )
+        except ConfigError as exc:
+            raise ConfigError(f"scenario {s!r}, duration {duration:g} s: {exc}") from None
     if setup_log is not None:
         setup_log("\n".join(setup.lines()))
-    base = {s: all_sc[s] if duration is None else apply_overrides(all_sc[s], {"duration": duration})
-            for s in sc_names}  # fmt: skip
     params = dict(controller_params or {})
     tasks = [
         (controller_scenario(base[s], c, params.get(c)), s, c) for s in sc_names for c in ctl_names
@@ -335,7 +348,7 @@ def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
     keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s", "message"]
     lines = [",".join(keys)]
     for r in rows:
-        cells = [str(r[k]) for k in keys[:-1]]
+        cells = [csv_cell(r[k]) if isinstance(r[k], float) else str(r[k]) for k in keys[:-1]]
         msg = str(r.get("message", "")).replace('"', "'")
         lines.append(",".join([*cells, f'"{msg}"' if msg else ""]))
     _atomic_write_text(out / "compare.csv", "\n".join(lines) + "\n")
