@@ -8,11 +8,14 @@ paper states.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from notc_pin.analysis import plots
+from notc_pin.analysis.metrics import window_mean
 from notc_pin.sim import Result
 
 # figure number -> (scenario, plot function, title)
@@ -36,6 +39,37 @@ FIGURES: dict[int, tuple[str, Callable, str]] = {
     ),
     9: ("ct-disturbed", plots.pd_ffc_output, "Fig. 9: PD + FFC outputs before adding NOTC"),
     10: ("notc-disturbed", plots.pd_ffc_output, "Fig. 10: PD + FFC outputs after adding NOTC"),
+}
+
+# figures beyond the paper's: file stem -> (scenarios, plot function, title); a plot of one
+# scenario gets its Result, of several a {label: Result} mapping
+EXTRA_FIGURES: dict[str, tuple[tuple[str, ...], Callable, str]] = {
+    "em_log": (
+        ("ct-disturbed", "notc-disturbed"),
+        plots.error_overlay,
+        "Motor position error |e_m| without and with NOTC (log scale)",
+    ),
+    "joint_error": (
+        ("ct-disturbed", "notc-disturbed"),
+        plots.joint_error,
+        "Joint-side tracking error without and with NOTC",
+    ),
+    "notc_signals": (
+        ("notc-disturbed",),
+        plots.notc_signals,
+        "NOTC: network output V_nn and weight norm",
+    ),
+    "voltage": (
+        ("notc-disturbed",),
+        plots.voltage_supply,
+        "NOTC: applied motor voltage and the supply",
+    ),
+}
+
+RUN_LABELS = {
+    "ct-structured": "CT, no step",
+    "ct-disturbed": "CT, no NOTC",
+    "notc-disturbed": "CT + NOTC",
 }
 
 
@@ -185,8 +219,15 @@ def compare(results: dict[str, Result]) -> list[dict]:
     return rows
 
 
-def report_markdown(results: dict[str, Result], seconds: dict[str, float] | None = None) -> str:
-    """The reproduction report: the comparison table, the contradictions, the runs."""
+def report_markdown(
+    results: dict[str, Result],
+    seconds: dict[str, float] | None = None,
+    marks: Mapping[str, plots.Marks] | None = None,
+    figures: Mapping[str, str] | None = None,
+) -> str:
+    """The reproduction report: the comparison table, what a reader trips on (measured from the
+    runs; ``marks`` gives each run's windows and step time), the contradictions, links to
+    ``figures`` (file name -> caption), every parameter of the runs, the runs."""
     lines = [
         "# NOTC reproduction report",
         "",
@@ -207,7 +248,16 @@ def report_markdown(results: dict[str, Result], seconds: dict[str, float] | None
             target = ""
         ours = " / ".join(_fmt(v) for v in row["ours"])
         lines.append(f"| {pn.quantity} | {paper} | {target} | {ours} | {row['verdict']} |")
-    lines += ["", "## Contradictions in the paper", "", CONTRADICTIONS, "## Runs", ""]
+    notes = explanations(results, marks or {})
+    if notes:
+        lines += ["", "## What the figures show that the paper does not say", "", notes]
+    lines += ["", "## Contradictions in the paper", "", CONTRADICTIONS]
+    if figures:
+        lines += ["## Figures", ""]
+        lines += [f"- [{caption}]({name})" for name, caption in figures.items()]
+        lines.append("")
+    lines += ["## Parameters", "", parameter_table(results), ""]
+    lines += ["## Runs", ""]
     for name, res in results.items():
         sc = res.config.get("scenario", {})
         extra = f", {seconds[name]:.1f} s wall" if seconds and name in seconds else ""
@@ -216,7 +266,224 @@ def report_markdown(results: dict[str, Result], seconds: dict[str, float] | None
     return "\n".join(lines)
 
 
-def write_figure(number: int, results: dict[str, Result], out_dir: str | Path) -> Path:
-    """Draw paper figure ``number`` (4-10) from the results and write ``fig{number:02d}.png``."""
-    scenario, fn, title = FIGURES[number]
-    return plots.save(fn(results[scenario], title), Path(out_dir) / f"fig{number:02d}.png")
+# --- explanations ---------------------------------------------------------------------------
+
+
+def _fmt4(x: float) -> str:
+    if x == 0 or not math.isfinite(x):
+        return _fmt(x)
+    return f"{x:.4g}" if abs(x) >= 1e-3 else f"{x:.3e}"
+
+
+def _pair(values) -> str:
+    """Per-joint values, 4 significant digits, joined shoulder / elbow."""
+    return " / ".join(_fmt4(float(v)) for v in values)
+
+
+def _true_motors(result: Result) -> tuple[np.ndarray, np.ndarray]:
+    """(K_m / R [N m/V], n [-]) of the true motors, per joint, from the run's record."""
+    motors = result.config["scenario"]["true_motors"]
+    return (
+        np.array([m["K_m"] / m["R"] for m in motors]),
+        np.array([m["n"] for m in motors], dtype=float),
+    )
+
+
+def _events(result: Result, step_time: float | None) -> list[tuple[float, str]]:
+    """Times [s] where the run changes: its start, the step, the reference's move starts/ends."""
+    events = [(float(result.time[0]), "the start of the run")]
+    if step_time is not None:
+        events.append((step_time, "the step"))
+    ref = result.config.get("scenario", {}).get("reference") or {}
+    for k, move in enumerate(ref.get("moves", [])):
+        events.append((float(move["start"]), f"the start of move {k + 1}"))
+        events.append((float(move["start"] + move["duration"]), f"the end of move {k + 1}"))
+    return sorted(events)
+
+
+def _after(events, t: float) -> str:
+    before = [(te, label) for te, label in events if te <= t + 1e-12]
+    if not before:
+        return f"at t = {t:.4g} s"
+    te, label = before[-1]
+    return f"at t = {t:.4g} s, {1e3 * (t - te):.0f} ms after {label}"
+
+
+def explanations(results: Mapping[str, Result], marks: Mapping[str, plots.Marks]) -> str:
+    """Fig. 8's ramp plateaus, Fig. 10's ramp values and the whole-run error maxima, each
+    measured from the runs ``ct-disturbed`` and ``notc-disturbed`` in the windows of ``marks``;
+    '' when those runs or their windows are missing."""
+    ct, nn = results.get("ct-disturbed"), results.get("notc-disturbed")
+    mk = marks.get("notc-disturbed")
+    if ct is None or nn is None or mk is None or mk.windows is None:
+        return ""
+    ramp, dwell, after = mk.windows.ramp, mk.windows.dwell_before, mk.windows.dwell_after
+
+    def mean(r: Result, signal: str, w) -> np.ndarray:
+        return window_mean(r, signal, *w)
+
+    km_r, n = _true_motors(nn)
+    d_ramp, d_dwell = mean(nn, "dist_motor", ramp), mean(nn, "dist_motor", dwell)
+    d_nn = mean(nn, "v_nn", ramp) - mean(nn, "v_nn", dwell)
+    d_load = (mean(nn, "tau_load", ramp) - mean(nn, "tau_load", dwell)) / n
+    d_pd_ct = mean(ct, "v_pd", ramp) - mean(ct, "v_pd", dwell)
+    ffc_ramp = mean(nn, "v_ffc", ramp)
+    w = f"[{ramp[0]:g}, {ramp[1]:g}) s"
+    fig8 = (
+        f"- **Fig. 8, the plateaus during the moves.** In the ramp window {w} the NOTC run's "
+        f"disturbance torque on the motors is {_pair(d_ramp)} N m, against {_pair(d_dwell)} N m "
+        f"in the dwell before the step, while the load on the motor, tau_load / n, changes by "
+        f"only {_pair(d_load)} N m. The plateau is the network's output: V_nn rises by "
+        f"{_pair(d_nn)} V from the dwell to the ramp, and (K_m / R) times that is "
+        f"{_pair(km_r * d_nn)} N m. The disturbance torque counts V_nn as compensation of the "
+        f"load, but during a move the network also cancels the feedforward's motor-model error: "
+        f"V_ffc ({_pair(ffc_ramp)} V in the ramp) inverts the controller's motor model, whose "
+        f"larger K_b and R B_m / K_m ask for more back-EMF and friction voltage than the true "
+        f"motor needs. Without NOTC the PD carries the same correction (in `ct-disturbed` V_pd "
+        f"rises by {_pair(d_pd_ct)} V from the dwell to the ramp), which the disturbance torque "
+        f"does not count, so Fig. 7 has no plateaus."
+    )
+    pd_ramp = mean(nn, "v_pd", ramp)
+    sum_ramp = mean(nn, "v_pd_ffc", ramp)
+    sum_after = mean(nn, "v_pd_ffc", after)
+    fig10 = (
+        f"- **Fig. 10, the values during the moves.** In the ramp window V_pd + V_ffc is "
+        f"{_pair(sum_ramp)} V with NOTC, of which V_pd is {_pair(pd_ramp)} V: the ramp values "
+        f"are V_ffc, the feedforward along the desired motor velocity, the same with and "
+        f"without NOTC ({_pair(mean(ct, 'v_ffc', ramp))} V in `ct-disturbed`). The network "
+        f"adds to V_ffc; it does not remove it. The paper's 0.006 V is the dwell after the step "
+        f"[{after[0]:g}, {after[1]:g}) s, where V_ffc = 0; ours there is {_pair(sum_after)} V."
+    )
+    em = np.abs(nn["em"])
+    peak_k = em.argmax(axis=0)
+    paper_max = next(pn.paper for pn in PAPER_NUMBERS if pn.metric == "em_maxabs_run_rad")
+    Ts = float(nn.time[1] - nn.time[0])
+    above = [float(np.count_nonzero(em[:, j] > paper_max[j]) * Ts) for j in range(nn.nv)]
+    events = _events(nn, mk.event_time)
+    names = nn.joint_names
+    where = "; ".join(
+        f"the {names[j]}'s {_fmt4(float(em[peak_k[j], j]))} rad {_after(events, nn.time[peak_k[j]])}"
+        for j in range(nn.nv)
+    )
+    windows = max(
+        float(np.max(em[nn.window(*win), j])) for _, win in mk.windows.items() for j in range(nn.nv)
+    )
+    elbow = (
+        f"- **The whole-run maximum error with NOTC** is {_pair(em.max(axis=0))} rad against "
+        f"the paper's {_pair(paper_max)} rad. These maxima are transients: {where}. |e_m| "
+        f"exceeds the paper's value for {_pair([1e3 * a for a in above])} ms of the "
+        f"{nn.time[-1] - nn.time[0]:g} s run, and in the read-out windows it stays below "
+        f"{_fmt4(windows)} rad."
+    )
+    return "\n".join((fig8, fig10, elbow)) + "\n"
+
+
+# --- parameters -----------------------------------------------------------------------------
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_cell(v) for v in value) + "]"
+    return str(value).replace("|", "\\|")
+
+
+def flatten(value, prefix: str = "") -> dict[str, str]:
+    """Dotted key -> table cell of every leaf of a JSON-like description. A list of tables with
+    the same keys becomes one key per field, its values listed (``true_motors.R`` = [3.5, 3.5]);
+    other lists of tables are indexed (``torques[0].time``)."""
+    if isinstance(value, dict):
+        if not value:
+            return {prefix: "{}"} if prefix else {}
+        out: dict[str, str] = {}
+        for k, v in value.items():
+            out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(value, list | tuple) and value and all(isinstance(v, dict) for v in value):
+        keys = list(value[0])
+        if all(list(v) == keys for v in value) and keys:
+            merged = {k: [v[k] for v in value] for k in keys}
+            if not any(isinstance(x, dict) for vals in merged.values() for x in vals):
+                return {f"{prefix}.{k}": _cell(vals) for k, vals in merged.items()}
+        out = {}
+        for i, v in enumerate(value):
+            out.update(flatten(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: _cell(value)}
+
+
+def parameter_table(results: Mapping[str, Result]) -> str:
+    """Every entry of each run's scenario description, one row per parameter, one column per
+    run; the set-up record (how gains and gears were chosen and checked) in a second table."""
+    descs = {name: r.config.get("scenario", {}) for name, r in results.items()}
+    parts = []
+    for title, pick in (
+        ("", lambda d: {k: v for k, v in d.items() if k != "setup"}),
+        ("Set-up record", lambda d: {"setup": d.get("setup")} if d.get("setup") else {}),
+    ):
+        flat = {name: flatten(pick(d)) for name, d in descs.items()}
+        keys = sorted({k for f in flat.values() for k in f})
+        if not keys:
+            continue
+        if title and len(flat) > 1 and all(f == next(iter(flat.values())) for f in flat.values()):
+            flat = {"all runs": next(iter(flat.values()))}  # one set-up for every run
+        if title:
+            parts += [f"{title}:", ""]
+        parts.append("| parameter | " + " | ".join(f"`{n}`" for n in flat) + " |")
+        parts.append("|---" * (len(flat) + 1) + "|")
+        for k in keys:
+            parts.append(f"| `{k}` | " + " | ".join(f.get(k, "-") for f in flat.values()) + " |")
+        parts.append("")
+    head = (
+        "Each run's scenario as recorded in its JSON (SI units: the unit is in the key, motor "
+        "fields as `notc_pin.models.DCMotor`: R [ohm], L [H], K_b [V s/rad], K_m [N m/A], "
+        "J_m [kg m^2], B_m [N m s/rad], n [-]; per-joint lists are shoulder, elbow; `-`: not "
+        "in that run)."
+    )
+    return "\n".join([head, "", *parts]).rstrip("\n")
+
+
+# --- figures --------------------------------------------------------------------------------
+
+
+def figure_file(key: int | str) -> str:
+    """File name of a paper figure (4-10: ``fig04.png``) or an extra one (``em_log.png``)."""
+    return f"fig{key:02d}.png" if isinstance(key, int) else f"{key}.png"
+
+
+def figure_caption(key: int | str) -> str:
+    return FIGURES[key][2] if isinstance(key, int) else EXTRA_FIGURES[key][2]
+
+
+def draw_figure(
+    key: int | str,
+    results: Mapping[str, Result],
+    marks: Mapping[str, plots.Marks] | None = None,
+):
+    """The matplotlib Figure of paper figure ``key`` (4-10) or of an extra one (a key of
+    :data:`EXTRA_FIGURES`), marked with its first scenario's ``marks``."""
+    if isinstance(key, int):
+        scenario, fn, title = FIGURES[key]
+        names = (scenario,)
+    else:
+        names, fn, title = EXTRA_FIGURES[key]
+    mk = (marks or {}).get(names[0], plots.NO_MARKS)
+    if isinstance(key, int) or len(names) == 1:
+        return fn(results[names[0]], title, mk)
+    runs = {f"{RUN_LABELS.get(s, s)} ({s})": results[s] for s in names}
+    return fn(runs, title, mk)
+
+
+def write_figure(
+    key: int | str,
+    results: Mapping[str, Result],
+    out_dir: str | Path,
+    marks: Mapping[str, plots.Marks] | None = None,
+) -> Path:
+    """Draw figure ``key`` (see :func:`draw_figure`) and write it as :func:`figure_file`."""
+    return plots.save(draw_figure(key, results, marks), Path(out_dir) / figure_file(key))

@@ -7,7 +7,15 @@ import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from notc_pin.analysis.paper import FIGURES, report_markdown, write_figure
+from notc_pin.analysis.paper import (
+    EXTRA_FIGURES,
+    FIGURES,
+    figure_caption,
+    figure_file,
+    report_markdown,
+    write_figure,
+)
+from notc_pin.analysis.plots import Marks
 from notc_pin.apps.runner import run
 from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 from notc_pin.scenarios.scenario import Scenario
@@ -33,21 +41,31 @@ def run_scenarios(
     return results, seconds
 
 
+def marks_of(scenario: Scenario) -> Marks:
+    """What a scenario's figures mark: its step disturbance's time and its metric windows."""
+    step = scenario.disturbance
+    return Marks(None if step is None else step.time, scenario.windows)
+
+
 def reproduce(
     out_dir: str | Path,
     scenarios: dict[str, Scenario] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> tuple[str, dict[str, Result]]:
-    """Run every paper scenario, write CSV/JSON results, Figs. 4-10 and report.md in ``out_dir``."""
+    """Run every paper scenario, write CSV/JSON results, Figs. 4-10, the extra figures
+    (:data:`notc_pin.analysis.paper.EXTRA_FIGURES`) and report.md in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = PAPER_SCENARIOS if scenarios is None else scenarios
     results, seconds = run_scenarios(scenarios, scenarios, log)
     for name, res in results.items():
         res.save(out, name)
-    for number in FIGURES:
-        write_figure(number, results, out)
-    text = report_markdown(results, seconds)
+    marks = {name: marks_of(sc) for name, sc in scenarios.items() if name in results}
+    figures = {}
+    for key in (*FIGURES, *EXTRA_FIGURES):
+        write_figure(key, results, out, marks)
+        figures[figure_file(key)] = figure_caption(key)
+    text = report_markdown(results, seconds, marks, figures)
     (out / "report.md").write_text(text, encoding="utf-8")
     return text, results
 
@@ -62,6 +80,7 @@ def figure_main(number: int, argv: list[str] | None = None) -> int:
     scenario = FIGURES[number][0]
     results, _ = run_scenarios([scenario], log=lambda s: print(s, file=sys.stderr))
     results[scenario].save(args.out, scenario)
-    path = write_figure(number, results, args.out)
+    marks = {scenario: marks_of(PAPER_SCENARIOS[scenario])}
+    path = write_figure(number, results, args.out, marks)
     print(path)
     return 0
