@@ -272,7 +272,7 @@ def report_markdown(
 def _fmt4(x: float) -> str:
     if x == 0 or not math.isfinite(x):
         return _fmt(x)
-    return f"{x:.4g}" if abs(x) >= 1e-3 else f"{x:.3e}"
+    return f"{x:.4g}" if abs(x) >= 9.9995e-4 else f"{x:.3e}"
 
 
 def _pair(values) -> str:
@@ -372,7 +372,7 @@ def explanations(results: Mapping[str, Result], marks: Mapping[str, plots.Marks]
         f"- **The whole-run maximum error with NOTC** is {_pair(em.max(axis=0))} rad against "
         f"the paper's {_pair(paper_max)} rad. These maxima are transients: {where}. |e_m| "
         f"exceeds the paper's value for {_pair([1e3 * a for a in above])} ms of the "
-        f"{nn.time[-1] - nn.time[0]:g} s run, and in the read-out windows it stays below "
+        f"{nn.time[-1] - nn.time[0]:g} s run, and in the read-out windows it is at most "
         f"{_fmt4(windows)} rad."
     )
     return "\n".join((fig8, fig10, elbow)) + "\n"

@@ -128,7 +128,8 @@ def add_step_inset(ax, t: np.ndarray, curves, marks: Marks, settle: float | None
 
 
 def _legend(fig, axes) -> None:
-    """One legend for the marks (windows, event) under the panels, and room for it."""
+    """One legend for the marks (windows, event) under the panels (constrained layout makes
+    room for it when the figure is drawn)."""
     handles, labels = [], []
     for ax in np.ravel(axes):
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
@@ -136,10 +137,7 @@ def _legend(fig, axes) -> None:
                 handles.append(h)
                 labels.append(lab)
     if handles:
-        fig.legend(handles, labels, loc="lower center", ncol=len(handles), fontsize=8)
-        fig.tight_layout(rect=(0, 0.06, 1, 1))
-    else:
-        fig.tight_layout()
+        fig.legend(handles, labels, loc="outside lower center", ncol=len(handles), fontsize=8)
 
 
 def _settle(result: Result, j: int) -> float | None:
@@ -153,7 +151,9 @@ def motor_tracking(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.F
     """Desired and actual motor positions (top) and motor position error e_m (bottom, with an
     inset on the step), per joint."""
     nv = result.nv
-    fig, axes = plt.subplots(2, nv, figsize=(5.0 * nv, 6.4), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        2, nv, figsize=(5.0 * nv, 6.4), sharex=True, squeeze=False, layout="constrained"
+    )
     t = result.time
     for j in range(nv):
         ax = axes[0, j]
@@ -182,7 +182,7 @@ def _per_joint(
 ) -> plt.Figure:
     """One panel per joint; ``curves`` is a list of ((N, nv) array, style, label)."""
     nv = result.nv
-    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False, layout="constrained")
     t = result.time
     for j in range(nv):
         ax = axes[0, j]
@@ -225,7 +225,7 @@ def error_overlay(results: Mapping[str, Result], title: str, marks: Marks = NO_M
         raise ConfigError("error_overlay needs at least one result")
     first = runs[0][1]
     nv = first.nv
-    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False, layout="constrained")
     for j in range(nv):
         ax = axes[0, j]
         for k, (label, r) in enumerate(runs):
@@ -249,7 +249,9 @@ def notc_signals(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.Fig
     if missing:
         raise ConfigError(f"the result has no NOTC signals {missing} (not a NOTC run)")
     nv = result.nv
-    fig, axes = plt.subplots(1, nv + 1, figsize=(4.6 * (nv + 1), 4.0), squeeze=False)
+    fig, axes = plt.subplots(
+        1, nv + 1, figsize=(4.6 * (nv + 1), 4.0), squeeze=False, layout="constrained"
+    )
     t = result.time
     for j in range(nv):
         ax = axes[0, j]
@@ -285,7 +287,7 @@ def voltage_supply(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.F
     """Applied motor voltage [V] against the commanded one and the +-supply lines of the drive;
     a run without a drive (or without a supply limit) says so on each panel."""
     nv = result.nv
-    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False)
+    fig, axes = plt.subplots(1, nv, figsize=(5.0 * nv, 4.0), squeeze=False, layout="constrained")
     t = result.time
     vs = supply_voltage(result)
     for j in range(nv):
@@ -329,7 +331,12 @@ def joint_error(results: Mapping[str, Result], title: str, marks: Marks = NO_MAR
         raise ConfigError("joint_error needs at least one result")
     nv = runs[0][1].nv
     fig, axes = plt.subplots(
-        len(runs), nv, figsize=(5.0 * nv, 3.0 * len(runs) + 0.8), sharex=True, squeeze=False
+        len(runs),
+        nv,
+        figsize=(5.0 * nv, 3.0 * len(runs) + 0.8),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
     )
     for i, (label, r) in enumerate(runs):
         e = r["q_des"] - r["q"]
