@@ -306,3 +306,16 @@ def test_legend_names_the_windows_and_the_step():
 def test_marks_are_validated(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         plots.Marks(**kwargs)
+
+
+def test_curves_are_named_in_the_figure_legend_not_over_the_panels():
+    fig = plots.pd_ffc_output(synthetic(), "t", marks_of(scenario()))
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels[:2] == ["$V_{pd} + V_{ffc}$", "$V_{ffc}$"]
+    r = synthetic()
+    np.testing.assert_array_equal(
+        fig.axes[0].get_lines()[0].get_ydata(), r["v_pd"][:, 0] + r["v_ffc"][:, 0]
+    )
+    np.testing.assert_array_equal(fig.axes[1].get_lines()[1].get_ydata(), r["v_ffc"][:, 1])

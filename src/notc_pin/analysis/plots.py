@@ -128,16 +128,17 @@ def add_step_inset(ax, t: np.ndarray, curves, marks: Marks, settle: float | None
 
 
 def _legend(fig, axes) -> None:
-    """One legend for the marks (windows, event) under the panels (constrained layout makes
-    room for it when the figure is drawn)."""
+    """One legend under the panels for the labelled curves and the marks (windows, event), so
+    none covers a panel or an inset (constrained layout makes room when the figure is drawn)."""
     handles, labels = [], []
     for ax in np.ravel(axes):
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            if (lab.endswith(" window") or lab.startswith("step at")) and lab not in labels:
+            if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncol=len(handles), fontsize=8)
+        ncol = min(len(handles), 4)
+        fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8)
 
 
 def _settle(result: Result, j: int) -> float | None:
@@ -161,7 +162,6 @@ def motor_tracking(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.F
         ax.plot(t, result["thm"][:, j], "C0", lw=1.0, label="actual")
         ax.set_ylabel("motor position [rad]")
         ax.set_title(_joint_label(result, j))
-        ax.legend(loc="best", fontsize=8)
         mark_time_axis(ax, marks)
         ax = axes[1, j]
         em = result["em"][:, j]
@@ -188,13 +188,11 @@ def _per_joint(
         ax = axes[0, j]
         mine = [(y[:, j], style, label) for y, style, label in curves]
         for y, style, label in mine:
-            ax.plot(t, y, style, lw=1.0, label=label)
+            ax.plot(t, y, style, lw=1.0, label=label if len(curves) > 1 else None)
         ax.set_title(_joint_label(result, j))
         ax.set_xlabel("time [s]")
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-        if len(curves) > 1:
-            ax.legend(loc="best", fontsize=8)
         mark_time_axis(ax, marks)
         add_step_inset(ax, t, mine, marks, _settle(result, j) if settle else None)
     fig.suptitle(title)
@@ -236,7 +234,6 @@ def error_overlay(results: Mapping[str, Result], title: str, marks: Marks = NO_M
         ax.set_xlabel("time [s]")
         ax.set_ylabel("$|e_m|$ [rad] (log scale)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
         mark_time_axis(ax, marks)
     fig.suptitle(title)
     _legend(fig, axes)
@@ -317,7 +314,6 @@ def voltage_supply(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.F
         ax.set_xlabel("time [s]")
         ax.set_ylabel("motor voltage [V]")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
         mark_time_axis(ax, marks)
     fig.suptitle(title)
     _legend(fig, axes)
