@@ -192,6 +192,7 @@ def test_explanations_are_measured_from_the_runs():
     assert "changes by only 0.001 / 0 N m" in text  # 0.088 N m / 88
     assert "is 0.004 / 0.0094 N m" in text
     assert "V_pd rises by 0.31 / 0.74 V" in text
+    assert "K_b = 0.053 / 0.053 V s/rad against the true 0.047 / 0.047" in text  # the records
     # Fig. 10: the ramp values are V_ffc
     assert (
         "V_pd + V_ffc is -0.5001 / -1.25 V with NOTC, of which V_pd is -1.000e-04 / -2.000e-05"
@@ -240,3 +241,28 @@ def test_extra_overlay_labels_the_runs():
     labels = [ln.get_label() for ln in fig.axes[0].get_lines() if ln.get_gid() != "event"]
     assert labels == ["CT, no NOTC (ct-disturbed)", "CT + NOTC (notc-disturbed)"]
     assert fig.axes[0].get_yscale() == "log"
+
+
+@pytest.mark.slow
+def test_reproduce_writes_every_figure_and_links_it(tmp_path):
+    """reproduce on 2 s versions of the paper's runs (step at 1 s): every figure file, each
+    linked from report.md, and the explanations read in those runs' own windows."""
+    from notc_pin.apps.reproduce import reproduce
+    from notc_pin.scenarios.catalogue import paper_scenario
+
+    windows = Windows(dwell_before=(0.8, 1.0), ramp=(1.6, 1.9), dwell_after=(1.9, 2.0))
+    scenarios = {}
+    for name in ("ct-structured", "ct-disturbed", "notc-disturbed"):
+        sc = paper_scenario(name).with_(duration=2.0, windows=windows)
+        if sc.disturbance is not None:
+            sc = sc.with_(disturbance=StepDisturbance(1.0, sc.disturbance.torque))
+        scenarios[name] = sc
+    text, results = reproduce(tmp_path, scenarios)
+    assert (tmp_path / "report.md").read_text(encoding="utf-8") == text
+    for key in (*paper.FIGURES, *paper.EXTRA_FIGURES):
+        name = paper.figure_file(key)
+        assert (tmp_path / name).stat().st_size > 10_000, name
+        assert f"]({name})" in text
+    assert "In the ramp window [1.6, 1.9) s" in text
+    peak = results["notc-disturbed"].metrics["em_maxabs_run_rad"]
+    assert f"is {paper._pair(peak)} rad against the paper's" in text

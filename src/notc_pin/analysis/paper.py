@@ -289,6 +289,19 @@ def _true_motors(result: Result) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
+def _motor_gap(result: Result) -> str:
+    """The controller's and the true motors' K_b, R and B_m, per joint, from the run's record."""
+    sc = result.config["scenario"]
+    model, true = sc["model_motors"], sc["true_motors"]
+    parts = []
+    for key, unit in (("K_b", "V s/rad"), ("R", "ohm"), ("B_m", "N m s/rad")):
+        parts.append(
+            f"{key} = {_pair(m[key] for m in model)} {unit} against the true "
+            f"{_pair(m[key] for m in true)}"
+        )
+    return "; ".join(parts)
+
+
 def _events(result: Result, step_time: float | None) -> list[tuple[float, str]]:
     """Times [s] where the run changes: its start, the step, the reference's move starts/ends."""
     events = [(float(result.time[0]), "the start of the run")]
@@ -337,9 +350,9 @@ def explanations(results: Mapping[str, Result], marks: Mapping[str, plots.Marks]
         f"{_pair(d_nn)} V from the dwell to the ramp, and (K_m / R) times that is "
         f"{_pair(km_r * d_nn)} N m. The disturbance torque counts V_nn as compensation of the "
         f"load, but during a move the network also cancels the feedforward's motor-model error: "
-        f"V_ffc ({_pair(ffc_ramp)} V in the ramp) inverts the controller's motor model, whose "
-        f"larger K_b and R B_m / K_m ask for more back-EMF and friction voltage than the true "
-        f"motor needs. Without NOTC the PD carries the same correction (in `ct-disturbed` V_pd "
+        f"V_ffc ({_pair(ffc_ramp)} V in the ramp) inverts the controller's motor model "
+        f"({_motor_gap(nn)}), so along a move it asks for a different back-EMF and friction voltage "
+        f"than the true motor needs. Without NOTC the PD carries the same correction (in `ct-disturbed` V_pd "
         f"rises by {_pair(d_pd_ct)} V from the dwell to the ramp), which the disturbance torque "
         f"does not count, so Fig. 7 has no plateaus."
     )
