@@ -187,6 +187,17 @@ def test_inset_marks_the_elimination_time_of_the_metrics():
         assert f"{(8, 10)[j]} ms" in ax.get_xlabel()
 
 
+@pytest.mark.parametrize("never", [float("inf"), None])  # None: inf as a saved result stores it
+def test_inset_says_when_the_step_is_never_eliminated(never):
+    r = synthetic()
+    r.metrics["elimination_time_s"] = [never, 0.01]
+    fig = plots.motor_disturbance(r, "t", marks_of(scenario()))
+    shoulder, elbow = insets(fig)
+    assert "never eliminated" in shoulder.get_xlabel()
+    assert not [ln for ln in shoulder.get_lines() if ln.get_linestyle() == "--"]
+    assert "10 ms" in elbow.get_xlabel()
+
+
 def test_inset_data_is_the_panels_data_near_the_step():
     r = synthetic()
     fig = plots.motor_disturbance(r, "t", marks_of(scenario()))

@@ -4,6 +4,7 @@ inset zoom on the step."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,6 +120,8 @@ def add_step_inset(ax, t: np.ndarray, curves, marks: Marks, settle: float | None
     if settle is not None and np.isfinite(settle):
         inset.axvline(marks.event_time + settle, color="C3", ls="--", lw=0.8)
         heading += f"; settled after {1e3 * settle:.0f} ms"
+    elif settle is not None:
+        heading += "; never eliminated"
     inset.set_xlabel(heading, fontsize=6, labelpad=1)
     inset.set_xlim(*zoom)
     inset.tick_params(labelsize=6)
@@ -142,10 +145,12 @@ def _legend(fig, axes) -> None:
 
 
 def _settle(result: Result, j: int) -> float | None:
+    """Joint ``j``'s elimination time [s] from the metrics (inf: never; a saved result stores
+    inf as null), or None when the run has none."""
     times = result.metrics.get("elimination_time_s")
-    if not times or j >= len(times) or times[j] is None:
+    if not times or j >= len(times):
         return None
-    return float(times[j])
+    return math.inf if times[j] is None else float(times[j])
 
 
 def motor_tracking(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.Figure:
