@@ -238,8 +238,12 @@ def test_paper_figure_carries_the_scenarios_marks():
 
 def test_extra_overlay_labels_the_runs():
     fig = paper.draw_figure("em_log", runs(), {"ct-disturbed": MARKS})
-    labels = [ln.get_label() for ln in fig.axes[0].get_lines() if ln.get_gid() != "event"]
+    lines = fig.axes[0].get_lines()
+    labels = [ln.get_label() for ln in lines if ln.get_gid() is None]
     assert labels == ["CT, no NOTC (ct-disturbed)", "CT + NOTC (notc-disturbed)"]
+    # the paper's whole-run |e_m| (0.006 rad, Fig. 6) as a line
+    (bound,) = [ln for ln in lines if (ln.get_gid() or "").startswith("level:")]
+    assert list(bound.get_ydata()) == [0.006, 0.006]
     assert fig.axes[0].get_yscale() == "log"
 
 

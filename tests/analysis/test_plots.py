@@ -215,7 +215,7 @@ def test_error_overlay_is_logarithmic_and_overlays_both_runs():
     for j, ax in enumerate(axes):
         assert ax.get_yscale() == "log"
         assert "[rad]" in ax.get_ylabel() and "|e_m|" in ax.get_ylabel()
-        data = [ln for ln in ax.get_lines() if ln.get_gid() != "event"]
+        data = [ln for ln in ax.get_lines() if ln.get_gid() is None]
         assert [ln.get_label() for ln in data] == ["without NOTC", "with NOTC"]
         for ln, res in zip(data, (ct, r), strict=True):
             y = np.asarray(ln.get_ydata(), float)
@@ -223,6 +223,13 @@ def test_error_overlay_is_logarithmic_and_overlays_both_runs():
             ok = expected > 0
             np.testing.assert_array_equal(y[ok], expected[ok])
             assert np.all(np.isnan(y[~ok]))  # zeros are not plotted on the log axis
+
+
+def test_error_overlay_draws_the_given_levels():
+    fig = plots.error_overlay({"a": synthetic()}, "t", levels={"bound": 0.006})
+    for ax in main_axes(fig):
+        (line,) = [ln for ln in ax.get_lines() if ln.get_gid() == "level:bound"]
+        assert list(line.get_ydata()) == [0.006, 0.006]
 
 
 def test_notc_signals_show_v_nn_and_the_weight_norm():

@@ -41,12 +41,19 @@ FIGURES: dict[int, tuple[str, Callable, str]] = {
     10: ("notc-disturbed", plots.pd_ffc_output, "Fig. 10: PD + FFC outputs after adding NOTC"),
 }
 
+
+def _em_log(runs: Mapping[str, Result], title: str, marks: plots.Marks):
+    """The |e_m| overlay with the paper's whole-run bound as a line (the largest of its joints)."""
+    bound = max(next(pn.paper for pn in PAPER_NUMBERS if pn.metric == "em_maxabs_run_rad"))
+    return plots.error_overlay(runs, title, marks, {f"paper: |e_m| about {bound:g} rad": bound})
+
+
 # figures beyond the paper's: file stem -> (scenarios, plot function, title); a plot of one
 # scenario gets its Result, of several a {label: Result} mapping
 EXTRA_FIGURES: dict[str, tuple[tuple[str, ...], Callable, str]] = {
     "em_log": (
         ("ct-disturbed", "notc-disturbed"),
-        plots.error_overlay,
+        _em_log,
         "Motor position error |e_m| without and with NOTC (log scale)",
     ),
     "joint_error": (

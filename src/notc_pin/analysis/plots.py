@@ -221,8 +221,14 @@ def pd_ffc_output(result: Result, title: str, marks: Marks = NO_MARKS) -> plt.Fi
     return _per_joint(result, curves, "voltage [V]", title, marks)
 
 
-def error_overlay(results: Mapping[str, Result], title: str, marks: Marks = NO_MARKS) -> plt.Figure:
-    """|e_m| [rad, motor side] of several runs (e.g. with and without NOTC) on a log scale."""
+def error_overlay(
+    results: Mapping[str, Result],
+    title: str,
+    marks: Marks = NO_MARKS,
+    levels: Mapping[str, float] | None = None,
+) -> plt.Figure:
+    """|e_m| [rad, motor side] of several runs (e.g. with and without NOTC) on a log scale, with
+    horizontal lines at ``levels`` (label -> |e_m| [rad], e.g. a published bound)."""
     runs = list(results.items())
     if not runs:
         raise ConfigError("error_overlay needs at least one result")
@@ -234,6 +240,9 @@ def error_overlay(results: Mapping[str, Result], title: str, marks: Marks = NO_M
         for k, (label, r) in enumerate(runs):
             y = np.abs(r["em"][:, j])
             ax.plot(r.time, np.where(y > 0, y, np.nan), f"C{k}", lw=0.8, label=label)
+        for k, (label, level) in enumerate((levels or {}).items()):
+            line = ax.axhline(level, color=f"C{3 + k}", ls="--", lw=0.9, label=label)
+            line.set_gid(f"level:{label}")
         ax.set_yscale("log")
         ax.set_title(_joint_label(first, j))
         ax.set_xlabel("time [s]")
