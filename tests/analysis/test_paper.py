@@ -225,6 +225,17 @@ def test_explanations_need_both_runs_and_their_windows():
     assert "## What the figures show" not in text and "## Parameters" in text
 
 
+def test_explanations_say_why_they_are_not_measured():
+    r = runs()
+    r["notc-disturbed"].status = "diverged"
+    assert paper.explanations(r, {"notc-disturbed": MARKS}) == (
+        "- Not measured: notc-disturbed did not end ok.\n"
+    )
+    r = runs()
+    late = plots.Marks(STEP, Windows((0.4, 0.6), (0.1, 0.3), (1.5, 2.0)))  # after the run
+    assert "Not measured: window [1.5, 2.0) s" in paper.explanations(r, {"notc-disturbed": late})
+
+
 def test_paper_figure_carries_the_scenarios_marks():
     results = runs()
     fig = paper.draw_figure(8, results, {"notc-disturbed": MARKS})

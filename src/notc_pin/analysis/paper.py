@@ -16,6 +16,7 @@ import numpy as np
 
 from notc_pin.analysis import plots
 from notc_pin.analysis.metrics import window_mean
+from notc_pin.errors import ConfigError
 from notc_pin.sim import Result
 
 # figure number -> (scenario, plot function, title)
@@ -332,11 +333,22 @@ def _after(events, t: float) -> str:
 def explanations(results: Mapping[str, Result], marks: Mapping[str, plots.Marks]) -> str:
     """Fig. 8's ramp plateaus, Fig. 10's ramp values and the whole-run error maxima, each
     measured from the runs ``ct-disturbed`` and ``notc-disturbed`` in the windows of ``marks``;
-    '' when those runs or their windows are missing."""
+    '' when those runs or their windows are missing, one line saying why when they cannot be
+    read (a run that did not end ok)."""
     ct, nn = results.get("ct-disturbed"), results.get("notc-disturbed")
     mk = marks.get("notc-disturbed")
     if ct is None or nn is None or mk is None or mk.windows is None:
         return ""
+    bad = [name for name, r in (("ct-disturbed", ct), ("notc-disturbed", nn)) if r.status != "ok"]
+    if bad:
+        return f"- Not measured: {', '.join(bad)} did not end ok.\n"
+    try:
+        return _explanations(ct, nn, mk)
+    except (ConfigError, KeyError) as exc:  # a window outside the run, a missing signal
+        return f"- Not measured: {exc}\n"
+
+
+def _explanations(ct: Result, nn: Result, mk: plots.Marks) -> str:
     ramp, dwell, after = mk.windows.ramp, mk.windows.dwell_before, mk.windows.dwell_after
 
     def mean(r: Result, signal: str, w) -> np.ndarray:
