@@ -258,26 +258,54 @@ def test_extra_overlay_labels_the_runs():
     assert fig.axes[0].get_yscale() == "log"
 
 
-@pytest.mark.slow
-def test_reproduce_writes_every_figure_and_links_it(tmp_path):
-    """reproduce on 2 s versions of the paper's runs (step at 1 s): every figure file, each
-    linked from report.md, and the explanations read in those runs' own windows."""
+SHORT_WINDOWS = Windows(dwell_before=(0.8, 1.0), ramp=(1.6, 1.9), dwell_after=(1.9, 2.0))
+
+
+@pytest.fixture(scope="module")
+def short_reproduce(tmp_path_factory):
+    """reproduce on 2 s versions of the paper's runs (step at 1 s, the first move from 1.5 s)."""
     from notc_pin.apps.reproduce import reproduce
     from notc_pin.scenarios.catalogue import paper_scenario
 
-    windows = Windows(dwell_before=(0.8, 1.0), ramp=(1.6, 1.9), dwell_after=(1.9, 2.0))
     scenarios = {}
     for name in ("ct-structured", "ct-disturbed", "notc-disturbed"):
-        sc = paper_scenario(name).with_(duration=2.0, windows=windows)
+        sc = paper_scenario(name).with_(duration=2.0, windows=SHORT_WINDOWS)
         if sc.disturbance is not None:
             sc = sc.with_(disturbance=StepDisturbance(1.0, sc.disturbance.torque))
         scenarios[name] = sc
-    text, results = reproduce(tmp_path, scenarios)
-    assert (tmp_path / "report.md").read_text(encoding="utf-8") == text
+    out = tmp_path_factory.mktemp("reproduce")
+    text, results = reproduce(out, scenarios)
+    return out, text, results
+
+
+@pytest.mark.slow
+def test_reproduce_writes_every_figure_and_links_it(short_reproduce):
+    out, text, results = short_reproduce
+    assert (out / "report.md").read_text(encoding="utf-8") == text
     for key in (*paper.FIGURES, *paper.EXTRA_FIGURES):
         name = paper.figure_file(key)
-        assert (tmp_path / name).stat().st_size > 10_000, name
+        assert (out / name).stat().st_size > 10_000, name
         assert f"]({name})" in text
     assert "In the ramp window [1.6, 1.9) s" in text
     peak = results["notc-disturbed"].metrics["em_maxabs_run_rad"]
     assert f"is {paper._pair(peak)} rad against the paper's" in text
+
+
+@pytest.mark.slow
+def test_fig8_plateau_is_the_feedforwards_motor_model_error(short_reproduce):
+    """The explanation's claim, checked by hand: in the cruise of a move the NOTC run's
+    disturbance torque rises by (K_m / R) times the voltage by which the feedforward's motor
+    model misses the true motor at the cruise velocity, n v ((R^ B^ / K^ + K^) - (R B / K + K))
+    (Table I motors, K_b = K_m; the inductance terms vanish at constant velocity)."""
+    _, text, results = short_reproduce
+    r = results["notc-disturbed"]
+    t0, t1 = SHORT_WINDOWS.ramp
+    b0, b1 = SHORT_WINDOWS.dwell_before
+    inside, before = (r.time >= t0) & (r.time < t1), (r.time >= b0) & (r.time < b1)
+    plateau = r["dist_motor"][inside].mean(axis=0) - r["dist_motor"][before].mean(axis=0)
+    n, v = np.array([88.0, 210.0]), -0.048  # gears, cruise joint velocity [rad/s]
+    true_c = 3.5 * 1e-4 / 0.047 + 0.047  # V s/rad, true motor
+    model_c = 4.0 * 1e-3 / 0.053 + 0.053  # V s/rad, the controller's motor model
+    expected = (0.047 / 3.5) * n * abs(v) * (model_c - true_c)  # N m
+    np.testing.assert_allclose(plateau, expected, rtol=0.03)
+    assert f"is {paper._pair(r['dist_motor'][inside].mean(axis=0))} N m" in text
