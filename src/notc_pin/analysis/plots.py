@@ -87,16 +87,18 @@ def mark_time_axis(ax, marks: Marks) -> None:
 
 def _free_corner(ax, t: np.ndarray, ys: list[np.ndarray]) -> list[float]:
     """Inset bounds [x0, y0, w, h] (axes fraction) in the corner the curves cross least."""
-    boxes = ([0.58, 0.52, 0.4, 0.4], [0.58, 0.12, 0.4, 0.4], [0.08, 0.52, 0.4, 0.4])
+    boxes = ([0.58, 0.5, 0.4, 0.36], [0.58, 0.12, 0.4, 0.36], [0.08, 0.5, 0.4, 0.36])
     (x_lo, x_hi), (y_lo, y_hi) = ax.get_xlim(), ax.get_ylim()
     xs = (np.asarray(t) - x_lo) / (x_hi - x_lo)
     scale = (y_hi - y_lo) if y_hi > y_lo else 1.0
+    pad = 0.06  # curves just outside a box are hidden by its tick labels
     counts = []
     for x0, y0, w, h in boxes:
         n = 0
         for y in ys:
             yy = (np.asarray(y) - y_lo) / scale
-            n += int(np.count_nonzero((xs > x0) & (xs < x0 + w) & (yy > y0) & (yy < y0 + h)))
+            in_x = (xs > x0 - pad) & (xs < x0 + w + pad)
+            n += int(np.count_nonzero(in_x & (yy > y0 - pad) & (yy < y0 + h + pad)))
         counts.append(n)
     return boxes[int(np.argmin(counts))]
 
@@ -112,6 +114,7 @@ def add_step_inset(ax, t: np.ndarray, curves, marks: Marks, settle: float | None
     ax.autoscale_view()
     inset = ax.inset_axes(_free_corner(ax, t, [c[0] for c in curves]))
     inset.set_gid("step-inset")
+    inset.set_in_layout(False)  # inside its panel: the layout need not measure it
     sel = (t >= zoom[0]) & (t <= zoom[1])
     for y, style, label in curves:
         inset.plot(t[sel], y[sel], style, lw=1.0, label=label)
