@@ -192,6 +192,7 @@ def test_explanations_are_measured_from_the_runs():
     assert "changes by only 0.001 / 0 N m" in text  # 0.088 N m / 88
     assert "is 0.004 / 0.0094 N m" in text
     assert "V_pd rises by 0.31 / 0.74 V" in text
+    assert "in Fig. 7 it changes by only 0 / 0 N m" in text  # constant in the synthetic CT run
     assert "K_b = 0.053 / 0.053 V s/rad against the true 0.047 / 0.047" in text  # the records
     # Fig. 10: the ramp values are V_ffc
     assert (

@@ -359,6 +359,7 @@ def _explanations(ct: Result, nn: Result, mk: plots.Marks) -> str:
     d_nn = mean(nn, "v_nn", ramp) - mean(nn, "v_nn", dwell)
     d_load = (mean(nn, "tau_load", ramp) - mean(nn, "tau_load", dwell)) / n
     d_pd_ct = mean(ct, "v_pd", ramp) - mean(ct, "v_pd", dwell)
+    d_ct = mean(ct, "dist_motor", ramp) - mean(ct, "dist_motor", dwell)
     ffc_ramp = mean(nn, "v_ffc", ramp)
     w = f"[{ramp[0]:g}, {ramp[1]:g}) s"
     fig8 = (
@@ -373,7 +374,8 @@ def _explanations(ct: Result, nn: Result, mk: plots.Marks) -> str:
         f"({_motor_gap(nn)}), so along a move it asks for a different back-EMF and friction voltage "
         f"than the true motor needs. Without NOTC the PD carries the same correction (in `ct-disturbed` V_pd "
         f"rises by {_pair(d_pd_ct)} V from the dwell to the ramp), which the disturbance torque "
-        f"does not count, so Fig. 7 has no plateaus."
+        f"does not count: in Fig. 7 it changes by only {_pair(d_ct)} N m from the dwell to the "
+        f"ramp."
     )
     pd_ramp = mean(nn, "v_pd", ramp)
     sum_ramp = mean(nn, "v_pd_ffc", ramp)
