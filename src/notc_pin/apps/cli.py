@@ -60,8 +60,8 @@ def cmd_reproduce(args) -> int:
             for name in ("ct-disturbed", "notc-disturbed"):
                 path = viewer.export_html(results[name], Path(args.out) / f"{name}.html")
                 _log(f"  playback: {path}")
-    print(text)
-    _log(f"wrote results, fig04.png ... fig10.png and report.md to {args.out}")
+    print(text.split("\n## ", 1)[0])  # the comparison table; report.md holds the rest
+    _log(f"wrote the results, the figures and report.md (figures, parameters) to {args.out}")
     return 0
 
 
