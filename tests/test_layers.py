@@ -4,6 +4,7 @@ Read from the source with the AST (module-level imports and imports inside funct
 the test does not depend on what happens to be imported at run time."""
 
 import ast
+import functools
 import os
 import subprocess
 import sys
@@ -57,10 +58,16 @@ def imports_of(name: str, path: Path, known: set[str]) -> set[str]:
     return found
 
 
-def graph() -> dict[str, set[str]]:
+@functools.cache
+def _graph() -> tuple[tuple[str, frozenset[str]], ...]:
     mods = _modules()
     known = set(mods) - {PKG}
-    return {m: imports_of(m, f, known) for m, f in mods.items()}
+    return tuple((m, frozenset(imports_of(m, f, known))) for m, f in mods.items())
+
+
+def graph() -> dict[str, set[str]]:
+    """Module -> the package's modules it imports (parsed once per test session; a fresh copy)."""
+    return {m: set(deps) for m, deps in _graph()}
 
 
 def cycles(g: dict[str, set[str]]) -> list[list[str]]:
