@@ -1,13 +1,13 @@
-"""The speed work must not change results: the paper's NOTC run equals a committed reference."""
+"""The speed work must not change results: the paper's NOTC run equals a committed reference.
+
+A regression guard only; test_notc_independent.py checks the same quantities against an
+independent simulation of the run."""
 
 import json
 import math
 from pathlib import Path
 
 import pytest
-
-from notc_pin.apps.runner import run
-from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 
 pytestmark = pytest.mark.slow  # end-to-end runs: `pytest -m "not slow"` skips them
 
@@ -22,9 +22,9 @@ def _close(a, b):
     return a == b or abs(a - b) <= max(REL * max(abs(a), abs(b)), ABS)
 
 
-def test_notc_disturbed_metrics_equal_reference():
+def test_notc_disturbed_metrics_equal_reference(notc_disturbed_run):
     ref = json.loads(DATA.read_text())["metrics"]
-    got = run(PAPER_SCENARIOS["notc-disturbed"]).metrics
+    got = notc_disturbed_run.metrics
     assert set(got) == set(ref)
     bad = []
     for key, want in ref.items():
