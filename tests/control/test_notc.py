@@ -9,10 +9,15 @@ two agree to a few ulps of the largest weight (rtol = 1e-13 with an absolute flo
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
 import pytest
 
-from notc_pin.control import NOTC, Controller, TwoLayerPerceptron
+from notc_pin.control import NOTC, Controller, TwoLayerPerceptron, resolve
+from notc_pin.control.notc import NOTC_SIGNALS, input_size, parse_inputs
+from notc_pin.errors import ConfigError
 from notc_pin.models import Move, RampDwellReference
 
 ALPHA = 0.045
@@ -245,3 +250,166 @@ def test_train_is_gradient_descent(sizes):
             after - before, -ALPHA * g, rtol=0, atol=1e-8 * ALPHA, err_msg=name
         )
         assert np.abs(after - before).max() > 1e-4
+
+
+# ---------------------------------------------------------------------------------------------
+# the input spec, the checks at construction, state and description
+
+
+@pytest.mark.parametrize(
+    "spec, names",
+    [
+        ("q", ("q",)),
+        (" q , dq ", ("q", "dq")),
+        ("q,v", ("q", "dq")),
+        ("ddq_des,q_des,dq_des,dq,q", ("ddq_des", "q_des", "dq_des", "dq", "q")),
+    ],
+)
+def test_parse_inputs(spec, names):
+    assert parse_inputs(spec) == names
+
+
+@pytest.mark.parametrize("spec", ["", "  ", None, 3, "q,x", "q,q", "v,dq", "q,,dq"])
+def test_parse_inputs_refuses(spec):
+    with pytest.raises(ConfigError, match="NOTC inputs"):
+        parse_inputs(spec)
+
+
+def test_input_size_counts_positions_nq_and_rates_nv():
+    """A continuous joint: nq = 3 configuration entries, nv = 2 velocity entries."""
+    assert input_size(("q",), 3, 2) == 3
+    assert input_size(("dq",), 3, 2) == 2
+    assert input_size(NOTC_SIGNALS, 3, 2) == 3 + 2 + 3 + 2 + 2
+
+
+class StatefulBase(StubBase):
+    """A base controller with an internal state of three numbers and a reference attribute."""
+
+    def __init__(self, reference=None) -> None:
+        super().__init__()
+        self.state = np.array([1.0, 2.0, 3.0])
+        if reference is not None:
+            self.reference = reference
+
+    def get_state(self):
+        return self.state.copy()
+
+    def set_state(self, state):
+        self.state[:] = state
+
+
+def test_get_and_set_state_carry_the_base_state_then_the_weights():
+    """The state is the base's, then the network's flat vector: [W1 | b1] row by row, then
+    [W2 | b2] (TwoLayerPerceptron.reset); set_state of another NOTC's state copies it all."""
+    base = StatefulBase()
+    net = randomised_network(2, seed=4)
+    notc = NOTC(base, net)
+    layers = [np.hstack([net.W1, net.b1[:, None]]), np.hstack([net.W2, net.b2[:, None]])]
+    want = np.concatenate([[1.0, 2.0, 3.0], *(x.ravel() for x in layers)])
+    np.testing.assert_array_equal(notc.get_state(), want)
+    other_base, other_net = StatefulBase(), randomised_network(2, seed=6)
+    other_base.state[:] = (-4.0, 5.0, -6.0)
+    NOTC(base, net).set_state(NOTC(other_base, other_net).get_state())
+    np.testing.assert_array_equal(base.state, (-4.0, 5.0, -6.0))
+    np.testing.assert_array_equal(net.parameters(), other_net.parameters())
+
+
+def test_reference_comes_from_the_base_when_not_given():
+    r = ref()
+    notc = NOTC(StatefulBase(reference=r), TwoLayerPerceptron(2, 3, 2, ALPHA), inputs="q_des")
+    assert notc.reference is r
+    with pytest.raises(ConfigError, match="reference"):
+        NOTC(StubBase(), TwoLayerPerceptron(2, 3, 2, ALPHA), inputs="q_des")
+
+
+def test_nq_sets_the_size_of_position_inputs():
+    net = TwoLayerPerceptron(3 + 2, 3, 2, ALPHA)
+    notc = NOTC(StubBase(), net, inputs="q,dq", nq=3)
+    assert notc.nq == 3 and notc.nv == 2
+    with pytest.raises(ConfigError, match="need 4 inputs"):
+        NOTC(StubBase(), net, inputs="q,dq")
+
+
+@pytest.mark.parametrize(
+    "kwargs, culprit",
+    [
+        ({"teaching": "v_ct"}, "teaching signal 'v_ct'"),
+        ({"network": (3, 3, 2)}, "need 2 inputs"),
+        ({"network": (2, 3, 3)}, "and 2 outputs"),
+        ({"leakage": -1e-3}, "leakage"),
+        ({"dead_zone": -1e-3}, "dead_zone"),
+        ({"output_limit": 0.0}, "output_limit"),
+        ({"freeze_when_saturated": 1}, "freeze_when_saturated"),
+        ({"clip_tolerance": -1e-12}, "clip_tolerance"),
+    ],
+)
+def test_construction_refuses(kwargs, culprit):
+    kwargs = dict(kwargs)
+    sizes = kwargs.pop("network", (2, 3, 2))
+    with pytest.raises(ConfigError, match=re.escape(culprit)):
+        NOTC(StubBase(), TwoLayerPerceptron(*sizes, ALPHA), **kwargs)
+
+
+def test_limits_at_their_allowed_ends_are_accepted():
+    notc = NOTC(StubBase(), TwoLayerPerceptron(2, 3, 2, ALPHA), leakage=0.0, dead_zone=0.0,
+                output_limit=1e-9, clip_tolerance=0.0)  # fmt: skip
+    assert (notc.leakage, notc.dead_zone, notc.output_limit, notc.clip_tolerance) == (
+        0.0,
+        0.0,
+        1e-9,
+        0.0,
+    )
+
+
+def test_reset_logs_the_norm_of_the_seeded_weights():
+    """After reset the weight norm is that of W1, b1 drawn uniform in [-0.5, 0.5] from the seed
+    (W1 first, W2 = b2 = 0), computed here from the generator itself."""
+    notc = NOTC(StubBase(), TwoLayerPerceptron(2, 3, 2, ALPHA, seed=9))
+    notc.signals["nn_weight_norm"][0] = -1.0
+    notc.signals["v_nn"][:] = 5.0
+    notc.reset()
+    rng = np.random.default_rng(9)
+    W1, b1 = rng.uniform(-0.5, 0.5, (3, 2)), rng.uniform(-0.5, 0.5, 3)
+    want = math.sqrt(np.sum(W1**2) + np.sum(b1**2))
+    assert notc.signals["nn_weight_norm"][0] == pytest.approx(want, rel=1e-14)
+    np.testing.assert_array_equal(notc.signals["v_nn"], np.zeros(2))
+
+
+def test_prepare_reaches_the_base():
+    class Recording(StubBase):
+        def prepare(self, times):
+            self.prepared = np.array(times)
+
+    base = Recording()
+    NOTC(base, TwoLayerPerceptron(2, 3, 2, ALPHA)).prepare([0.0, 1e-3])
+    np.testing.assert_array_equal(base.prepared, [0.0, 1e-3])
+
+
+def test_describe_names_every_option_with_its_value():
+    net = TwoLayerPerceptron(4, 3, 2, 0.03, seed=5, init_range=0.25, input_offset=(1, 2, 3, 4),
+                             input_scale=(0.5, 0.5, 2, 2))  # fmt: skip
+    base = StubBase()
+    notc = NOTC(base, net, teaching="other", inputs="q,v", leakage=0.1, dead_zone=0.2,
+                output_limit=3.0, freeze_when_saturated=False)  # fmt: skip
+    assert notc.describe() == {
+        "type": "NOTC",
+        "base": {"type": "StubBase"},
+        "teaching": "other",
+        "inputs": "q,v",
+        "sizes": [4, 3, 2],
+        "learning_rate": 0.03,
+        "seed": 5,
+        "init_range": 0.25,
+        "input_offset": [1.0, 2.0, 3.0, 4.0],
+        "input_scale": [0.5, 0.5, 2.0, 2.0],
+        "leakage": 0.1,
+        "dead_zone_V": 0.2,
+        "output_limit_V": 3.0,
+        "freeze_when_saturated": False,
+    }
+
+
+def test_aliases_wrap_the_paper_law():
+    assert resolve("notc") == ("ct", {})
+    assert resolve("notc-qv") == ("ct", {"inputs": "q,dq"})
+    assert resolve("notc-noct") == ("pd-ffc", {})
