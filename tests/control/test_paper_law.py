@@ -16,20 +16,26 @@ smallest planted error checked (a dropped B^ L^ product is ~1e-6 of V_ffc).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import closed_form as cf
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from notc_pin.control import IndependentJointCT
+from notc_pin.control import BuildContext, IndependentJointCT, get_factory
+from notc_pin.control.paper_law import CTParams
+from notc_pin.errors import ConfigError
 from notc_pin.models import (
     PAPER_URDF,
+    MotorBank,
     Move,
     RampDwellReference,
     load_robot,
     paper_motors,
     paper_reference,
 )
+from notc_pin.scenarios.catalogue import paper_scenario
 
 KP = np.array([7.45, 9.40])  # the paper's gains [V/rad], [V s/rad]
 KD = np.array([5.0, 0.20])
@@ -236,3 +242,126 @@ def test_ct_inductance_is_the_rate_of_the_computed_torque(t):
     want = m.L / m.K_m / m.n * rate
     np.testing.assert_allclose(extra, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
     assert np.abs(want).min() > 1e-5  # non-zero at every instant checked, the cruise included
+
+
+# ---------------------------------------------------------------------------------------------
+# continuous joints: the error in the tangent space
+
+
+def continuous_pendulum() -> pin.Model:
+    """One continuous joint about y (nq = 2: cos, sin; nv = 1) carrying a body of mass 1.5 kg
+    whose COM is 0.3 m along x, rotational inertia diag(0.01, 0.02, 0.03) kg m^2 about it."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRUBY(), pin.SE3.Identity(), "wheel")
+    inertia = pin.Inertia(1.5, np.array([0.3, 0.0, 0.0]), np.diag([0.01, 0.02, 0.03]))
+    model.appendBodyToJoint(j, inertia, pin.SE3.Identity())
+    return model
+
+
+def test_continuous_joint_error_wraps_and_ct_is_the_pendulum():
+    """e_m = n (theta_d - theta) wrapped to (-pi, pi]; V_ct = (R^/K^)(1/n) tau with the
+    pendulum's tau = (I_yy + m l^2) a - m g l cos(theta_d) (a rotation theta about y takes the
+    COM (l, 0, 0) to (l cos, 0, -l sin); V = -m g l sin(theta), tau_g = dV/dtheta)."""
+    from notc_pin.models import ConfigurationReference, MotorBank, paper_motor
+
+    model = continuous_pendulum()
+    assert (model.nq, model.nv) == (2, 1)
+    angles = RampDwellReference((3.0,), (Move(0.1, 0.5, (0.8,), 0.1),))
+    ref = ConfigurationReference(model, angles)
+    motors = MotorBank([paper_motor(False, 50.0)])
+    ctl = IndependentJointCT(model, motors, (7.0,), (0.5,), ref, computed_torque=True)
+    ctl.prepare(GRID)
+    ctl.reset()
+    m, n = paper_motor(False, 50.0), 50.0
+    for t in (GRID[150], GRID[300], 0.1234567):
+        th_d, w_d, a_d, j_d = (x[0] for x in angles.sample(t))
+        for err, dv in ((0.1, 0.2), (-0.4, -1.0)):
+            theta = th_d - err + 2.0 * np.pi  # one turn away: the same configuration
+            q = np.array([np.cos(theta), np.sin(theta)])
+            out = np.array(ctl.step(t, q, np.array([w_d - dv])))
+            np.testing.assert_allclose(ctl.signals["em"], [n * err], rtol=1e-9)
+            np.testing.assert_allclose(ctl.signals["dem"], [n * dv], rtol=1e-12)
+            tau = (0.02 + 1.5 * 0.3**2) * a_d - 1.5 * 9.81 * 0.3 * np.cos(th_d)
+            v_ct = m.R / m.K_m / n * tau
+            np.testing.assert_allclose(ctl.signals["v_ct"], [v_ct], rtol=1e-12)
+            th1, th2, th3 = n * w_d, n * a_d, n * j_d
+            v_ffc = (m.R * (m.J_m * th2 + m.B_m * th1) + m.L * (m.J_m * th3 + m.B_m * th2)) / m.K_m
+            v_ffc += m.K_b * th1
+            v_pd = 7.0 * n * err + 0.5 * n * dv
+            np.testing.assert_allclose(out, [v_pd + v_ffc + v_ct], rtol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# construction, reset, description and the registered factories
+
+
+def test_construction_refuses_mismatched_sizes_and_negative_gains():
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    ref = paper_reference()
+    with pytest.raises(ConfigError, match="reference has 1 joints, the controller model has 2"):
+        IndependentJointCT(model, paper_motors(False), KP, KD, RampDwellReference((0.0,), ()))
+    with pytest.raises(ConfigError, match="controller model"):
+        IndependentJointCT(model, paper_motors(False, (88.0,)), KP, KD, ref)
+    for kp, kd in (((7.0, -1e-9), KD), (KP, (-1e-9, 0.2))):
+        with pytest.raises(ConfigError, match="kp and kd must be >= 0"):
+            IndependentJointCT(model, paper_motors(False), kp, kd, ref)
+    zero = IndependentJointCT(model, paper_motors(False), (0.0, 0.0), (0.0, 0.0), ref)
+    np.testing.assert_array_equal(zero.kp, (0.0, 0.0))
+
+
+def test_reset_zeroes_every_signal():
+    ref = paper_reference()
+    ctl = make(ref)
+    ctl.step(GRID[1520], *STATES[1])
+    assert all(np.abs(ctl.signals[s]).max() > 0 for s in ("v_pd", "v_ffc", "v_ct", "em", "dem"))
+    ctl.reset()
+    for name in ctl.signal_names:
+        np.testing.assert_array_equal(ctl.signals[name], np.zeros(2))
+
+
+def test_describe_names_the_gains_and_options():
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    m = paper_motors(False)
+    ctl = IndependentJointCT(model, m, KP, KD, paper_reference(), False, False, True)
+    d = ctl.describe()
+    assert d == {
+        "type": "IndependentJointCT",
+        "kp_V_per_rad": [7.45, 9.40],
+        "kd_Vs_per_rad": [5.0, 0.20],
+        "inductance_feedforward": False,
+        "computed_torque": False,
+        "ct_inductance": True,
+        "motors_hat": [vars(x) for x in m.motors],
+    }
+    assert d["motors_hat"][1]["n"] == 210.0 and d["motors_hat"][0]["R"] == 4.0
+
+
+def test_ct_params_inductance_must_be_a_bool():
+    assert CTParams().inductance is False
+    with pytest.raises(ConfigError, match="inductance must be true or false"):
+        CTParams(inductance=1)
+
+
+@pytest.mark.parametrize("electrical", [True, False])
+@pytest.mark.parametrize("inductance", [True, False, None])
+def test_registered_factories_pass_the_scenario_options(electrical, inductance):
+    """'ct': inductance feedforward iff the full motor model, CT on, the CT inductance term only
+    when asked for and with the full model (default: off); 'pd-ffc': the same without CT."""
+    sc = paper_scenario("ct-disturbed").with_(electrical=electrical)
+    robot = load_robot(sc.urdf, with_visuals=False)
+    params = None if inductance is None else CTParams(inductance=inductance)
+    ctx = BuildContext(sc, robot, MotorBank(sc.model_motors), sc.reference(), params)
+    ct = get_factory("ct")(ctx)
+    assert (ct.inductance_feedforward, ct.computed_torque) == (electrical, True)
+    assert ct.ct_inductance == (bool(inductance) and electrical)
+    np.testing.assert_array_equal(ct.kp, sc.kp)
+    np.testing.assert_array_equal(ct.kd, sc.kd)
+    assert ct.reference is ctx.reference and ct.motors is ctx.model_motors
+    pd = get_factory("pd-ffc")(replace(ctx, params=None))
+    assert (pd.inductance_feedforward, pd.computed_torque, pd.ct_inductance) == (
+        electrical,
+        False,
+        False,
+    )
+    np.testing.assert_array_equal(pd.kp, sc.kp)
+    np.testing.assert_array_equal(pd.kd, sc.kd)
