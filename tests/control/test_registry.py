@@ -6,6 +6,8 @@ with the list of names.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import closed_form as cf
 import numpy as np
 import pytest
@@ -122,3 +124,103 @@ def test_register_controller_adds_a_name(monkeypatch):
     assert "test-only" in registry.controller_names()
     assert registry.get_factory("test-only")(None) == "built"
     assert "test-only" not in before
+
+
+# ---------------------------------------------------------------------------------------------
+# registering, parameters and aliases, on a private copy of the registry
+
+
+@dataclass(frozen=True)
+class GainParams:
+    """Parameters of the test-only controller: a gain that must be positive."""
+
+    gain: float = 2.0
+    name: str = "x"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.gain, float | int) or self.gain <= 0:
+            raise ConfigError(f"gain must be > 0, got {self.gain!r}")
+        if self.name == "bad":
+            raise ValueError("name may not be 'bad'")
+
+
+@pytest.fixture
+def private(monkeypatch):
+    """The registry module with a copy of the built-in entries that the test may change."""
+    from notc_pin.control import registry
+
+    registry.controller_names()  # load the built-in entries before copying them
+    monkeypatch.setattr(registry, "_ENTRIES", dict(registry._ENTRIES))
+    return registry
+
+
+def test_description_defaults_to_the_docstring_first_line(private):
+    def documented(ctx):
+        """First line.
+
+        More text."""
+
+    def bare(ctx):
+        pass
+
+    private.register_controller("t-doc")(documented)
+    private.register_controller("t-bare")(bare)
+    private.register_controller("t-given", description="given")(documented)
+    assert private.get_entry("t-doc").description == "First line."
+    assert private.get_entry("t-bare").description == ""
+    assert private.get_entry("t-given").description == "given"
+    assert ("t-doc", "First line.") in private.describe_controllers()
+    assert private.describe_controllers() == sorted(private.describe_controllers())
+    names = [n for n, _ in private.describe_controllers()]
+    assert names == list(private.controller_names())
+
+
+def test_params_must_be_a_dataclass(private):
+    with pytest.raises(ConfigError, match="'t-bad': params must be a dataclass"):
+        private.register_controller("t-bad", params=dict)
+
+
+def test_factory_gets_default_or_given_params(private):
+    seen = []
+    private.register_controller("t-gain", params=GainParams)(lambda ctx: seen.append(ctx.params))
+    ctx = BuildContext(None, None, None, None)
+    private.get_factory("t-gain")(ctx)
+    private.get_factory("t-gain")(BuildContext(None, None, None, None, GainParams(gain=5.0)))
+    assert seen == [GainParams(), GainParams(gain=5.0)]
+    assert ctx.params is None  # the caller's context is not changed
+    assert private.parameter_names("t-gain") == ("gain", "name")
+
+
+def test_make_params_validates_and_names_the_culprit(private):
+    private.register_controller("t-gain", params=GainParams)(lambda ctx: None)
+    private.register_alias("t-alias", "t-gain", {"inputs": "q,dq", "hidden": 4})
+    assert private.make_params("t-gain") == GainParams()
+    assert private.make_params("t-alias", {"gain": 3.0}) == GainParams(gain=3.0)
+    with pytest.raises(
+        ConfigError, match=r"'t-gain' has no parameter 'gian'; valid keys: \['gain'"
+    ):
+        private.make_params("t-gain", {"gian": 1.0, "gain": 1.0})
+    with pytest.raises(ConfigError, match=r"^controller 't-gain': gain must be > 0, got -1"):
+        private.make_params("t-gain", {"gain": -1})
+    with pytest.raises(ConfigError, match=r"^controller 't-gain': bad parameter value \(name"):
+        private.make_params("t-gain", {"name": "bad"})
+    with pytest.raises(ConfigError, match=r"'pd-ffc' takes no parameters, got \['gain'\]"):
+        private.make_params("pd-ffc", {"gain": 1.0})
+    assert private.make_params("pd-ffc") is None
+    assert private.make_params("pd-ffc", {}) is None
+
+
+def test_aliases_resolve_and_are_not_factories(private):
+    private.register_alias("t-alias", "pd-ffc", {"inputs": "q,dq", "hidden": 4}, "text")
+    entry = private.get_entry("t-alias")
+    assert entry.is_alias and entry.factory is None and entry.description == "text"
+    assert entry.notc == (("hidden", 4), ("inputs", "q,dq"))  # sorted by key
+    assert private.resolve("t-alias") == ("pd-ffc", {"hidden": 4, "inputs": "q,dq"})
+    private.register_alias("t-plain", "ct")
+    assert private.resolve("t-plain") == ("ct", {})
+    assert private.resolve("ct") == ("ct", None)
+    assert not private.get_entry("ct").is_alias
+    assert private.parameter_names("t-plain") == ("inductance",)
+    assert private.parameter_names("pd-ffc") == ()
+    with pytest.raises(ConfigError, match="'t-alias' is an alias of 'pd-ffc' \\+ NOTC"):
+        private.get_factory("t-alias")
