@@ -242,6 +242,58 @@ def test_output_limit_acts_exactly_at_its_threshold():
     assert net.b2[0] == pytest.approx(3.0 - 2 * ALPHA * 0.4, rel=1e-15)
 
 
+def test_output_at_the_limit_still_learns_outwards():
+    """|y| = limit is not beyond it: a teaching signal pushing outwards is used there (eq. 2 on
+    the output bias, W2 = 0 so W1 and b1 stay)."""
+    L = 1.5
+    ctrl, net = _notc(output_limit=L)
+    net.W2 = np.zeros(net.W2.shape)
+    net.b2 = (L, -L)
+    ctrl.base.e[:] = (0.4, -0.2)
+    ctrl.step(0.0, Q, np.zeros(2))
+    np.testing.assert_allclose(net.b2, [L + 2 * ALPHA * 0.4, -L - 2 * ALPHA * 0.2], rtol=1e-15)
+
+
+def test_saturation_is_judged_against_the_command_given():
+    """With a delay the drive acts on an older command: applied(voltage, command) compares the
+    two given, not this period's output."""
+    ctrl, net = _notc()
+    ctrl.base.e[:] = (0.7, -0.3)
+    before = net.parameters()
+    V = ctrl.step(0.0, Q, np.zeros(2)).copy()
+    learned = net.parameters()
+    old = V + 3.0  # an older command, applied unclipped: no saturation
+    ctrl.applied(old, old)
+    assert not ctrl.saturated.any()
+    np.testing.assert_array_equal(net.parameters(), learned)
+    ctrl.step(TS, Q, np.zeros(2))
+    before = net.parameters()
+    ctrl.applied(V, V + np.array([0.0, 1.0]))  # the older command clipped on joint 1 only
+    np.testing.assert_array_equal(ctrl.saturated, [False, True])
+    assert not np.array_equal(net.parameters(), before)  # joint 0 still taught
+
+
+def test_base_hears_its_share_of_the_applied_voltage():
+    """A base with an applied hook gets voltage - V_nn and command - V_nn (its own part)."""
+
+    class Listening(StubBase):
+        def applied(self, voltage, command=None):
+            self.heard = (np.array(voltage), np.array(command))
+
+    net = TwoLayerPerceptron(2, 3, 2, ALPHA, seed=3)
+    ctrl = NOTC(Listening(), net)
+    ctrl.reset()
+    net.b2 = (0.25, -0.5)
+    ctrl.base.e[:] = (0.1, 0.1)
+    V = ctrl.step(0.0, Q, np.zeros(2)).copy()
+    v_nn = ctrl.signals["v_nn"].copy()
+    np.testing.assert_array_equal(V, np.array([1.0, -2.0]) + v_nn)
+    ctrl.applied(V - np.array([0.5, 0.0]))
+    np.testing.assert_allclose(ctrl.base.heard[0], [0.5, -2.0], rtol=1e-15)
+    np.testing.assert_allclose(ctrl.base.heard[1], [1.0, -2.0], rtol=1e-15)
+    np.testing.assert_array_equal(ctrl.saturated, [True, False])
+
+
 def test_options_off_is_the_paper_update():
     ctrl, net = _notc()
     twin = TwoLayerPerceptron(2, 3, 2, ALPHA, seed=3)
