@@ -302,6 +302,9 @@ def test_construction_refuses_mismatched_sizes_and_negative_gains():
         IndependentJointCT(model, paper_motors(False), KP, KD, RampDwellReference((0.0,), ()))
     with pytest.raises(ConfigError, match="controller model"):
         IndependentJointCT(model, paper_motors(False, (88.0,)), KP, KD, ref)
+    for kp, kd, culprit in (((7.0, 8.0, 9.0), KD, "kp"), (KP, (1.0,), "kd")):
+        with pytest.raises(ConfigError, match=rf"^{culprit} \[V"):
+            IndependentJointCT(model, paper_motors(False), kp, kd, ref)
     for kp, kd in (((7.0, -1e-9), KD), (KP, (-1e-9, 0.2))):
         with pytest.raises(ConfigError, match="kp and kd must be >= 0"):
             IndependentJointCT(model, paper_motors(False), kp, kd, ref)
