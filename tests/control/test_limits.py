@@ -192,8 +192,8 @@ def test_notc_freeze_off_learns_through_the_clip():
     np.testing.assert_array_equal(net.parameters(), after)
 
 
-def test_sigma_modification_decays_at_exactly_one_minus_alpha_sigma():
-    sigma = 0.8
+@pytest.mark.parametrize("sigma", [0.8, 1.0])
+def test_sigma_modification_decays_at_exactly_one_minus_alpha_sigma(sigma):
     ctrl, net = _notc(leakage=sigma)
     ctrl.base.e[:] = 0.0  # no teaching signal: only the leakage acts
     theta0 = net.parameters()
@@ -271,6 +271,15 @@ def test_saturation_is_judged_against_the_command_given():
     ctrl.applied(V, V + np.array([0.0, 1.0]))  # the older command clipped on joint 1 only
     np.testing.assert_array_equal(ctrl.saturated, [False, True])
     assert not np.array_equal(net.parameters(), before)  # joint 0 still taught
+
+
+def test_clip_tolerance_is_the_one_given():
+    """A difference below clip_tolerance (+ 1e-9 |command|) is not a clip; above it, it is."""
+    ctrl, net = _notc(clip_tolerance=0.5)
+    ctrl.base.e[:] = (0.7, -0.3)
+    V = ctrl.step(0.0, Q, np.zeros(2)).copy()
+    ctrl.applied(V + np.array([0.4, 0.6]))
+    np.testing.assert_array_equal(ctrl.saturated, [False, True])
 
 
 def test_base_hears_its_share_of_the_applied_voltage():

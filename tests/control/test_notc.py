@@ -100,6 +100,12 @@ CASES = {
         None,
         None,
     ),
+    "q,dq,ddq_des": (
+        "q,dq,ddq_des",
+        lambda t, q, v, r: np.concatenate([q, v, r.sample(t)[2]]),
+        None,
+        None,
+    ),
     "q_des,ddq_des": (
         "q_des,ddq_des",
         lambda t, q, v, r: np.concatenate([r.sample(t)[0], r.sample(t)[2]]),
@@ -113,7 +119,7 @@ CASES = {
 def test_output_and_update_follow_eqs_1_to_4(case):
     inputs, make_x, offset, scale = CASES[case]
     r = ref()
-    n_in = 4 if "," in inputs else 2
+    n_in = 2 * (inputs.count(",") + 1)
     base = StubBase()
     net = randomised_network(n_in, seed=len(case), offset=offset, scale=scale)
     notc = NOTC(base, net, teaching="v_pd", inputs=inputs, reference=r)
@@ -275,6 +281,22 @@ def test_parse_inputs_refuses(spec):
         parse_inputs(spec)
 
 
+def test_parse_inputs_names_the_culprit():
+    with pytest.raises(ConfigError, match=re.escape("(got ['x'])")):
+        parse_inputs("q,x")
+    with pytest.raises(ConfigError, match=re.escape("(got ('q', 'dq', 'dq'))")):
+        parse_inputs("q,v,dq")
+
+
+def test_reset_clears_the_saturation_flags():
+    notc = NOTC(StubBase(), randomised_network(2, seed=1))
+    V = notc.step(0.0, np.zeros(2), np.zeros(2)).copy()
+    notc.applied(V - 1.0)
+    np.testing.assert_array_equal(notc.saturated, [True, True])
+    notc.reset()
+    np.testing.assert_array_equal(notc.saturated, [False, False])
+
+
 def test_input_size_counts_positions_nq_and_rates_nv():
     """A continuous joint: nq = 3 configuration entries, nv = 2 velocity entries."""
     assert input_size(("q",), 3, 2) == 3
@@ -333,20 +355,21 @@ def test_nq_sets_the_size_of_position_inputs():
 @pytest.mark.parametrize(
     "kwargs, culprit",
     [
-        ({"teaching": "v_ct"}, "teaching signal 'v_ct'"),
-        ({"network": (3, 3, 2)}, "need 2 inputs"),
-        ({"network": (2, 3, 3)}, "and 2 outputs"),
-        ({"leakage": -1e-3}, "leakage"),
-        ({"dead_zone": -1e-3}, "dead_zone"),
-        ({"output_limit": 0.0}, "output_limit"),
-        ({"freeze_when_saturated": 1}, "freeze_when_saturated"),
-        ({"clip_tolerance": -1e-12}, "clip_tolerance"),
+        ({"teaching": "v_ct"}, "NOTC teaching signal 'v_ct' is not a signal of StubBase"),
+        ({"network": (3, 3, 2)}, "NOTC network sizes (3, 3, 2) do not fit: need 2 inputs"),
+        ({"network": (2, 3, 3)}, "NOTC network sizes (2, 3, 3) do not fit: need 2 inputs"),
+        ({"leakage": -1e-3}, "NOTC.leakage (sigma) [-] must be >= 0"),
+        ({"dead_zone": -1e-3}, "NOTC.dead_zone [V] must be >= 0"),
+        ({"output_limit": 0.0}, "NOTC.output_limit [V] must be > 0"),
+        ({"freeze_when_saturated": 1}, "NOTC.freeze_when_saturated must be true or false"),
+        ({"clip_tolerance": -1e-12}, "NOTC.clip_tolerance [V] must be >= 0"),
     ],
 )
 def test_construction_refuses(kwargs, culprit):
+    """Each refusal is one line that starts with the field's name (and unit)."""
     kwargs = dict(kwargs)
     sizes = kwargs.pop("network", (2, 3, 2))
-    with pytest.raises(ConfigError, match=re.escape(culprit)):
+    with pytest.raises(ConfigError, match="^" + re.escape(culprit)):
         NOTC(StubBase(), TwoLayerPerceptron(*sizes, ALPHA), **kwargs)
 
 

@@ -166,6 +166,7 @@ def test_description_defaults_to_the_docstring_first_line(private):
     private.register_controller("t-doc")(documented)
     private.register_controller("t-bare")(bare)
     private.register_controller("t-given", description="given")(documented)
+    assert private.get_entry("t-doc").name == "t-doc"
     assert private.get_entry("t-doc").description == "First line."
     assert private.get_entry("t-bare").description == ""
     assert private.get_entry("t-given").description == "given"
@@ -217,6 +218,8 @@ def test_aliases_resolve_and_are_not_factories(private):
     assert entry.notc == (("hidden", 4), ("inputs", "q,dq"))  # sorted by key
     assert private.resolve("t-alias") == ("pd-ffc", {"hidden": 4, "inputs": "q,dq"})
     private.register_alias("t-plain", "ct")
+    assert private.get_entry("t-plain").name == "t-plain"
+    assert private.get_entry("t-plain").description == ""
     assert private.resolve("t-plain") == ("ct", {})
     assert private.resolve("ct") == ("ct", None)
     assert not private.get_entry("ct").is_alias
