@@ -206,8 +206,8 @@ def test_sigma_modification_decays_at_exactly_one_minus_alpha_sigma(sigma):
         )
 
 
-def test_dead_zone_acts_exactly_at_its_threshold():
-    e0 = 0.25
+@pytest.mark.parametrize("e0", [0.25, 1.0])
+def test_dead_zone_acts_exactly_at_its_threshold(e0):
     ctrl, net = _notc(dead_zone=e0)
     before = net.parameters()
     ctrl.base.e[:] = (e0, -e0)  # |e| = e0: no update

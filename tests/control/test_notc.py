@@ -295,6 +295,7 @@ def test_reset_clears_the_saturation_flags():
     np.testing.assert_array_equal(notc.saturated, [True, True])
     notc.reset()
     np.testing.assert_array_equal(notc.saturated, [False, False])
+    assert notc.saturated.dtype == bool  # a mask per joint
 
 
 def test_input_size_counts_positions_nq_and_rates_nv():

@@ -227,3 +227,21 @@ def test_aliases_resolve_and_are_not_factories(private):
     assert private.parameter_names("pd-ffc") == ()
     with pytest.raises(ConfigError, match="'t-alias' is an alias of 'pd-ffc' \\+ NOTC"):
         private.get_factory("t-alias")
+
+
+def test_first_lookup_imports_every_controller_module(private, monkeypatch):
+    """The first look-up imports each module of the control package (but registry and base),
+    and their decorators fill the registry: run here on an empty registry with those modules
+    unloaded, it finds the same names."""
+    import sys
+
+    import notc_pin.control as package
+
+    want = set(private.controller_names())
+    monkeypatch.setattr(private, "_ENTRIES", {})
+    monkeypatch.setattr(private, "_loaded", False)
+    for name in ("baselines", "design", "network", "notc", "paper_law"):
+        monkeypatch.setattr(package, name, getattr(package, name))  # restored afterwards
+        monkeypatch.delitem(sys.modules, f"notc_pin.control.{name}")
+    assert set(private.controller_names()) == want
+    assert private._loaded is True
