@@ -21,11 +21,9 @@ REL = 0.10  # "within 10 %" of the paper's read-outs
 
 
 @pytest.fixture(scope="module")
-def runs() -> dict[str, Result]:
-    return {
-        name: run(paper_scenario(name))
-        for name in ("ct-structured", "ct-disturbed", "notc-disturbed")
-    }
+def runs(notc_disturbed_run) -> dict[str, Result]:
+    out = {name: run(paper_scenario(name)) for name in ("ct-structured", "ct-disturbed")}
+    return out | {"notc-disturbed": notc_disturbed_run}  # the session's one NOTC run
 
 
 def _close(actual, expected, rel=REL):
