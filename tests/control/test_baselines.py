@@ -1,6 +1,7 @@
 """Baselines (PID, classic computed torque, Slotine-Li) and the comparison harness."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -24,16 +25,26 @@ from notc_pin.control import (
     model_with_armature,
 )
 from notc_pin.errors import ConfigError
-from notc_pin.models import MotorBank, apply_perturbation, load_robot, paper_arm
+from notc_pin.models import (
+    LinkPerturbation,
+    MotorBank,
+    Perturbation,
+    apply_perturbation,
+    load_robot,
+    paper_arm,
+    paper_motor,
+)
 from notc_pin.scenarios.catalogue import paper_scenario
 from notc_pin.scenarios.scenario import build
 from notc_pin.sim import simulate
 
+DATA = Path(__file__).resolve().parents[1] / "data"
+
 
 def _true_paper():
-    sc = paper_scenario("ct-disturbed")
+    s = paper_setup(check=False)
     nominal = paper_arm(with_visuals=False).model
-    return apply_perturbation(nominal, sc.perturbation), MotorBank(sc.true_motors)
+    return apply_perturbation(nominal, s.perturbation), MotorBank(s.true_motors)
 
 
 def _ur5():
@@ -42,7 +53,17 @@ def _ur5():
     return apply_perturbation(model, setup.perturbation), MotorBank(setup.true_motors)
 
 
-@pytest.mark.parametrize("robot", [_true_paper, _ur5])
+def _arm3():
+    """A spatial 3-joint arm (axes z, y, y) with links 30 % heavier and Table I motors."""
+    model = load_robot(str(DATA / "arm3.urdf"), with_visuals=False).model
+    true = Perturbation(default=LinkPerturbation(mass_scale=1.3))
+    return apply_perturbation(model, true), MotorBank([paper_motor(True, n) for n in (60, 80, 50)])
+
+
+ROBOTS = [_true_paper, _arm3, pytest.param(_ur5, marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
 def test_regressor_times_true_parameters_is_rnea_of_true_model(robot):
     model, motors = robot()
     rng = np.random.default_rng(1)
@@ -65,7 +86,7 @@ def test_regressor_times_true_parameters_is_rnea_of_true_model(robot):
         assert reg(q, v, v, a) @ theta == pytest.approx(expected, rel=1e-10, abs=1e-10)
 
 
-@pytest.mark.parametrize("robot", [_true_paper, _ur5])
+@pytest.mark.parametrize("robot", ROBOTS)
 def test_polarised_regressor_is_christoffel_coriolis(robot):
     """Y(q, v, v_r, a_r) theta = M a_r + C(q, v) v_r + g with Pinocchio's C (M' - 2C skew)."""
     model, motors = robot()

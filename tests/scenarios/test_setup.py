@@ -80,6 +80,7 @@ def _args(**kw):
     return argparse.Namespace(**(base | kw))
 
 
+@pytest.mark.slow
 def test_run_compare_bench_sweep_use_the_same_setup():
     """One URDF: `run --robot`, `compare --robot` and `bench` build the same gears and gains;
     `sweep` runs the paper scenarios, whose gains are the paper set-up's."""
