@@ -1,15 +1,22 @@
 """Gain rules (control/design.py): closed form, inverse analysis, the sampled joint loop."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from closed_form import NOMINAL, mass_matrix
 from scipy.signal import cont2discrete
 
 from notc_pin.control import (
+    GAIN_MARGIN_SCALES,
     analyse_gains,
+    baseline_gains,
     design_joint_gains,
     gains_for_inertia,
+    joint_model,
+    pd_bandwidth,
     pd_gains_for_bandwidth,
+    sampled_check,
     sampled_joint_radius,
 )
 from notc_pin.errors import ConfigError
@@ -87,7 +94,216 @@ def test_fast_velocity_loop_is_unstable_sampled_and_design_derates_it():
     assert max(_scipy_radius(inertia[0, 0], m, kp3[0], kd3[0], 1e-3, s) for s in (0.5, 1, 2)) >= 1
 
 
-def test_bad_design_inputs_raise():
+@pytest.mark.parametrize("w, zeta", [(-1.0, 1.0), (0.0, 1.0), (10.0, 0.0), (10.0, -1.0)])
+def test_bad_design_inputs_raise(w, zeta):
     bank = MotorBank([paper_motor(False, 50.0)])
-    with pytest.raises(ConfigError, match="bandwidth"):
-        gains_for_inertia([0.1], bank, -1.0, 1.0)
+    with pytest.raises(ConfigError, match="bandwidth and damping must be > 0"):
+        gains_for_inertia([0.1], bank, w, zeta)
+
+
+def test_pd_gains_refuse_bad_bandwidth_and_damping():
+    model = paper_arm(with_visuals=False).model
+    motors = paper_motors(False)
+    with pytest.raises(ConfigError, match=r"bandwidth \[rad/s\] must be > 0"):
+        pd_gains_for_bandwidth(model, motors, np.zeros(2), 0.0)
+    with pytest.raises(ConfigError, match="damping ratio must be > 0"):
+        pd_gains_for_bandwidth(model, motors, np.zeros(2), 10.0, 0.0)
+    with pytest.raises(ConfigError, match=r"kp \[V/rad\] must have 2 entries"):
+        pd_bandwidth(model, motors, [1.0], np.zeros(2))
+
+
+def test_kd_is_clamped_at_zero_and_gains_broadcast_per_joint():
+    """Kd = max(0, 2 zeta w I / per - K_b - R B / K): a slow loop needs less damping than the
+    back-EMF gives (Kd = 0); bandwidths given per joint act per joint."""
+    motors = paper_motors(False)
+    inertia = np.array([0.12, 0.5])
+    w, zeta = np.array([2.0, 200.0]), 1.0
+    kp, kd = gains_for_inertia(inertia, motors, w, zeta)
+    for j, m in enumerate(motors.motors):
+        per = m.n**2 * m.K_m / m.R
+        assert kp[j] == pytest.approx(w[j] ** 2 * inertia[j] / per, rel=1e-12)
+        raw = 2 * zeta * w[j] * inertia[j] / per - m.K_b - m.R * m.B_m / m.K_m
+        assert kd[j] == pytest.approx(max(0.0, raw), rel=1e-12, abs=1e-15)
+    assert kd[0] == 0.0 and kd[1] > 0.0  # the clamp is active on joint 0 only
+
+
+def test_analysis_without_stiffness_has_infinite_damping_ratio():
+    motors = paper_motors(False)
+    wn, zeta = analyse_gains([0.1, 0.2], motors, [0.0, 4.0], [1.0, 1.0])
+    assert wn[0] == 0.0 and zeta[0] == np.inf
+    m = motors.motors[1]
+    assert wn[1] == pytest.approx(np.sqrt(m.n**2 * m.K_m * 4.0 / (m.R * 0.2)), rel=1e-12)
+
+
+def test_pd_gains_default_to_critical_damping_and_pd_bandwidth_inverts_them():
+    """Without a damping ratio the design is critically damped (zeta = 1); pd_bandwidth reads
+    omega_n back from Kp alone: sqrt(n^2 K Kp / (R (M_jj + n^2 J))), M by the closed form."""
+    q = np.array([0.3, 0.9])
+    motors = paper_motors(False)
+    model = paper_arm(with_visuals=False).model
+    kp, kd = pd_gains_for_bandwidth(model, motors, q, 40.0)
+    M = mass_matrix(NOMINAL, q)
+    for j, m in enumerate(motors.motors):
+        inertia = M[j, j] + m.n**2 * m.J_m
+        per = m.n**2 * m.K_m / m.R
+        assert kd[j] == pytest.approx(
+            max(0.0, 2 * 40.0 * inertia / per - m.K_b - m.R * m.B_m / m.K_m), rel=1e-12
+        )
+    wn = pd_bandwidth(model, motors, kp, q)
+    np.testing.assert_allclose(wn, 40.0, rtol=1e-12)
+    wn2 = pd_bandwidth(model, motors, [2.0, 3.0], q)
+    for j, m in enumerate(motors.motors):
+        inertia = M[j, j] + m.n**2 * m.J_m
+        kpj = (2.0, 3.0)[j]
+        assert wn2[j] == pytest.approx(np.sqrt(m.n**2 * m.K_m * kpj / (m.R * inertia)))
+
+
+def test_joint_model_by_hand():
+    """I q'' = n s K i - n^2 B q', L i' = V - R i - K_b n q'; s = 1 by default."""
+    m = paper_motor(False, 88.0)
+    inertia = 0.07
+    A, B = joint_model(inertia, m)
+    n = m.n
+    expected = [
+        [0.0, 1.0, 0.0],
+        [0.0, -(n**2) * m.B_m / inertia, n * m.K_m / inertia],
+        [0.0, -m.K_b * n / m.L, -m.R / m.L],
+    ]
+    np.testing.assert_allclose(A, expected, rtol=1e-14)
+    np.testing.assert_allclose(B, [[0.0], [0.0], [1.0 / m.L]], rtol=1e-14)
+    A2, _ = joint_model(inertia, m, 0.5)
+    assert A2[1, 2] == pytest.approx(0.5 * n * m.K_m / inertia, rel=1e-14)
+    assert sampled_joint_radius(inertia, m, 3.0, 0.5, 1e-3) == pytest.approx(
+        _scipy_radius(inertia, m, 3.0, 0.5, 1e-3, 1.0), rel=1e-9
+    )
+
+
+def test_sampled_check_is_the_worst_over_inertias_and_a_6db_margin():
+    """Per joint, the largest radius over the inertia rows and the torque-constant scales
+    1/2, 1, 2 (6 dB either way: 20 log10 2 = 6.02 dB)."""
+    assert GAIN_MARGIN_SCALES == (0.5, 1.0, 2.0)
+    motors = MotorBank([paper_motor(False, 50.0), paper_motor(False, 120.0)])
+    inertias = np.array([[0.004, 0.3], [0.02, 0.05]]) + motors.n**2 * motors.J_m
+    kp, kd = [20.0, 6.0], [3.0, 0.5]
+    r = sampled_check(inertias, motors, kp, kd, 1e-3)
+    for j, m in enumerate(motors.motors):
+        radii = [
+            _scipy_radius(inertias[i, j], m, kp[j], kd[j], 1e-3, s)
+            for i in range(2)
+            for s in (0.5, 1.0, 2.0)
+        ]
+        assert r[j] == pytest.approx(max(radii), rel=1e-9)
+        # the worst case is not the first one tried, so the maximum really matters
+        assert max(radii) > radii[0] + 1e-6
+    only = sampled_check(inertias[0], motors, kp, kd, 1e-3, scales=(1.0,))
+    for j, m in enumerate(motors.motors):
+        assert only[j] == pytest.approx(_scipy_radius(inertias[0, j], m, kp[j], kd[j], 1e-3))
+
+
+def test_design_derates_only_the_joint_that_needs_it_in_steps_of_0p8():
+    """Two joints, two configurations (largest inertia in a different row for each): the light
+    joint keeps the requested 400 rad/s, the heavy one is derated by powers of 0.8; both get
+    the gains of their largest inertia."""
+    m_light, m_heavy = paper_motor(False, 50.0), paper_motor(False, 88.0)
+    bank = MotorBank([m_light, m_heavy])
+    arm = bank.n**2 * bank.J_m
+    inertias = np.array([[0.002, 0.4], [0.001, 0.6]]) + arm
+    kp, kd, w, radius = design_joint_gains(inertias, bank, 400.0, 2.0, 1e-3)
+    assert w[0] == 400.0
+    k = np.log(w[1] / 400.0) / np.log(0.8)
+    assert k == pytest.approx(round(k), abs=1e-9) and round(k) >= 1
+    for j, (m, i_max) in enumerate(((m_light, 0.002), (m_heavy, 0.6))):
+        p, d = gains_for_inertia([i_max + arm[j]], MotorBank([m]), w[j], 2.0)
+        assert kp[j] == pytest.approx(p[0], rel=1e-12) and kd[j] == pytest.approx(d[0], rel=1e-12)
+        radii = [_scipy_radius(i, m, kp[j], kd[j], 1e-3, s) for i in inertias[:, j] for s in
+                 (0.5, 1.0, 2.0)]  # fmt: skip
+        assert radius[j] == pytest.approx(max(radii), rel=1e-9) and radius[j] < 1.0
+    # one step earlier the heavy joint is unstable
+    p, d = gains_for_inertia([0.6 + arm[1]], MotorBank([m_heavy]), w[1] / 0.8, 2.0)
+    assert max(_scipy_radius(i, m_heavy, p[0], d[0], 1e-3, s) for i in inertias[:, 1] for s in
+               (0.5, 1.0, 2.0)) >= 1.0  # fmt: skip
+
+
+def test_design_gives_up_below_the_minimum_bandwidth():
+    m = paper_motor(False, 50.0)
+    inertia = np.array([[0.002 + m.n**2 * m.J_m]])
+    with pytest.raises(
+        ConfigError, match=r"joint 0: no PD bandwidth >= 1000.0 rad/s gives a stable"
+    ):
+        design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3, min_bandwidth=1000.0)
+    # the limit is on the radius: 1 by default (stops at 1200 x 0.8^4, radius 0.89; one
+    # step earlier, 1.02), a looser 1.05 stops one step earlier
+    _, _, w1, r1 = design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3)
+    _, _, w2, r2 = design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3, 1.05)
+    assert r1[0] < 1.0 <= r2[0] < 1.05
+    assert w2[0] == pytest.approx(w1[0] / 0.8, rel=1e-12)
+
+
+class _Hold:
+    """A reference at rest at q0."""
+
+    def __init__(self, q0):
+        self.q0 = np.asarray(q0, dtype=float)
+        self.nq = self.q0.size
+
+    def sample(self, t):
+        z = np.zeros(self.nq)
+        return self.q0.copy(), z, z, z
+
+
+def _ctx(kp, kd, Ts, q0):
+    sc = SimpleNamespace(kp=kp, kd=kd, Ts=Ts)
+    robot = SimpleNamespace(model=paper_arm(with_visuals=False).model)
+    return SimpleNamespace(
+        scenario=sc, robot=robot, model_motors=paper_motors(False), reference=_Hold(q0)
+    )
+
+
+def _baseline_by_hand(kp, kd, Ts, q0):
+    """The rule of baseline_gains written out with the closed-form mass matrix."""
+    m = paper_motors(False)
+    n, K, R, Kb, B, J = m.n, m.K_m, m.R, m.K_b, m.B_m, m.J_m
+    Dfull = mass_matrix(NOMINAL, q0) + np.diag(n**2 * J)
+    D = np.diag(Dfull)
+    wn = np.sqrt(n**2 * K * np.asarray(kp) / (R * D))
+    feed = n**2 * B + 0.2 * n**2 * K * Kb / R
+    Dinv = np.diag(np.linalg.inv(Dfull))
+    c = n**2 * K * (np.asarray(kd) + Kb) / R
+    return dict(
+        omega_n=wn,
+        ctc_kp=wn**2,
+        ctc_kd=(2 * wn, 2 * feed * Dinv),
+        sl_lambda=wn,
+        sl_kd=(D * wn, 2 * feed),
+        omega_i=(2 * 0.045 / Ts, np.min(0.5 * c / D)),
+    )
+
+
+STIFF = ((100.0, 100.0), (5.0, 5.0), 1e-3, (0.4, -0.8))  # the omega_n terms act
+SOFT = ((0.02, 0.01), (0.0, 0.0), 1e-3, (-0.3, 1.1))  # the friction and Routh bounds act
+
+
+@pytest.mark.parametrize(
+    "kp, kd, Ts, q0",
+    [
+        ((7.45, 9.40), (5.0, 0.20), 1e-3, (0.4, -0.8)),  # the paper's gains
+        STIFF,
+        SOFT,
+    ],
+)
+def test_baseline_gains_by_hand(kp, kd, Ts, q0):
+    g = baseline_gains(_ctx(kp, kd, Ts, q0))
+    h = _baseline_by_hand(kp, kd, Ts, q0)
+    for key in ("omega_n", "ctc_kp", "sl_lambda"):
+        np.testing.assert_allclose(g[key], h[key], rtol=1e-12)
+    np.testing.assert_allclose(g["ctc_kd"], np.maximum(*h["ctc_kd"]), rtol=1e-12)
+    np.testing.assert_allclose(g["sl_kd"], np.maximum(*h["sl_kd"]), rtol=1e-12)
+    assert g["omega_i"] == pytest.approx(min(h["omega_i"]), rel=1e-12)
+
+
+def test_baseline_gains_cases_reach_every_branch():
+    """STIFF and SOFT make each side of every max / min the active one on both joints."""
+    a, b = _baseline_by_hand(*STIFF), _baseline_by_hand(*SOFT)
+    for key in ("ctc_kd", "sl_kd"):
+        assert np.all(a[key][0] > a[key][1]) and np.all(b[key][0] < b[key][1])
+    assert (a["omega_i"][0] < a["omega_i"][1]) and (b["omega_i"][0] > b["omega_i"][1])
