@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from closed_form import NOMINAL, gravity, inverse_dynamics, mass_matrix
 
 from notc_pin.analysis.metrics import Windows
 from notc_pin.apps.cli import main
@@ -19,6 +20,9 @@ from notc_pin.apps.compare import (
 )
 from notc_pin.apps.runner import run
 from notc_pin.control import (
+    ClassicCT,
+    MotorPID,
+    SlotineLi,
     SlotineLiRegressor,
     ctc_static_error,
     dynamic_parameters,
@@ -33,6 +37,7 @@ from notc_pin.models import (
     load_robot,
     paper_arm,
     paper_motor,
+    paper_motors,
 )
 from notc_pin.scenarios.catalogue import paper_scenario
 from notc_pin.scenarios.scenario import build
@@ -204,6 +209,7 @@ def test_compare_writes_table_and_plots(tmp_path):
     assert set(COMPARED) >= {"notc", "notc-qv", "notc-noct", "pid", "ctc", "slotine-li"}
 
 
+@pytest.mark.slow
 def test_compare_runs_any_registered_controller_with_parameters(tmp_path):
     """Beyond the default set, any registry name runs; parameters reach the controller."""
     rows = compare(
@@ -303,3 +309,428 @@ def test_error_elimination_time_on_synthetic_errors():
     assert error_elimination_time(res, 5.0) == pytest.approx(0.05 * np.log(10), abs=2e-3)
     res2 = Result(t, {"em": np.column_stack([settled, settled])}, ("a", "b"))
     assert error_elimination_time(res2, 5.0) == np.inf
+
+
+# ---------------------------------------------------------------------------------------------
+# the control laws called directly (hand-computed truths, paper arm by the closed form)
+
+
+class _Ref:
+    """A constant desired state (q_d, q_d', q_d'') [rad, rad/s, rad/s^2]; jerk 0."""
+
+    def __init__(self, qd, vd=(0.0, 0.0), ad=(0.0, 0.0)):
+        self.qd, self.vd, self.ad = (np.asarray(x, dtype=float) for x in (qd, vd, ad))
+        self.nq = self.qd.size
+
+    def sample(self, t):
+        return self.qd.copy(), self.vd.copy(), self.ad.copy(), np.zeros(self.nq)
+
+
+def _arm():
+    return paper_arm(with_visuals=False).model
+
+
+def _pid_at_rest(kp=(0.5, 0.25), kd=(0.0, 0.0), gears=(4.0, 8.0), **kw):
+    """PD only (no FFC/CT: reference at rest, computed_torque off), gears 4 and 8, so that
+    V_pd = Kp n (q_d - q) + Kd n (q_d' - q') is exact in binary for the numbers below."""
+    motors = MotorBank([paper_motor(False, n) for n in gears])
+    return MotorPID(_arm(), motors, kp, kd, _Ref((1.5, 1.5)), computed_torque=False, **kw)
+
+
+def test_pid_step_integrates_the_pd_output_at_omega_i():
+    pid = _pid_at_rest(kd=(0.125, 0.0), omega_i=50.0)
+    pid.reset()
+    q, v = np.array([0.5, 1.0]), np.array([1.0, 0.0])  # e = (1, 0.5), e' = (-1, 0)
+    v_pd = np.array([0.5 * 4 * 1.0 + 0.125 * 4 * -1.0, 0.25 * 8 * 0.5])  # (1.5, 1.0) V
+    np.testing.assert_allclose(pid.step(0.0, q, v), v_pd, rtol=1e-15)  # first call: no dt
+    np.testing.assert_allclose(pid.signals["v_pd"], v_pd, rtol=1e-15)
+    np.testing.assert_allclose(pid.signals["em"], [4.0, 4.0], rtol=1e-15)
+    np.testing.assert_allclose(pid.signals["dem"], [-4.0, 0.0], rtol=1e-15)
+    assert np.all(pid.get_state() == 0.0)
+    vi = np.zeros(2)
+    for k, t in enumerate((0.002, 0.005), start=1):  # dt = 2 ms, then 3 ms
+        dt = t - (0.0, 0.002)[k - 1]
+        vi = vi + 50.0 * dt * v_pd
+        np.testing.assert_allclose(pid.step(t, q, v), v_pd + vi, rtol=1e-12)
+        np.testing.assert_allclose(pid.get_state(), vi, rtol=1e-12)
+    # reset forgets the integral and the previous instant
+    pid.reset()
+    np.testing.assert_allclose(pid.step(1.0, q, v), v_pd, rtol=1e-15)
+    pid.set_state([0.25, -0.5])
+    np.testing.assert_allclose(pid.step(1.001, q, v), v_pd + [0.25, -0.5] + 0.05 * v_pd)
+
+
+def test_pid_anti_windup_clamps_the_integral_at_vi_max():
+    pid = _pid_at_rest(omega_i=100.0, vi_max=0.3)
+    pid.reset()
+    q = np.array([0.5, 2.5])  # e = (1, -1): V_pd = (2, -2) V
+    pid.step(0.0, q, np.zeros(2))
+    out = pid.step(0.001, q, np.zeros(2))  # increment 0.1 * 2 = 0.2 V: inside the clamp
+    np.testing.assert_allclose(out, [2.2, -2.2], rtol=1e-12)
+    out = pid.step(0.002, q, np.zeros(2))  # 0.4 V: clamped at +-0.3
+    np.testing.assert_allclose(pid.get_state(), [0.3, -0.3], rtol=1e-15)
+    np.testing.assert_allclose(out, [2.3, -2.3], rtol=1e-12)
+
+
+def test_pid_output_saturation_holds_the_integral_in_the_saturated_direction():
+    """v_max 12 V: joint 0 with V_pd + V_i exactly at 12 V and a positive increment holds;
+    joint 1, saturated the other way round from its integral, integrates (unwinds)."""
+    pid = _pid_at_rest(omega_i=100.0, vi_max=50.0, v_max=12.0)
+    pid.reset()
+    q = np.array([0.5, 1.5 + 0.125])  # e = (1, -1/8): V_pd = (2, -0.25) V
+    pid.step(0.0, q, np.zeros(2))
+    pid.set_state([10.0, 13.0])  # out = (12, 12.75): both at or beyond the limit
+    out = pid.step(0.001, q, np.zeros(2))
+    np.testing.assert_allclose(pid.get_state(), [10.0, 13.0 - 0.1 * 0.25], rtol=1e-15)
+    np.testing.assert_allclose(out, [12.0, 12.0], rtol=1e-15)
+    # far below the limit, nothing holds and the output is not cut
+    pid.set_state([0.0, 0.0])
+    out = pid.step(0.002, q, np.zeros(2))
+    np.testing.assert_allclose(out, [2.2, -0.275], rtol=1e-12)
+    # beyond the limit negatively: clipped at -12 V
+    pid.set_state([0.0, -20.0])
+    assert pid.step(0.003, q, np.zeros(2))[1] == -12.0
+
+
+def test_pid_applied_takes_back_the_increment_on_a_clipped_joint():
+    pid = _pid_at_rest(omega_i=100.0)
+    pid.reset()
+    q = np.array([0.5, 2.5])  # V_pd = (2, -2) V
+    pid.step(0.0, q, np.zeros(2))
+    pid.set_state([1.0, -1.0])
+    cmd = pid.step(0.001, q, np.zeros(2)).copy()  # V_i = (1.2, -1.2), cmd = (3.2, -3.2)
+    np.testing.assert_allclose(cmd, [3.2, -3.2], rtol=1e-12)
+    pid.applied(np.array([3.0, -3.2]))  # joint 0 cut below the command, its increment > 0
+    np.testing.assert_array_equal(pid.saturated, [True, False])
+    np.testing.assert_allclose(pid.get_state(), [1.0, -1.2], rtol=1e-12)
+    # a clip the other way (applied above the command) keeps the increment
+    pid.set_state([1.0, -1.0])
+    cmd = pid.step(0.002, q, np.zeros(2)).copy()
+    pid.applied(cmd + [0.5, 0.0])
+    np.testing.assert_allclose(pid.get_state(), [1.2, -1.2], rtol=1e-12)
+    # an explicit command: the clip is judged against it
+    pid.set_state([1.0, -1.0])
+    pid.step(0.003, q, np.zeros(2))
+    pid.applied(np.array([3.2, -3.0]), command=np.array([3.2, -3.2]))
+    np.testing.assert_array_equal(pid.saturated, [False, True])
+    np.testing.assert_allclose(pid.get_state(), [1.2, -1.0], rtol=1e-12)
+    # within the tolerance nothing is clipped
+    pid.set_state([1.0, -1.0])
+    cmd = pid.step(0.004, q, np.zeros(2)).copy()
+    pid.applied(cmd - 0.5e-12)
+    assert not pid.saturated.any()
+    np.testing.assert_allclose(pid.get_state(), [1.2, -1.2], rtol=1e-12)
+
+
+def test_pid_describes_its_standard_form_and_refuses_bad_values():
+    pid = _pid_at_rest(kd=(0.125, 0.0), omega_i=40.0, vi_max=3.0, v_max=9.0)
+    d = pid.describe()
+    assert d["type"] == "MotorPID" and d["omega_i_per_s"] == 40.0
+    assert d["ki_V_per_rad_s"] == pytest.approx([40.0 * 0.5, 40.0 * 0.25])
+    assert d["kp_effective_V_per_rad"] == pytest.approx([0.5 + 40.0 * 0.125, 0.25])
+    assert d["vi_max_V"] == 3.0 and d["v_max_V"] == 9.0
+    assert _pid_at_rest().v_max is None and _pid_at_rest().omega_i == 90.0
+    for kw, name in (
+        ({"omega_i": 0.0}, r"MotorPID.omega_i \[1/s\] must be > 0"),
+        ({"vi_max": 0.0}, r"MotorPID.vi_max \[V\] must be > 0"),
+        ({"v_max": 0.0}, r"MotorPID.v_max \[V\] must be > 0"),
+        ({"clip_tolerance": -1.0}, r"MotorPID.clip_tolerance \[V\] must be >= 0"),
+    ):
+        with pytest.raises(ConfigError, match=name):
+            _pid_at_rest(**kw)
+
+
+def test_motor_map_by_hand():
+    from notc_pin.control.baselines import MotorMap
+
+    m = paper_motors(False)
+    mm = MotorMap(m)
+    tau, v = np.array([2.0, -1.0]), np.array([0.3, 0.7])
+    gain = m.R / (m.K_m * m.n)
+    vt, vs = mm.volts(tau, v)
+    np.testing.assert_allclose(vt, gain * tau, rtol=1e-14)
+    np.testing.assert_allclose(vs, (m.K_b * m.n + gain * m.n**2 * m.B_m) * v, rtol=1e-14)
+    _, vs0 = MotorMap(m, include_friction=False).volts(tau, v)
+    np.testing.assert_allclose(vs0, m.K_b * m.n * v, rtol=1e-14)
+
+
+def _ct_closed_form(q, v, qd, vd, ad, kp, kd):
+    """V = R/(K n) (tau + n^2 B q') + K_b n q', tau = (M + n^2 J) a_c + h + g (closed form)."""
+    m = paper_motors(False)
+    a_c = ad + kd * (vd - v) + kp * (qd - q)
+    tau = inverse_dynamics(NOMINAL, q, v, a_c, armature=m.n**2 * m.J_m)
+    return m.R / (m.K_m * m.n) * (tau + m.n**2 * m.B_m * v) + m.K_b * m.n * v
+
+
+def test_classic_ct_torque_is_the_closed_form_inverse_dynamics():
+    kp, kd = np.array([400.0, 900.0]), np.array([40.0, 60.0])
+    qd, vd, ad = np.array([0.3, -0.4]), np.array([0.5, -0.2]), np.array([1.0, 2.0])
+    ctl = ClassicCT(_arm(), paper_motors(False), kp, kd, _Ref(qd, vd, ad))
+    q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
+    V = ctl.step(0.0, q, v)
+    np.testing.assert_allclose(V, _ct_closed_form(q, v, qd, vd, ad, kp, kd), rtol=1e-10)
+    m = paper_motors(False)
+    np.testing.assert_allclose(ctl.signals["em"], m.n * (qd - q), rtol=1e-14)
+    np.testing.assert_allclose(ctl.signals["dem"], m.n * (vd - v), rtol=1e-14)
+    np.testing.assert_allclose(ctl.signals["v_emf"], (m.K_b * m.n + m.R * m.n * m.B_m / m.K_m) * v)
+    np.testing.assert_allclose(ctl.signals["v_id"] + ctl.signals["v_emf"], V, rtol=1e-14)
+    d = ctl.describe()
+    assert d["type"] == "ClassicCT" and d["kp_per_s2"] == [400.0, 900.0]
+    assert d["kd_per_s"] == [40.0, 60.0] and d["motors_hat"][1]["n"] == 210.0
+    ctl.reset()
+    assert all(np.all(a == 0.0) for a in ctl.signals.values())
+    with pytest.raises(ConfigError, match=r"ClassicCT.kd \[1/s\] must be >= 0"):
+        ClassicCT(_arm(), paper_motors(False), kp, [1.0, -1.0], _Ref(qd))
+
+
+def test_baselines_refuse_mismatched_references_and_continuous_joints():
+    with pytest.raises(ConfigError, match="reference has 3 joints, the controller model has 2"):
+        ClassicCT(_arm(), paper_motors(False), [1, 1], [1, 1], _Ref((0.0, 0.0, 0.0)))
+    cont = pin.Model()
+    cont.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    one = MotorBank([paper_motor(False, 10.0)])
+    ref = _Ref((1.0, 0.0))
+    ref.nq = 2
+    for cls in (ClassicCT, SlotineLi):
+        with pytest.raises(ConfigError, match=f"{cls.__name__} needs nq == nv"):
+            cls(cont, one, [1.0], [1.0], ref)
+    with pytest.raises(ConfigError, match="SlotineLiRegressor needs nq == nv"):
+        SlotineLiRegressor(cont)
+    with pytest.raises(ConfigError, match="controller model"):
+        model_with_armature(_arm(), one)
+
+
+def test_ctc_static_error_solves_the_rest_balance():
+    """At the returned e (q = q_d - e): rho (M^(q) Kp e + g^(q)) = g(q) - tau_ext, with
+    rho = K R^ / (R K^); M^ (with n^2 J^), g^ and the true g from the closed form. The 'true'
+    arm here is the nominal one with other motors and an external torque."""
+    mh, mt = paper_motors(False), paper_motors(True)
+    kp, qd, ext = np.array([30.0, 50.0]), np.array([0.4, -0.6]), np.array([0.5, -0.3])
+    e = ctc_static_error(_arm(), mh, _arm(), mt, kp, qd, tau_ext=ext)
+    q = qd - e
+    rho = mt.K_m * mh.R / (mt.R * mh.K_m)
+    M = mass_matrix(NOMINAL, q) + np.diag(mh.n**2 * mh.J_m)
+    lhs = rho * (M @ (kp * e) + gravity(NOMINAL, q))
+    np.testing.assert_allclose(lhs, gravity(NOMINAL, q) - ext, rtol=1e-9, atol=1e-12)
+    assert np.all(np.abs(e) > 1e-3)  # a real error, not the trivial root
+    e0 = ctc_static_error(_arm(), mh, _arm(), mt, kp, qd)
+    lhs0 = rho * (mass_matrix(NOMINAL, qd - e0) + np.diag(mh.n**2 * mh.J_m)) @ (kp * e0)
+    np.testing.assert_allclose(
+        lhs0 + rho * gravity(NOMINAL, qd - e0), gravity(NOMINAL, qd - e0), rtol=1e-9
+    )
+
+
+def test_regressor_parameter_names():
+    reg = SlotineLiRegressor(_arm())
+    names = reg.parameter_names()
+    j1, j2 = _arm().names[1], _arm().names[2]
+    assert names[:10] == [
+        f"{j1}.{p}" for p in ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+    ]
+    assert names[10] == f"{j2}.m"
+    assert names[20:] == [f"{j1}.armature", f"{j2}.armature", f"{j1}.viscous", f"{j2}.viscous"]
+    assert reg.n_params == len(names) == 24
+
+
+def _christoffel(arm, q, v):
+    """C(q, v) of the 2-link arm with M' - 2C skew: h = C v (k = m2 a1 lc2 sin q2)."""
+    k = arm.m2 * arm.a1 * arm.lc2 * np.sin(q[1])
+    return np.array([[-k * v[1], -k * (v[0] + v[1])], [k * v[0], 0.0]])
+
+
+def _slotine(gamma=0.0, **kw):
+    lam, kd = np.array([20.0, 30.0]), np.array([2.0, 3.0])
+    qd, vd, ad = np.array([0.3, -0.4]), np.array([0.5, -0.2]), np.array([1.0, 2.0])
+    sl = SlotineLi(_arm(), paper_motors(False), lam, kd, _Ref(qd, vd, ad), gamma=gamma, **kw)
+    return sl, lam, kd, qd, vd, ad
+
+
+def test_slotine_li_torque_is_the_passivity_law_by_the_closed_form():
+    """tau = (M + n^2 J) a_r + C(q, q') v_r + g + n^2 B q' - K_D s, V = R/(K n) tau + K_b n q'."""
+    sl, lam, kd, qd, vd, ad = _slotine()
+    q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
+    V = sl.step(0.0, q, v)
+    e, de = qd - q, vd - v
+    vr, ar = vd + lam * e, ad + lam * de
+    s = v - vr
+    m = paper_motors(False)
+    M = mass_matrix(NOMINAL, q) + np.diag(m.n**2 * m.J_m)
+    tau = M @ ar + _christoffel(NOMINAL, q, v) @ vr + gravity(NOMINAL, q) + m.n**2 * m.B_m * v
+    tau -= kd * s
+    np.testing.assert_allclose(V, m.R / (m.K_m * m.n) * tau + m.K_b * m.n * v, rtol=1e-10)
+    np.testing.assert_allclose(sl.signals["s"], s, rtol=1e-14)
+    np.testing.assert_allclose(sl.signals["em"], m.n * e, rtol=1e-14)
+    np.testing.assert_allclose(sl.signals["dem"], m.n * de, rtol=1e-14)
+    np.testing.assert_allclose(sl.signals["v_emf"], m.K_b * m.n * v, rtol=1e-14)
+    # gamma = 0: the estimate never moves
+    sl.step(0.001, q, v)
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+
+
+def test_slotine_li_scales_by_hand():
+    """Per body: |m| (>= 1e-3), the largest first moment (>= 1e-3 scale_m), the largest
+    inertia entry (>= 1e-6); per joint |armature|, |viscous| (>= 1e-6)."""
+    sl = _slotine()[0]
+    theta = np.zeros(24)
+    theta[:10] = [2.0, 0.5, -0.7, 0.1, 0.03, 0.0, -0.05, 0.0, 0.0, 0.01]
+    theta[10:12] = [1e-5, 1e-9]
+    theta[20:] = [0.5, 0.0, -0.2, 1e-8]
+    want = np.concatenate(
+        [[2.0], [0.7] * 3, [0.05] * 6, [1e-3], [1e-6] * 3, [1e-6] * 6, [0.5, 1e-6, 0.2, 1e-6]]
+    )
+    np.testing.assert_allclose(sl._scales(theta), want, rtol=1e-15)
+    theta[10], theta[11], theta[14] = 4.0, 1e-3, 1e-7  # first-moment floor 1e-3 x 4
+    got = sl._scales(theta)
+    np.testing.assert_allclose(got[10:20], [4.0, 4e-3, 4e-3, 4e-3] + [1e-6] * 6, rtol=1e-15)
+
+
+def test_slotine_li_update_is_gamma_y_transpose_s_then_projected():
+    sl, lam, kd, qd, vd, ad = _slotine(gamma=0.5, theta_true=None)
+    np.testing.assert_allclose(sl.Gamma, 0.5 * sl._scales(sl.theta0) ** 2, rtol=1e-15)
+    q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
+    sl.reset()
+    sl.step(0.0, q, v)
+    np.testing.assert_array_equal(sl.get_state(), sl.theta0)  # no dt yet
+    sl.step(0.004, q, v)  # dt = 4 ms
+    e, de = qd - q, vd - v
+    vr, ar = vd + lam * e, ad + lam * de
+    Y = SlotineLiRegressor(_arm())(q, v, vr, ar)
+    want = sl.theta0 - 0.004 * sl.Gamma * (Y.T @ (v - vr))
+    assert np.all(want[[0, 10]] > 1e-3) and np.all(want[20:] > 0)  # projection inactive
+    np.testing.assert_allclose(sl.theta_hat, want, rtol=1e-12, atol=1e-15)
+    # the projection: masses >= min_mass, armature and viscous >= 0, nothing else
+    for projection in (True, False):
+        sl2 = _slotine(gamma=1.0, projection=projection, min_mass=0.01)[0]
+        Y = np.ones((2, 24))
+        sl2._update(1.0, Y, np.array([1e6, 1e6]))
+        raw = sl2.theta0 - sl2.Gamma * 2e6
+        if projection:
+            np.testing.assert_allclose(sl2.theta_hat[[0, 10]], 0.01)
+            np.testing.assert_array_equal(sl2.theta_hat[20:], 0.0)
+            others = np.setdiff1d(np.arange(20), [0, 10])
+            np.testing.assert_allclose(sl2.theta_hat[others], raw[others], rtol=1e-12)
+        else:
+            np.testing.assert_allclose(sl2.theta_hat, raw, rtol=1e-12)
+    sl.set_state(sl.theta0 * 2)
+    np.testing.assert_array_equal(sl.get_state(), sl.theta0 * 2)
+    sl.reset()
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+
+
+def test_slotine_li_logs_the_scaled_estimate_error_and_checks_its_inputs():
+    sl0 = _slotine()[0]
+    delta = np.zeros(24)
+    delta[0], delta[21] = 0.3, -0.002
+    sl, *_ = _slotine(theta_true=sl0.theta0 + delta)
+    sl.reset()
+    want = np.hypot(0.3 / sl.scale[0], 0.002 / sl.scale[21])
+    assert sl.signals["theta_error_norm"][0] == pytest.approx(want, rel=1e-12)
+    with pytest.raises(ConfigError, match="SlotineLi.theta_true must have 24 entries"):
+        _slotine(theta_true=np.zeros(3))
+    for kw, msg in (
+        ({"gamma": -1.0}, r"SlotineLi.gamma \[1/\(N m rad\)\] must be >= 0"),
+        ({"min_mass": 0.0}, r"SlotineLi.min_mass \[kg\] must be > 0"),
+        ({"clip_tolerance": -1.0}, r"SlotineLi.clip_tolerance \[V\] must be >= 0"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            _slotine(**kw)
+    with pytest.raises(ConfigError, match=r"SlotineLi.lam \[1/s\] must be >= 0"):
+        SlotineLi(_arm(), paper_motors(False), [-1.0, 1.0], [1.0, 1.0], _Ref((0.0, 0.0)))
+    d = _slotine(gamma=0.25, projection=False, min_mass=0.02)[0].describe()
+    assert d["type"] == "SlotineLi" and d["lambda_per_s"] == [20.0, 30.0]
+    assert d["kd_Nms_per_rad"] == [2.0, 3.0] and d["gamma_per_Nm_rad"] == 0.25
+    assert d["projection"] is False and d["min_mass_kg"] == 0.02
+    assert d["theta0"] == pytest.approx(list(sl0.theta0)) and len(d["parameter_names"]) == 24
+    assert d["motors_hat"][0]["n"] == 88.0
+
+
+def test_controller_parameter_tables_refuse_bad_values():
+    from notc_pin.control.baselines import PIDParams, SlotineLiParams
+
+    for cls, kw, msg in (
+        (PIDParams, {"omega_i": 0.0}, r"omega_i \[1/s\] must be > 0"),
+        (PIDParams, {"vi_max": -1.0}, r"vi_max \[V\] must be > 0"),
+        (PIDParams, {"v_max": 0.0}, r"v_max \[V\] must be > 0"),
+        (SlotineLiParams, {"gamma": -0.1}, r"gamma \[1/\(N m rad\)\] must be >= 0"),
+        (SlotineLiParams, {"projection": 1}, "projection must be true or false"),
+        (SlotineLiParams, {"min_mass": 0.0}, r"min_mass \[kg\] must be > 0"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            cls(**kw)
+    assert PIDParams() == PIDParams(None, 12.0, None)
+    assert SlotineLiParams() == SlotineLiParams(None, True, 1e-3)
+
+
+def _context(name, params=None, q0=(0.2, -0.4), gravity_on=True):
+    from types import SimpleNamespace
+
+    from notc_pin.control import BuildContext
+    from notc_pin.models import paper_perturbation
+
+    model = _arm()
+    if not gravity_on:
+        model.gravity = pin.Motion.Zero()
+    sc = SimpleNamespace(
+        kp=(7.45, 9.40),
+        kd=(5.0, 0.20),
+        Ts=1e-3,
+        electrical=False,
+        perturbation=paper_perturbation(),
+        true_motors=tuple(paper_motors(True).motors),
+    )
+    robot = SimpleNamespace(model=model)
+    return BuildContext(sc, robot, paper_motors(False), _Ref(q0), params)
+
+
+def test_registered_baselines_take_the_gain_rule():
+    from notc_pin.control import baseline_gains, get_factory
+    from notc_pin.control.baselines import PIDParams, SlotineLiParams
+
+    ctx = _context("x")
+    g = baseline_gains(ctx)
+    ctc = get_factory("ctc")(ctx)
+    assert isinstance(ctc, ClassicCT)
+    np.testing.assert_array_equal(ctc.kp, g["ctc_kp"])
+    np.testing.assert_array_equal(ctc.kd, g["ctc_kd"])
+    for name, ct in (("pid", True), ("pid-noct", False)):
+        pid = get_factory(name)(ctx)
+        assert pid.omega_i == g["omega_i"] and pid.computed_torque is ct
+        assert pid.kp.tolist() == [7.45, 9.40] and pid.kd.tolist() == [5.0, 0.20]
+        assert pid.inductance_feedforward is False and pid.vi_max == 12.0 and pid.v_max is None
+    pid = get_factory("pid")(_context("x", PIDParams(omega_i=7.0, vi_max=3.0, v_max=9.0)))
+    assert (pid.omega_i, pid.vi_max, pid.v_max) == (7.0, 3.0, 9.0)
+    sl = get_factory("slotine-li")(ctx)
+    np.testing.assert_array_equal(sl.lam, g["sl_lambda"])
+    np.testing.assert_array_equal(sl.kd, g["sl_kd"])
+    from notc_pin.control.baselines import slotine_li_gamma_rule, true_parameters
+
+    assert sl.gamma == slotine_li_gamma_rule(ctx) > 0.0
+    assert sl.projection is True and sl.min_mass == 1e-3
+    true_model = apply_perturbation(_arm(), ctx.scenario.perturbation)
+    theta_true = SlotineLiRegressor(true_model).parameters(true_model, paper_motors(True))
+    np.testing.assert_allclose(sl.theta_true, theta_true, rtol=1e-14)
+    np.testing.assert_allclose(true_parameters(ctx), theta_true, rtol=1e-14)
+    assert get_factory("slotine-li-fixed")(ctx).gamma == 0.0
+    sl = get_factory("slotine-li")(_context("x", SlotineLiParams(0.3, False, 0.05)))
+    assert (sl.gamma, sl.projection, sl.min_mass) == (0.3, False, 0.05)
+
+
+def test_slotine_li_gamma_rule_by_hand():
+    """gamma = min_j omega_i D_jj omega_n_j / (Y diag(scale^2) Y^T)_jj, Y the gravity regressor
+    at q_d(0) (Pinocchio's regressor at rest, armature and viscous columns zero)."""
+    from notc_pin.control import baseline_gains, joint_inertia
+    from notc_pin.control.baselines import slotine_li_gamma_rule
+
+    ctx = _context("x")
+    q0 = np.array([0.2, -0.4])
+    model = _arm()
+    Y = pin.computeJointTorqueRegressor(model, model.createData(), q0, np.zeros(2), np.zeros(2))
+    sl = _slotine()[0]
+    scale2 = sl._scales(sl.theta0)[:20] ** 2
+    ygy = np.array([Y[j] @ (scale2 * Y[j]) for j in range(2)])
+    g = baseline_gains(ctx)
+    D = joint_inertia(model, paper_motors(False), q0)
+    want = min(g["omega_i"] * D[j] * g["omega_n"][j] / ygy[j] for j in range(2))
+    assert slotine_li_gamma_rule(ctx) == pytest.approx(want, rel=1e-12)
+    with pytest.raises(ConfigError, match="no joint carries gravity load at q_d"):
+        slotine_li_gamma_rule(_context("x", gravity_on=False))
