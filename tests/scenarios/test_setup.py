@@ -2,16 +2,33 @@
 same gears and gains in every command."""
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from closed_form import NOMINAL, mass_matrix
+from closed_form import NOMINAL, gravity, inverse_dynamics, mass_matrix
 
+import notc_pin.scenarios.setup as setup_mod
+from notc_pin.analysis.metrics import Windows
 from notc_pin.errors import ConfigError
-from notc_pin.models import paper_motor
+from notc_pin.models import (
+    QuinticPointToPoint,
+    RampDwellReference,
+    SumOfSines,
+    paper_motor,
+    paper_reference,
+)
 from notc_pin.scenarios.scenario import Scenario
-from notc_pin.scenarios.setup import paper_setup, setup_for, urdf_setup
+from notc_pin.scenarios.setup import (
+    ReferenceFactory,
+    StabilityCheck,
+    paper_setup,
+    reference_peak_torque,
+    setup_for,
+    stability_check,
+    urdf_setup,
+)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -115,3 +132,259 @@ def test_refusals_are_one_line(tmp_path):
     assert "\n" not in str(e.value)
     with pytest.raises(ConfigError, match="--robot must be"):
         setup_for("no-such-robot")
+
+
+# ---------------------------------------------------------------------------------------------
+# the set-up rules one by one (cheap: the paper arm, hand-made checks, arm3 without the check)
+
+
+def _paper_model():
+    from notc_pin.models import paper_arm
+
+    return paper_arm(with_visuals=False).model
+
+
+def test_reference_peak_torque_is_the_largest_rnea_over_the_grid_end_included():
+    """At rest: |g(q)|. A quintic from (1.2, 0.3) to the horizontal arm (0, 0), sampled at
+    t = 0, 1, 2 s (dt = duration / 2): the largest torque is the gravity at the last sample."""
+    model = _paper_model()
+    rest = RampDwellReference((0.3, -0.5), ())
+    np.testing.assert_allclose(
+        reference_peak_torque(model, rest, 1.0), np.abs(gravity(NOMINAL, (0.3, -0.5))), rtol=1e-9
+    )
+    ref = QuinticPointToPoint([(1.2, 0.3), (0.0, 0.0)], move_time=1.0, dwell=0.5)
+    peak = reference_peak_torque(model, ref, 2.0, dt=1.0)
+    by_hand = np.zeros(2)
+    for t in (0.0, 1.0, 2.0):
+        q, v, a, _ = ref.sample(t)
+        by_hand = np.maximum(by_hand, np.abs(inverse_dynamics(NOMINAL, q, v, a)))
+    np.testing.assert_allclose(peak, by_hand, rtol=1e-9)
+    np.testing.assert_allclose(peak, np.abs(gravity(NOMINAL, (0.0, 0.0))), rtol=1e-9)
+    # the default step 0.01 s sees the middle of the move too
+    mid = ref.sample(1.0)
+    assert np.all(
+        reference_peak_torque(model, ref, 1.0) >= np.abs(inverse_dynamics(NOMINAL, *mid[:3])) - 1e-9
+    )
+
+
+def test_windows_for_a_quintic_reference():
+    """Dwells [0, 1], [2, 3], [4, 5], moves [1, 2], [3, 4]: before a split at 3.5 s the last
+    dwell ending by then is [2, 3] (its last 0.5 s); the ramp is the middle half of the first
+    move; the end window the run's last 0.5 s."""
+    ref = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3), (0.0, 0.0)], move_time=1.0, dwell=1.0)
+    w = setup_mod._windows_for(ref, 3.5, 6.0)
+    assert w == Windows(dwell_before=(2.5, 3.0), ramp=(1.25, 1.75), dwell_after=(5.5, 6.0))
+    assert setup_mod._windows_for(ref, 3.0, 6.0).dwell_before == (2.5, 3.0)  # ends at the split
+    # no dwell ends by the split: the first 0.5 s (or less); the split is capped at the run
+    assert setup_mod._windows_for(ref, 0.6, 6.0).dwell_before == (0.0, 0.5)
+    assert setup_mod._windows_for(ref, 0.3, 6.0).dwell_before == (0.0, 0.3)
+    assert setup_mod._windows_for(ref, 9.0, 4.2).dwell_before == (2.5, 3.0)
+    assert setup_mod._windows_for(ref, 9.0, 0.4).dwell_after == (0.0, 0.4)
+    # a short dwell (0.3 s): the whole of it; no dwell at all (0 s): the first 0.5 s
+    short = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3)], move_time=1.0, dwell=0.3)
+    assert setup_mod._windows_for(short, 5.0, 6.0).dwell_before == (1.3, 1.6)
+    none = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3)], move_time=2.0, dwell=0.0)
+    assert setup_mod._windows_for(none, 5.0, 6.0).dwell_before == (0.0, 0.5)
+    assert setup_mod._windows_for(none, 5.0, 6.0).ramp == (0.5, 1.5)
+
+
+def test_windows_for_other_references():
+    w = setup_mod._windows_for(paper_reference(), 5.0, 10.0)
+    assert w == Windows(dwell_before=(4.5, 5.0), ramp=(3.5, 4.0), dwell_after=(9.5, 10.0))
+    w = setup_mod._windows_for(paper_reference(), 0.8, 10.0)
+    assert w.dwell_before == pytest.approx((0.3, 0.8)) and w.ramp == (0.0, 0.5)
+    assert setup_mod._windows_for(paper_reference(), 0.2, 10.0).dwell_before == (0.0, 0.2)
+
+
+def test_reference_factory_kinds():
+    t = np.array([0.0, 0.7, 1.6, 3.1, 7.2])
+    for a, b in zip(
+        ReferenceFactory("paper")().sample_grid(t), paper_reference().sample_grid(t), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+    lo, hi = (-1.0, -2.0), (1.0, 2.0)
+    sines = ReferenceFactory("sines", (0.1, -0.2), lo, hi)()
+    # documented: 0.2 rad at 0.5 Hz + 0.1 rad at 1 Hz per joint, 1 s fade-in
+    want = SumOfSines((0.1, -0.2), [(0.2, 0.1)] * 2, (0.5, 1.0), ramp=1.0, lower=lo, upper=hi)
+    for a, b in zip(sines.sample_grid(t), want.sample_grid(t), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15)
+    ramp = ReferenceFactory("ramp", (0.0, 0.0))()  # the paper's ramps, from any start
+    for a, b in zip(ramp.sample_grid(t), paper_reference().sample_grid(t), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15)
+    three = ReferenceFactory("ramp", (0.1, 0.2, 0.3))().sample(4.0)[0]
+    np.testing.assert_allclose(
+        three, np.array([0.1, 0.2, 0.3]) + paper_reference().sample(4.0)[0][0]
+    )
+    with pytest.raises(ConfigError, match="ReferenceFactory.kind must be paper/spec/sines/ramp"):
+        ReferenceFactory("nope")()
+
+
+def _check(nominal, radius):
+    names = ("ct", "notc", "pid", "ctc", "slotine-li")
+    return StabilityCheck(
+        tuple(zip(names, radius, strict=True)),
+        tuple(zip(names, nominal, strict=True)),
+        (0.5, 1.0, 2.0),
+        3,
+    )
+
+
+def test_stability_check_verdicts_by_hand():
+    """Stable: every nominal radius < 1 + 1e-9; margin: ct, notc, pid < 1 + 1e-9 at every
+    scale (ctc and slotine-li may exceed it); failing: nominal failures, then margin ones."""
+    tol = 1e-9
+    ok = _check([0.9, 0.99, 0.5, 0.95, 1.0 + 0.5 * tol], [0.99, 1.0 + 0.5 * tol, 0.5, 1.2, 1.1])
+    assert ok.stable and ok.margin and ok.failing() == []
+    bad = _check([0.9, 0.99, 0.5, 0.95, 1.0 + tol], [0.99, 0.99, 1.0 + tol, 1.2, 1.0])
+    assert not bad.stable and not bad.margin
+    assert bad.failing() == ["slotine-li", "pid"]
+    both = _check([1.5, 0.9, 0.9, 0.9, 0.9], [1.5, 0.9, 0.9, 0.9, 0.9])
+    assert both.failing() == ["ct"]  # once
+    d = replace(ok, notes="x").to_dict()
+    assert d == {
+        "stable": True,
+        "gain_margin_ok": True,
+        "radius_nominal": dict(ok.nominal),
+        "radius": dict(ok.radius),
+        "torque_constant_scales": [0.5, 1.0, 2.0],
+        "configurations": 3,
+        "notes": "x",
+    }
+    assert setup_mod.MARGIN_CONTROLLERS == ("ct", "notc", "pid")
+    assert setup_mod.CHECK_CONTROLLERS == ("ct", "notc", "pid", "ctc", "slotine-li")
+
+
+def test_checked_derates_on_pd_failures_and_halves_notc_learning_rate(monkeypatch):
+    """Scripted checks: NOTC alone failing halves its learning rate; a PD-law failure derates
+    every bandwidth by 0.8; passing returns the set-up with the notes; else ConfigError."""
+    base = setup_mod.paper_setup(check=False)
+    fail_notc = _check([0.9, 1.2, 0.9, 0.9, 0.9], [0.9] * 5)
+    fail_ct = _check([1.3, 0.9, 0.9, 0.9, 0.9], [1.3, 0.9, 0.9, 0.9, 0.9])
+    good = _check([0.9] * 5, [0.9] * 5)
+    script = [fail_notc, fail_ct, good]
+    seen, derates = [], []
+    monkeypatch.setattr(
+        setup_mod, "stability_check", lambda s, d: (seen.append((s, d)), script.pop(0))[1]
+    )
+    monkeypatch.setattr(
+        setup_mod, "_derated", lambda s, f: (derates.append(f), replace(s, name="derated"))[1]
+    )
+    out = setup_mod._checked(replace(base, duration=7.0))
+    assert [d for _, d in seen] == [7.0, 7.0, 7.0]
+    assert seen[1][0].notc.learning_rate == pytest.approx(0.045 / 2)
+    assert derates == [0.8] and seen[2][0].name == "derated"
+    assert out.check.notes == "NOTC learning rate -> 0.0225; bandwidth x 0.8 (ct unstable)"
+    assert out.check.radius == good.radius and out.name == "derated"
+    script[:] = [fail_ct] * 3
+    with pytest.raises(ConfigError, match=r"robot 'derated': no stable set-up after 2 derating rounds \(bandwidth x 0.5 \(ct "):
+        setup_mod._checked(base, derate=0.5, max_rounds=2)
+    assert derates[1:] == [0.5, 0.5]
+    script[:] = [fail_ct] * 8
+    with pytest.raises(ConfigError, match="after 8 derating rounds"):
+        setup_mod._checked(base)
+
+
+def test_probe_reference_starts_as_the_run_and_then_holds():
+    ref = QuinticPointToPoint([(0.1, 0.2), (0.5, -0.3)], move_time=1.0, dwell=0.0)
+    probe = setup_mod._Probe(ref, (0.7, -0.1))
+    start = ref.sample(0.0)
+    for a, b in zip(probe.sample(0.0), start, strict=True):
+        np.testing.assert_array_equal(a, b)
+    q, v, a, j = probe.sample(0.4)
+    np.testing.assert_array_equal(q, [0.7, -0.1])
+    assert not np.any(v) and not np.any(a) and not np.any(j)
+    grid = probe.sample(np.array([0.3, 0.0, 2.0]))
+    np.testing.assert_array_equal(grid[0], [[0.7, -0.1], start[0], [0.7, -0.1]])
+    np.testing.assert_array_equal(grid[1][1], start[1])
+    assert probe.nq == 2
+
+
+def test_check_configurations_are_at_0_a_third_and_two_thirds():
+    ref = paper_reference()
+    q = setup_mod._check_configurations(ref, 9.0)
+    np.testing.assert_array_equal(q, ref.sample_grid(np.array([0.0, 3.0, 6.0]))[0])
+
+
+def test_stability_check_rules_on_the_paper_arm():
+    """The nominal radius is the worst of the unscaled estimates and the true arm; the worst
+    radius adds the other scales; an unknown name is refused."""
+    s = setup_mod.paper_setup(check=False)
+    one = stability_check(s, controllers=("ct",), scales=(1.0,))
+    other = stability_check(s, controllers=("ct",), scales=(2.0,))
+    assert one.configurations == 3 and one.scales == (1.0,)
+    assert one.nominal == one.radius and 0.0 < one.nominal[0][1] < 1.0
+    both = stability_check(s, controllers=("ct",), scales=(1.0, 2.0))
+    assert both.nominal == one.nominal
+    assert both.radius[0][1] == pytest.approx(max(one.radius[0][1], other.radius[0][1]))
+    # without the unscaled estimates the nominal radius is the true arm's alone
+    assert other.nominal[0][1] <= one.nominal[0][1] + 1e-12
+    with pytest.raises(ConfigError, match="stability check: unknown controller 'nope'"):
+        stability_check(s, controllers=("nope",), scales=(1.0,))
+
+
+def test_paper_joint_table_by_hand():
+    """Inertia range of M_jj + n^2 J along the paper reference (41 samples over 10 s, closed
+    form), omega_n and zeta at its ends, and the sampled radius of the joint loop."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    s = setup_mod.paper_setup(check=False)
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    for j, js in enumerate(s.joints):
+        m = js.model_motor
+        inertias = np.array([mass_matrix(NOMINAL, qk)[j, j] for qk in q]) + m.n**2 * m.J_m
+        assert js.inertia == pytest.approx((inertias.min(), inertias.max()), rel=1e-12)
+        w = [np.sqrt(m.n**2 * m.K_m * js.kp / (m.R * i)) for i in (inertias.max(), inertias.min())]
+        assert js.bandwidth == pytest.approx(tuple(w), rel=1e-12)
+        c = m.n**2 * (m.K_m * (js.kd + m.K_b) / m.R + m.B_m)
+        z = [c / (2 * wi * i) for wi, i in zip(w, (inertias.max(), inertias.min()), strict=True)]
+        assert js.damping == pytest.approx(tuple(z), rel=1e-12)
+        r = sampled_check(inertias[:, None], MotorBank([m]), [js.kp], [js.kd], 1e-3)[0]
+        assert js.sampled_radius == pytest.approx(r, rel=1e-12)
+        assert js.gear == m.n and js.true_motor == paper_motor(True, m.n)
+
+
+def test_paper_setup_fields_scenario_and_record():
+    s = setup_mod.paper_setup(check=False)
+    assert s.check is None and setup_mod.paper_setup(False) is s  # cached
+    assert s.payload.frame == "tool" and s.payload.mass == 0.5 and s.payload_time == 5.0
+    assert s.step_torque == (-2.0, -2.0) and s.step_time == 5.0
+    # friction: Coulomb 2 % and viscous 1 % (per rad/s) of the effort limits 20, 10 N m
+    assert s.friction.coulomb == (0.4, 0.2) and s.friction.viscous == (0.2, 0.1)
+    assert s.q0 == (0.0, 0.0) and s.duration == 10.0 and s.notc == setup_mod.PAPER_NOTC
+    lo, hi = s.fast.lower, s.fast.upper
+    assert s.fast.kind == "sines" and s.fast.q0 == (0.0, 0.0) and len(lo) == len(hi) == 2
+    sc = s.scenario("x", "about x", duration=12.0)
+    assert (sc.name, sc.description, sc.duration) == ("x", "about x", 12.0)
+    assert sc.kp == s.kp and sc.kd == s.kd and (sc.Ts, sc.h) == (1e-3, 2e-4)
+    assert sc.true_motors == s.true_motors and sc.model_motors == s.model_motors
+    assert sc.perturbation == s.perturbation and sc.windows == s.windows
+    assert sc.reference == s.reference and sc.urdf == s.urdf
+    d = s.to_dict()
+    assert (d["name"], d["Ts_s"], d["h_s"], d["check"]) == ("paper", 1e-3, 2e-4, None)
+    j0 = d["joints"][0]
+    assert j0["kp_V_per_rad"] == 7.45 and j0["kd_Vs_per_rad"] == 5.0
+    assert j0["inertia_kgm2"] == list(s.joints[0].inertia)
+    assert j0["bandwidth_rad_per_s"] == list(s.joints[0].bandwidth)
+    assert j0["damping"] == list(s.joints[0].damping)
+    assert j0["sampled_radius"] == s.joints[0].sampled_radius and j0["name"] == s.joints[0].name
+    assert j0["true_motor"]["R"] == 3.5 and j0["model_motor"]["R"] == 4.0
+    assert d["notc"]["learning_rate"] == 0.045 and d["design"] == {"rule": "paper values (given)"}
+    lines = s.lines()
+    assert lines[0] == "set-up 'paper' (paper values (given)), Ts 1 ms:" and len(lines) == 3
+    assert "Kp     7.45 V/rad" in lines[1] and "Kd      0.2 V s/rad" in lines[2]
+    assert "n      88  motor R 3.5 ohm K 0.047" in lines[1]
+
+
+def test_lines_print_the_check():
+    s = replace(
+        setup_mod.paper_setup(check=False),
+        check=replace(_check([0.9] * 5, [0.95, 0.9, 0.9, 1.2, 0.9]), notes="n1"),
+    )
+    last = s.lines()[-1]
+    assert last.startswith("  check (stable, 6 dB margin (ct/notc/pid)): spectral radius")
+    assert "worst of K x 0.5/1/2 at 3 configurations: ct 0.9000/0.9500, notc" in last
+    assert last.endswith("slotine-li 0.9000/0.9000; n1")
+    bad = replace(s, check=_check([1.1] * 5, [1.1] * 5))
+    assert bad.lines()[-1].startswith("  check (UNSTABLE, margin short)")
+    assert bad.lines()[-1].endswith("slotine-li 1.1000/1.1000")
