@@ -77,6 +77,7 @@ def test_paper_check_is_reported_not_derated():
     assert len(d["joints"]) == 2 and d["joints"][0]["gear"] == 88.0
 
 
+@pytest.mark.slow
 def test_urdf_default_is_stable_with_margin_and_recorded():
     s = setup_for(str(DATA / "arm3.urdf"))
     assert s.check.stable and s.check.margin
@@ -276,7 +277,10 @@ def test_checked_derates_on_pd_failures_and_halves_notc_learning_rate(monkeypatc
     assert out.check.notes == "NOTC learning rate -> 0.0225; bandwidth x 0.8 (ct unstable)"
     assert out.check.radius == good.radius and out.name == "derated"
     script[:] = [fail_ct] * 3
-    with pytest.raises(ConfigError, match=r"robot 'derated': no stable set-up after 2 derating rounds \(bandwidth x 0.5 \(ct "):
+    with pytest.raises(
+        ConfigError,
+        match=r"robot 'derated': no stable set-up after 2 derating rounds \(bandwidth x 0.5 \(ct ",
+    ):
         setup_mod._checked(base, derate=0.5, max_rounds=2)
     assert derates[1:] == [0.5, 0.5]
     script[:] = [fail_ct] * 8
@@ -388,3 +392,78 @@ def test_lines_print_the_check():
     bad = replace(s, check=_check([1.1] * 5, [1.1] * 5))
     assert bad.lines()[-1].startswith("  check (UNSTABLE, margin short)")
     assert bad.lines()[-1].endswith("slotine-li 1.1000/1.1000")
+
+
+def _gains_by_hand(js, w, zeta):
+    """Kp, Kd of the closed-form rule at the joint's largest model inertia."""
+    m, inertia = js.model_motor, js.inertia[1]
+    per = m.n**2 * m.K_m / m.R
+    kd = 2 * zeta * w * inertia / per - m.K_b - m.R * m.B_m / m.K_m
+    return w**2 * inertia / per, max(0.0, kd)
+
+
+def test_urdf_setup_rules_on_a_3_joint_arm():
+    """arm3.urdf (efforts 60, 80, 30 N m, no transmissions), without the linearised check."""
+    from notc_pin.models import LinkPerturbation, Perturbation, ReferenceSpec, load_robot
+
+    path = str(DATA / "arm3.urdf")
+    s = urdf_setup(path, check=False)
+    loaded = load_robot(path, with_visuals=False)
+    assert s.check is None and s.name == loaded.name and s.urdf == path
+    assert [j.name for j in s.joints] == list(loaded.joint_names)
+    assert s.gears == tuple(s.sizing.gear_ratios) and min(s.gears) >= 50
+    assert s.true_motors == tuple(paper_motor(True, n) for n in s.gears)
+    assert s.model_motors == tuple(paper_motor(False, n) for n in s.gears)
+    assert s.friction.viscous == pytest.approx((0.6, 0.8, 0.3))  # 1 % of the effort per rad/s
+    assert s.friction.coulomb == pytest.approx((1.2, 1.6, 0.6))  # 2 %
+    assert s.payload.frame == loaded.end_effector_frame and s.payload.mass == 1.0
+    assert s.payload_time == 5.0 and s.step_torque == (-2.0,) * 3 and s.step_time == 5.0
+    assert s.perturbation == Perturbation(default=LinkPerturbation(mass_scale=1.2))
+    ref = ReferenceSpec().build(loaded.model)
+    assert s.reference_spec == ReferenceSpec() and s.reference.kind == "spec"
+    np.testing.assert_allclose(s.reference().sample(2.3)[0], ref.sample(2.3)[0])
+    assert s.q0 == tuple(ref.sample(0.0)[0])
+    assert s.fast == ReferenceFactory("sines", s.q0, (-2.5,) * 3, (2.5,) * 3)
+    assert s.windows == setup_mod._windows_for(ref, 5.0, 10.0)
+    assert (s.Ts, s.h, s.duration, s.notc) == (1e-3, 2e-4, 10.0, setup_mod.NDOF_NOTC)
+    assert s.design["rule"] == "URDF default: w 20 rad/s, zeta 2"
+    assert (s.design["requested_bandwidth_rad_per_s"], s.design["requested_damping"]) == (20, 2)
+    for js, w in zip(s.joints, s.design["sampled_bandwidth_rad_per_s"], strict=True):
+        assert w <= 20.0
+        assert (js.kp, js.kd) == pytest.approx(_gains_by_hand(js, w, 2.0), rel=1e-12)
+    assert s.scenario("x").reference_spec == ReferenceSpec()
+    # every argument reaches the set-up
+    o = urdf_setup(
+        path, payload_mass=None, friction=None, bandwidth=10.0, damping=1.0, Ts=2e-3, h=1e-4,
+        duration=8.0, payload_time=3.0, check=False,
+    )  # fmt: skip
+    assert o.payload is None and o.friction is None and o.payload_time == 3.0
+    assert (o.Ts, o.h, o.duration) == (2e-3, 1e-4, 8.0)
+    assert o.windows == setup_mod._windows_for(ref, 4.0, 8.0)  # no payload: the run's middle
+    assert o.design["rule"] == "URDF default: w 10 rad/s, zeta 1"
+    for js, w in zip(o.joints, o.design["sampled_bandwidth_rad_per_s"], strict=True):
+        assert (js.kp, js.kd) == pytest.approx(_gains_by_hand(js, w, 1.0), rel=1e-12)
+    with pytest.raises(ConfigError, match="friction must be 'rule', a FrictionSpec or None"):
+        urdf_setup(path, friction="none", check=False)
+
+
+def test_urdf_setup_takes_transmission_gears_and_setup_for_picks_the_constructor():
+    from notc_pin.models import PAPER_URDF
+
+    s = urdf_setup(str(PAPER_URDF), payload_frame="tool", check=False)
+    assert s.gears == (88.0, 210.0) and s.payload.frame == "tool"
+    assert setup_for("paper", check=False) is paper_setup(False)
+    path = str(DATA / "arm3.urdf")
+    assert setup_for(path, check=False) is urdf_setup(path, check=False)
+
+
+def test_derated_scales_kp_by_the_square_and_keeps_the_damping_ratio():
+    s = urdf_setup(str(DATA / "arm3.urdf"), check=False)
+    d = setup_mod._derated(s, 0.5)
+    w0 = s.design["sampled_bandwidth_rad_per_s"]
+    assert d.design["sampled_bandwidth_rad_per_s"] == pytest.approx([0.5 * w for w in w0])
+    for a, b, w in zip(s.joints, d.joints, w0, strict=True):
+        assert b.kp == pytest.approx(0.25 * a.kp, rel=1e-12)
+        assert (b.kp, b.kd) == pytest.approx(_gains_by_hand(a, 0.5 * w, 2.0), rel=1e-12)
+        assert b.inertia == a.inertia and b.gear == a.gear
+    assert d.design["requested_bandwidth_rad_per_s"] == 20.0 and d.notc == s.notc
