@@ -467,3 +467,23 @@ def test_derated_scales_kp_by_the_square_and_keeps_the_damping_ratio():
         assert (b.kp, b.kd) == pytest.approx(_gains_by_hand(a, 0.5 * w, 2.0), rel=1e-12)
         assert b.inertia == a.inertia and b.gear == a.gear
     assert d.design["requested_bandwidth_rad_per_s"] == 20.0 and d.notc == s.notc
+
+
+def test_urdf_gears_replace_sizing_only_above_1_and_the_motor_spec_is_used(tmp_path):
+    """A reduction of 1 is a placeholder (sized, >= the spec's minimum gear); 70 is taken."""
+    from notc_pin.models import paper_motor_spec
+
+    text = (DATA / "arm3.urdf").read_text()
+    trans = "".join(
+        f'<transmission name="t{k}"><type>transmission_interface/SimpleTransmission</type>'
+        f'<joint name="joint{k}"><hardwareInterface>hardware_interface/EffortJointInterface'
+        f'</hardwareInterface></joint><actuator name="m{k}"><mechanicalReduction>{n}'
+        "</mechanicalReduction></actuator></transmission>"
+        for k, n in ((1, 1), (2, 70))
+    )
+    path = tmp_path / "geared.urdf"
+    path.write_text(text.replace("</robot>", trans + "</robot>"))
+    s = urdf_setup(str(path), motors=paper_motor_spec(min_gear=90.0), check=False)
+    assert s.gears[1] == 70.0
+    assert s.gears[0] >= 90.0 and s.gears[2] >= 90.0
+    assert s.gears[0] == s.sizing.gear_ratios[0] and s.gears[0] != 1.0
