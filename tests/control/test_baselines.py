@@ -679,7 +679,15 @@ def _context(name, params=None, q0=(0.2, -0.4), gravity_on=True):
         true_motors=tuple(paper_motors(True).motors),
     )
     robot = SimpleNamespace(model=model)
-    return BuildContext(sc, robot, paper_motors(False), _Ref(q0), params)
+    return BuildContext(sc, robot, paper_motors(False), _StartsAt(q0), params)
+
+
+class _StartsAt(_Ref):
+    """At q0 at t = 0, 0.5 rad further at any later time (the gain rules read q_d(0))."""
+
+    def sample(self, t):
+        q, v, a, j = super().sample(t)
+        return (q if t == 0.0 else q + 0.5), v, a, j
 
 
 def test_registered_baselines_take_the_gain_rule():

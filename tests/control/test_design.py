@@ -240,7 +240,8 @@ def test_design_gives_up_below_the_minimum_bandwidth():
 
 
 class _Hold:
-    """A reference at rest at q0."""
+    """A reference at q0 at t = 0 and 0.5 rad further at any later time (the rule reads
+    q_d(0) only)."""
 
     def __init__(self, q0):
         self.q0 = np.asarray(q0, dtype=float)
@@ -248,7 +249,7 @@ class _Hold:
 
     def sample(self, t):
         z = np.zeros(self.nq)
-        return self.q0.copy(), z, z, z
+        return (self.q0.copy() if t == 0.0 else self.q0 + 0.5), z, z, z
 
 
 def _ctx(kp, kd, Ts, q0):
