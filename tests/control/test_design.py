@@ -231,6 +231,9 @@ def test_design_gives_up_below_the_minimum_bandwidth():
         ConfigError, match=r"joint 0: no PD bandwidth >= 1000.0 rad/s gives a stable"
     ):
         design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3, min_bandwidth=1000.0)
+    # exactly at the minimum is still allowed: 1200 x 0.8 = 960 is tried (radius 3.26) first
+    with pytest.raises(ConfigError, match=r"\(radius 3\.260\)"):
+        design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3, min_bandwidth=1200.0 * 0.8)
     # the limit is on the radius: 1 by default (stops at 1200 x 0.8^4, radius 0.89; one
     # step earlier, 1.02), a looser 1.05 stops one step earlier
     _, _, w1, r1 = design_joint_gains(inertia, MotorBank([m]), 1200.0, 2.0, 1e-3)
