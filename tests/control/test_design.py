@@ -117,7 +117,7 @@ def test_kd_is_clamped_at_zero_and_gains_broadcast_per_joint():
     back-EMF gives (Kd = 0); bandwidths given per joint act per joint."""
     motors = paper_motors(False)
     inertia = np.array([0.12, 0.5])
-    w, zeta = np.array([2.0, 200.0]), 1.0
+    w, zeta = np.array([0.5, 200.0]), 0.5  # bandwidth and damping below 1 are fine
     kp, kd = gains_for_inertia(inertia, motors, w, zeta)
     for j, m in enumerate(motors.motors):
         per = m.n**2 * m.K_m / m.R
