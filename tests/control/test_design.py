@@ -128,11 +128,21 @@ def test_kd_is_clamped_at_zero_and_gains_broadcast_per_joint():
 
 
 def test_analysis_without_stiffness_has_infinite_damping_ratio():
+    """Kp = 0: omega_n = 0 and zeta = inf, without a division warning; a slow loop
+    (omega_n = 0.5 rad/s) still gets its finite zeta."""
+    import warnings
+
     motors = paper_motors(False)
-    wn, zeta = analyse_gains([0.1, 0.2], motors, [0.0, 4.0], [1.0, 1.0])
-    assert wn[0] == 0.0 and zeta[0] == np.inf
     m = motors.motors[1]
-    assert wn[1] == pytest.approx(np.sqrt(m.n**2 * m.K_m * 4.0 / (m.R * 0.2)), rel=1e-12)
+    inertia = 0.2
+    kp_slow = 0.25 * m.R * inertia / (m.n**2 * m.K_m)  # omega_n = 0.5 rad/s
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wn, zeta = analyse_gains([0.1, inertia], motors, [0.0, kp_slow], [1.0, 1.0])
+    assert wn[0] == 0.0 and zeta[0] == np.inf
+    assert wn[1] == pytest.approx(0.5, rel=1e-12)
+    c = m.n**2 * (m.K_m * (1.0 + m.K_b) / m.R + m.B_m)
+    assert zeta[1] == pytest.approx(c / (2 * 0.5 * inertia), rel=1e-12)
 
 
 def test_pd_gains_default_to_critical_damping_and_pd_bandwidth_inverts_them():
