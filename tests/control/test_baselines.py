@@ -24,6 +24,7 @@ from notc_pin.control import (
     MotorPID,
     SlotineLi,
     SlotineLiRegressor,
+    clipped_joints,
     ctc_static_error,
     dynamic_parameters,
     model_with_armature,
@@ -742,3 +743,53 @@ def test_slotine_li_gamma_rule_by_hand():
     assert slotine_li_gamma_rule(ctx) == pytest.approx(want, rel=1e-12)
     with pytest.raises(ConfigError, match="no joint carries gravity load at q_d"):
         slotine_li_gamma_rule(_context("x", gravity_on=False))
+
+
+def test_clipped_joints_default_tolerance_is_1e_12_volt():
+    c = np.array([0.0, 0.0, 1e3, 1e3])
+    a = np.array([0.9e-12, 1.1e-12, 1e3 + 0.9e-6, 1e3 + 1.1e-6])  # 1e-9 |c| + 1e-12
+    np.testing.assert_array_equal(clipped_joints(a, c), [False, True, False, True])
+
+
+def test_slotine_li_applied_redoes_the_update_without_the_clipped_joints():
+    """theta^ = theta_before - dt Gamma Y^T s with s_j = 0 on the clipped joints; every joint
+    clipped: theta_before; nothing clipped or no update this period: unchanged."""
+    sl, lam, kd, qd, vd, ad = _slotine(gamma=0.5)
+    q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
+    sl.reset()
+    cmd0 = sl.step(0.0, q, v).copy()
+    sl.applied(cmd0 + [1.0, 1.0])  # clipped, but no update was made in the first period
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+    np.testing.assert_array_equal(sl.saturated, [True, True])
+    e, de = qd - q, vd - v
+    vr, ar = vd + lam * e, ad + lam * de
+    s = v - vr
+    Y = SlotineLiRegressor(_arm())(q, v, vr, ar)
+    for clip, s_used in (((True, False), (0.0, s[1])), ((False, True), (s[0], 0.0))):
+        sl.set_state(sl.theta0)
+        cmd = sl.step(0.002, q, v).copy()
+        sl._t_prev = 0.0  # the next step again 2 ms after
+        moved = sl.theta_hat.copy()
+        sl.applied(cmd - np.where(clip, 0.5, 0.0))
+        np.testing.assert_array_equal(sl.saturated, clip)
+        want = sl.theta0 - 0.002 * sl.Gamma * (Y.T @ np.array(s_used))
+        np.testing.assert_allclose(sl.theta_hat, want, rtol=1e-12, atol=1e-15)
+        assert not np.allclose(sl.theta_hat, moved)
+    sl.set_state(sl.theta0)
+    cmd = sl.step(0.002, q, v).copy()
+    sl._t_prev = 0.0
+    sl.applied(np.zeros(2), command=np.ones(2))  # an explicit command: both clipped
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+    moved = sl.step(0.002, q, v).copy()
+    kept = sl.theta_hat.copy()
+    sl.applied(moved + 0.5e-12)  # within the tolerance: not clipped
+    assert not sl.saturated.any()
+    np.testing.assert_array_equal(sl.theta_hat, kept)
+    # theta_error_norm follows the redone update
+    sl2, *_ = _slotine(gamma=0.5, theta_true=sl.theta0)
+    sl2.reset()
+    sl2.step(0.0, q, v)
+    cmd = sl2.step(0.002, q, v).copy()
+    sl2.applied(cmd - [0.5, 0.0])
+    err = np.linalg.norm((sl2.theta_hat - sl.theta0) / sl2.scale)
+    assert sl2.signals["theta_error_norm"][0] == pytest.approx(err, rel=1e-12)

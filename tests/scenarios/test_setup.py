@@ -276,10 +276,12 @@ def test_checked_derates_on_pd_failures_and_halves_notc_learning_rate(monkeypatc
     assert derates == [0.8] and seen[2][0].name == "derated"
     assert out.check.notes == "NOTC learning rate -> 0.0225; bandwidth x 0.8 (ct unstable)"
     assert out.check.radius == good.radius and out.name == "derated"
-    script[:] = [fail_ct] * 3
+    two = _check([1.3, 0.9, 1.1, 0.9, 0.9], [1.3, 0.9, 1.1, 0.9, 0.9])  # ct and pid
+    script[:] = [two] * 3
+    note = r"bandwidth x 0.5 \(ct, pid unstable\)"
     with pytest.raises(
         ConfigError,
-        match=r"robot 'derated': no stable set-up after 2 derating rounds \(bandwidth x 0.5 \(ct ",
+        match=rf"robot 'derated': no stable set-up after 2 derating rounds \({note}; {note}\); r",
     ):
         setup_mod._checked(base, derate=0.5, max_rounds=2)
     assert derates[1:] == [0.5, 0.5]
