@@ -411,8 +411,8 @@ def test_pid_applied_takes_back_the_increment_on_a_clipped_joint():
     np.testing.assert_allclose(pid.get_state(), [1.2, -1.2], rtol=1e-12)
     # an explicit command: the clip is judged against it
     pid.set_state([1.0, -1.0])
-    pid.step(0.003, q, np.zeros(2))
-    pid.applied(np.array([3.2, -3.0]), command=np.array([3.2, -3.2]))
+    cmd = pid.step(0.003, q, np.zeros(2)).copy()
+    pid.applied(cmd, command=cmd - [0.0, 0.2])  # the output itself was applied
     np.testing.assert_array_equal(pid.saturated, [False, True])
     np.testing.assert_allclose(pid.get_state(), [1.2, -1.0], rtol=1e-12)
     # within the tolerance nothing is clipped
