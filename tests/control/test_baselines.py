@@ -793,3 +793,31 @@ def test_slotine_li_applied_redoes_the_update_without_the_clipped_joints():
     sl2.applied(cmd - [0.5, 0.0])
     err = np.linalg.norm((sl2.theta_hat - sl.theta0) / sl2.scale)
     assert sl2.signals["theta_error_norm"][0] == pytest.approx(err, rel=1e-12)
+
+
+def test_pid_applied_judges_the_increment_and_uses_its_own_tolerance():
+    """The increment (V_i - V_i before), not V_i itself, decides: from -1 V a +0.2 V step cut
+    by the drive is taken back; an increment of exactly 1 V too; a cut within the
+    controller's clip_tolerance is no clip."""
+    pid = _pid_at_rest(omega_i=100.0)
+    pid.reset()
+    q = np.array([0.5, 2.5])  # V_pd = (2, -2) V
+    pid.step(0.0, q, np.zeros(2))
+    pid.set_state([-1.0, 1.0])
+    cmd = pid.step(0.001, q, np.zeros(2)).copy()  # V_i = (-0.8, 0.8)
+    pid.applied(cmd - [0.5, 0.0])
+    np.testing.assert_allclose(pid.get_state(), [-1.0, 0.8], rtol=1e-12)
+    exact = _pid_at_rest(omega_i=64.0)
+    exact.reset()
+    exact.step(0.0, q, np.zeros(2))
+    cmd = exact.step(2.0**-7, q, np.zeros(2)).copy()  # increment 64 x 2^-7 x 2 = 1 V exactly
+    np.testing.assert_array_equal(exact.get_state(), [1.0, -1.0])
+    exact.applied(cmd - [0.5, 0.0])
+    np.testing.assert_array_equal(exact.get_state(), [0.0, -1.0])
+    tol = _pid_at_rest(omega_i=100.0, clip_tolerance=0.01)
+    tol.reset()
+    tol.step(0.0, q, np.zeros(2))
+    cmd = tol.step(0.001, q, np.zeros(2)).copy()
+    tol.applied(cmd - [0.005, 0.0])
+    assert not tol.saturated.any()
+    np.testing.assert_allclose(tol.get_state(), [0.2, -0.2], rtol=1e-12)

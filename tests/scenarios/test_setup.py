@@ -391,6 +391,7 @@ def test_lines_print_the_check():
     assert last.startswith("  check (stable, 6 dB margin (ct/notc/pid)): spectral radius")
     assert "worst of K x 0.5/1/2 at 3 configurations: ct 0.9000/0.9500, notc" in last
     assert last.endswith("slotine-li 0.9000/0.9000; n1")
+    assert replace(s, design={}).lines()[0] == "set-up 'paper' (), Ts 1 ms:"
     bad = replace(s, check=_check([1.1] * 5, [1.1] * 5))
     assert bad.lines()[-1].startswith("  check (UNSTABLE, margin short)")
     assert bad.lines()[-1].endswith("slotine-li 1.1000/1.1000")
