@@ -490,3 +490,14 @@ def test_urdf_gears_replace_sizing_only_above_1_and_the_motor_spec_is_used(tmp_p
     assert s.gears[1] == 70.0
     assert s.gears[0] >= 90.0 and s.gears[2] >= 90.0
     assert s.gears[0] == s.sizing.gear_ratios[0] and s.gears[0] != 1.0
+
+
+def test_stability_check_sees_the_compensator_of_the_notc_entry():
+    """'notc' is ct with the set-up's network: with a learning rate of 1 (22 x the paper's) the
+    network's loop is unstable while ct's is not, and only notc fails."""
+    s = setup_mod.paper_setup(check=False)
+    fast = replace(s, notc=replace(s.notc, learning_rate=1.0))
+    chk = stability_check(fast, controllers=("ct", "notc"), scales=(1.0,))
+    (_, r_ct), (_, r_notc) = chk.nominal
+    assert r_ct < 1.0 < r_notc
+    assert [k for k, _ in chk.radius] == ["ct", "notc"]
