@@ -515,6 +515,7 @@ def test_ctc_static_error_solves_the_rest_balance():
     np.testing.assert_allclose(lhs, gravity(NOMINAL, q) - ext, rtol=1e-9, atol=1e-12)
     assert np.all(np.abs(e) > 1e-3)  # a real error, not the trivial root
     e0 = ctc_static_error(_arm(), mh, _arm(), mt, kp, qd)
+    assert np.all(np.isfinite(e0)) and np.all(np.abs(e0) > 1e-6)  # rho != 1: an error
     lhs0 = rho * (mass_matrix(NOMINAL, qd - e0) + np.diag(mh.n**2 * mh.J_m)) @ (kp * e0)
     np.testing.assert_allclose(
         lhs0 + rho * gravity(NOMINAL, qd - e0), gravity(NOMINAL, qd - e0), rtol=1e-9
