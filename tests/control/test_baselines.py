@@ -591,13 +591,13 @@ def test_slotine_li_update_is_gamma_y_transpose_s_then_projected():
     np.testing.assert_allclose(sl.Gamma, 0.5 * sl._scales(sl.theta0) ** 2, rtol=1e-15)
     q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
     sl.reset()
-    sl.step(0.0, q, v)
+    sl.step(0.001, q, v)
     np.testing.assert_array_equal(sl.get_state(), sl.theta0)  # no dt yet
-    sl.step(0.004, q, v)  # dt = 4 ms
+    sl.step(0.005, q, v)  # dt = 4 ms
     e, de = qd - q, vd - v
     vr, ar = vd + lam * e, ad + lam * de
     Y = SlotineLiRegressor(_arm())(q, v, vr, ar)
-    want = sl.theta0 - 0.004 * sl.Gamma * (Y.T @ (v - vr))
+    want = sl.theta0 - (0.005 - 0.001) * sl.Gamma * (Y.T @ (v - vr))
     assert np.all(want[[0, 10]] > 1e-3) and np.all(want[20:] > 0)  # projection inactive
     np.testing.assert_allclose(sl.theta_hat, want, rtol=1e-12, atol=1e-15)
     # the projection: masses >= min_mass, armature and viscous >= 0, nothing else
