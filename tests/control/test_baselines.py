@@ -421,6 +421,11 @@ def test_pid_applied_takes_back_the_increment_on_a_clipped_joint():
     pid.applied(cmd - 0.5e-12)
     assert not pid.saturated.any()
     np.testing.assert_allclose(pid.get_state(), [1.2, -1.2], rtol=1e-12)
+    # reset clears the clip flags
+    pid.applied(np.zeros(2), command=np.ones(2))
+    assert pid.saturated.all()
+    pid.reset()
+    assert not pid.saturated.any()
 
 
 def test_pid_describes_its_standard_form_and_refuses_bad_values():
@@ -482,6 +487,13 @@ def test_classic_ct_torque_is_the_closed_form_inverse_dynamics():
     assert all(np.all(a == 0.0) for a in ctl.signals.values())
     with pytest.raises(ConfigError, match=r"ClassicCT.kd \[1/s\] must be >= 0"):
         ClassicCT(_arm(), paper_motors(False), kp, [1.0, -1.0], _Ref(qd))
+    with pytest.raises(ConfigError, match=r"ClassicCT.kp \[1/s\^2\] must be >= 0"):
+        ClassicCT(_arm(), paper_motors(False), [-1.0, 1.0], kd, _Ref(qd))
+    for bad in ((1.0, 1.0, 1.0), (1.0,)):
+        with pytest.raises(ConfigError, match=r"ClassicCT.kp \[1/s\^2\] must have 2 entries"):
+            ClassicCT(_arm(), paper_motors(False), bad, kd, _Ref(qd))
+        with pytest.raises(ConfigError, match=r"ClassicCT.kd \[1/s\] must have 2 entries"):
+            ClassicCT(_arm(), paper_motors(False), kp, bad, _Ref(qd))
 
 
 def test_baselines_refuse_mismatched_references_and_continuous_joints():
@@ -663,7 +675,7 @@ def test_controller_parameter_tables_refuse_bad_values():
     assert SlotineLiParams() == SlotineLiParams(None, True, 1e-3)
 
 
-def _context(name, params=None, q0=(0.2, -0.4), gravity_on=True):
+def _context(name, params=None, q0=(0.2, -0.4), gravity_on=True, electrical=False):
     from types import SimpleNamespace
 
     from notc_pin.control import BuildContext
@@ -676,7 +688,7 @@ def _context(name, params=None, q0=(0.2, -0.4), gravity_on=True):
         kp=(7.45, 9.40),
         kd=(5.0, 0.20),
         Ts=1e-3,
-        electrical=False,
+        electrical=electrical,
         perturbation=paper_perturbation(),
         true_motors=tuple(paper_motors(True).motors),
     )
@@ -707,6 +719,7 @@ def test_registered_baselines_take_the_gain_rule():
         assert pid.omega_i == g["omega_i"] and pid.computed_torque is ct
         assert pid.kp.tolist() == [7.45, 9.40] and pid.kd.tolist() == [5.0, 0.20]
         assert pid.inductance_feedforward is False and pid.vi_max == 12.0 and pid.v_max is None
+    assert get_factory("pid")(_context("x", electrical=True)).inductance_feedforward is True
     pid = get_factory("pid")(_context("x", PIDParams(omega_i=7.0, vi_max=3.0, v_max=9.0)))
     assert (pid.omega_i, pid.vi_max, pid.v_max) == (7.0, 3.0, 9.0)
     sl = get_factory("slotine-li")(ctx)
@@ -786,6 +799,11 @@ def test_slotine_li_applied_redoes_the_update_without_the_clipped_joints():
     sl.applied(moved + 0.5e-12)  # within the tolerance: not clipped
     assert not sl.saturated.any()
     np.testing.assert_array_equal(sl.theta_hat, kept)
+    # reset clears the clip flags and every signal
+    sl.applied(np.zeros(2), command=np.ones(2))
+    sl.reset()
+    assert not sl.saturated.any()
+    assert all(np.all(a == 0.0) for a in sl.signals.values())
     # theta_error_norm follows the redone update
     sl2, *_ = _slotine(gamma=0.5, theta_true=sl.theta0)
     sl2.reset()
