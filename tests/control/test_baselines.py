@@ -436,6 +436,8 @@ def test_pid_describes_its_standard_form_and_refuses_bad_values():
     assert d["kp_effective_V_per_rad"] == pytest.approx([0.5 + 40.0 * 0.125, 0.25])
     assert d["vi_max_V"] == 3.0 and d["v_max_V"] == 9.0
     assert _pid_at_rest().v_max is None and _pid_at_rest().omega_i == 90.0
+    default = MotorPID(_arm(), paper_motors(False), (1.0, 1.0), (0.0, 0.0), _Ref((0.0, 0.0)))
+    assert default.vi_max == 12.0 and default.inductance_feedforward and default.computed_torque
     for kw, name in (
         ({"omega_i": 0.0}, r"MotorPID.omega_i \[1/s\] must be > 0"),
         ({"vi_max": 0.0}, r"MotorPID.vi_max \[V\] must be > 0"),
@@ -755,7 +757,7 @@ def test_slotine_li_gamma_rule_by_hand():
     D = joint_inertia(model, paper_motors(False), q0)
     want = min(g["omega_i"] * D[j] * g["omega_n"][j] / ygy[j] for j in range(2))
     assert slotine_li_gamma_rule(ctx) == pytest.approx(want, rel=1e-12)
-    with pytest.raises(ConfigError, match="no joint carries gravity load at q_d"):
+    with pytest.raises(ConfigError, match="^Slotine-Li gain rule: no joint carries gravity"):
         slotine_li_gamma_rule(_context("x", gravity_on=False))
 
 
