@@ -12,6 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=${PYTHON:-.venv/bin/python}
+export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}  # small matrices: threads only cost time
 args=()
 if [ $# -gt 0 ]; then
   for m in "$@"; do args+=("notc_pin.${m//\//.}.*"); done
