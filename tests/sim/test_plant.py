@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 from closed_form import NOMINAL, TRUE, Arm, coriolis, gravity, kinetic_energy, mass_matrix
 from closed_form import potential_energy as closed_potential
+from mech_helpers import arm, link_inertia, motors
 
 from notc_pin.models import (
     LinkPerturbation,
@@ -16,7 +17,14 @@ from notc_pin.models import (
     paper_motors,
     paper_perturbation,
 )
-from notc_pin.sim import Plant, StepTorque
+from notc_pin.sim import (
+    Backlash,
+    JointElasticity,
+    JointFriction,
+    LuGreFriction,
+    Plant,
+    StepTorque,
+)
 
 RTOL = 1e-9
 ATOL = 1e-12
@@ -280,3 +288,171 @@ def test_com_offset_and_inertia_scale():
     # link 1 untouched, no length change: joint 2 still at 0.25 m
     assert true.inertias[1].mass == pytest.approx(1.95)
     assert true.jointPlacements[2].translation[0] == pytest.approx(0.25)
+
+
+# --- one horizontal link (no gravity work, M = I_l, h = 0): the signals by hand --------------
+
+LUGRE_1 = dict(
+    sigma0=200.0, sigma1=0.5, coulomb=0.3, static=0.5, stribeck_velocity=0.02, viscous=0.1
+)
+
+
+def _lugre_1():
+    return LuGreFriction(**{k: (v,) for k, v in LUGRE_1.items()})
+
+
+def _lugre_1_torque(v, z):
+    """tau_f = -(sigma0 z + sigma1 z' + F_v v), z' = v - sigma0 |v| z / g(v), by hand."""
+    p = LUGRE_1
+    g = p["coulomb"] + (p["static"] - p["coulomb"]) * np.exp(-((v / p["stribeck_velocity"]) ** 2))
+    z_rate = v - p["sigma0"] * np.abs(v) * z / g
+    return -(p["sigma0"] * z + p["sigma1"] * z_rate + p["viscous"] * v)
+
+
+def _heavier(model: pin.Model, extra: float) -> pin.Model:
+    """The same link with ``extra`` kg m^2 more inertia about its axis (z)."""
+    out = pin.Model(model)
+    I = out.inertias[1]
+    out.inertias[1] = pin.Inertia(I.mass, I.lever, I.inertia + np.diag([0.0, 0.0, extra]))
+    return out
+
+
+def test_model_changes_switch_the_model_and_constant_on_follows_model_at():
+    """constant_on(t0, t1) is True exactly when model_at gives one model on all of [t0, t1] (the
+    switch is taken from tc - 1e-9 on, see model_at), here at and a hair around the switch."""
+    base = arm(1, vertical_plane=False)
+    tc = 0.1
+    p = Plant(base, motors(1), model_changes=((tc, _heavier(base, 0.02)),))
+    before, after = p.model_at(0.0)[0], p.model_at(0.2)[0]
+    assert before is not after
+    np.testing.assert_allclose(
+        after.inertias[1].inertia[2, 2] - before.inertias[1].inertia[2, 2], 0.02
+    )
+    assert p.model_at(tc - 1e-9)[0] is after and p.model_at(tc - 2e-9)[0] is before
+    cases = {
+        (tc - 1e-9, 0.2): True,  # already switched at t0
+        (0.0, tc - 1e-9): False,  # switched at t1
+        (0.0, tc - 5e-10): False,
+        (0.0, tc - 2e-9): True,  # not yet at t1
+        (0.0, 0.2): False,
+        (0.15, 0.2): True,
+    }
+    for (t0, t1), want in cases.items():
+        same = all(p.model_at(t)[0] is p.model_at(t0)[0] for t in np.linspace(t0, t1, 7))
+        assert same == want, (t0, t1)
+        assert p.constant_on(t0, t1) == want, (t0, t1)
+
+
+def test_load_torque_with_model_change_and_friction_by_hand():
+    """Horizontal link: tau_load = I(t) q'' - tau_ext - tau_f(v), I(t) the link inertia in force."""
+    base = arm(1, vertical_plane=False)
+    step = StepTorque(0.05, (0.7,))
+    fric = JointFriction((0.2,), (0.3,), smoothing=0.05)
+    p = Plant(base, motors(1), step, friction=fric, model_changes=((0.1, _heavier(base, 0.02)),))
+    x = p.make_state(np.array([0.4]), np.array([0.3]), np.array([1.0]))
+    a = np.array([2.5])
+    tau_f = -0.2 * 0.3 - 0.3 * np.tanh(0.3 / 0.05)
+    for t, inertia, ext in (
+        (0.0, link_inertia(0), 0.0),
+        (0.07, link_inertia(0), 0.7),
+        (0.2, link_inertia(0) + 0.02, 0.7),
+    ):
+        np.testing.assert_allclose(p.load_torque(t, x, a), inertia * 2.5 - ext - tau_f, rtol=1e-12)
+
+
+def test_load_torque_with_lugre_by_hand():
+    p = Plant(arm(1, vertical_plane=False), motors(1), friction_model=_lugre_1())
+    assert p.bristle(p.make_state(np.zeros(1))) is not None
+    for v, z in ((0.3, 1e-3), (-0.01, -2e-3), (0.0, 5e-4)):
+        x = p.make_state(np.array([0.2]), np.array([v]), np.array([0.5]), bristle=np.array([z]))
+        np.testing.assert_allclose(p.bristle(x), z)
+        want = link_inertia(0) * 1.5 - _lugre_1_torque(v, z)
+        np.testing.assert_allclose(p.load_torque(0.0, x, np.array([1.5])), want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("electrical", [True, False])
+def test_derived_signals_of_elastic_joints_with_lugre_by_hand(electrical):
+    """Elastic joint + LuGre: current (state, or (V - K_b n w_m) / R), the rotor signals, the
+    spring torque k (q_m - q) + d (w_m - v) as tau_load and the bristle deflection."""
+    k, d = 300.0, 0.4
+    mb = motors(1)
+    el = JointElasticity((k,), (d,))
+    p = Plant(
+        arm(1, vertical_plane=False),
+        mb,
+        electrical=electrical,
+        friction_model=_lugre_1(),
+        elasticity=el,
+    )
+    rng = np.random.default_rng(5)
+    N = 6
+    q, v, i, qm, wm, z = (rng.normal(size=(N, 1)) for _ in range(6))
+    X = np.stack(
+        [
+            p.make_state(q[r], v[r], i[r], motor_angle=qm[r], motor_speed=wm[r], bristle=z[r])
+            for r in range(N)
+        ]
+    )
+    Vs = rng.normal(size=(N, 1))
+    comp = rng.normal(size=(N, 1))
+    out = p.derived_signals(np.arange(N) * 1e-3, X, Vs, np.zeros((N, 1)), comp)
+    want_i = i if electrical else (Vs - 0.05 * 50.0 * wm) / 2.0
+    tau_s = k * (qm - q) + d * (wm - v)
+    assert set(out) == {
+        "current",
+        "tau_ext",
+        "tau_load",
+        "dist_motor",
+        "q_motor",
+        "dq_motor",
+        "thm",
+        "tau_spring",
+        "z_bristle",
+    }
+    np.testing.assert_allclose(out["current"], want_i, rtol=1e-14)
+    np.testing.assert_array_equal(out["q_motor"], qm)
+    np.testing.assert_array_equal(out["dq_motor"], wm)
+    np.testing.assert_allclose(out["thm"], 50.0 * qm, rtol=1e-15)
+    np.testing.assert_allclose(out["tau_spring"], tau_s, rtol=1e-13)
+    np.testing.assert_allclose(out["tau_load"], tau_s, rtol=1e-13)
+    np.testing.assert_array_equal(out["z_bristle"], z)
+    np.testing.assert_array_equal(out["tau_ext"], np.zeros((N, 1)))
+    np.testing.assert_allclose(out["dist_motor"], 0.05 / 2.0 * comp - tau_s / 50.0, rtol=1e-13)
+
+
+def test_energy_with_backlash_by_hand():
+    """Horizontal link: E = 1/2 I_l v^2 + 1/2 J_r w_m^2 + 1/2 k dz(q_m - q)^2 (+ const)."""
+    k, b = 300.0, 0.02
+    mb = motors(1)
+    p = Plant(
+        arm(1, vertical_plane=False),
+        mb,
+        elasticity=JointElasticity((k,), (0.1,)),
+        backlash=Backlash((b,)),
+    )
+    e0 = p.energy(p.make_state(np.zeros(1)))
+    for delta, dz in ((0.005, 0.0), (0.03, 0.02), (-0.025, -0.015)):
+        x = p.make_state(
+            np.array([0.3]),
+            np.array([0.7]),
+            motor_angle=np.array([0.3 + delta]),
+            motor_speed=np.array([-1.2]),
+        )
+        want = 0.5 * link_inertia(0) * 0.49 + 0.5 * mb.armature[0] * 1.44 + 0.5 * k * dz**2
+        assert p.energy(x) - e0 == pytest.approx(want, rel=1e-12)
+
+
+def test_joint_angles_of_a_continuous_joint():
+    """A continuous joint (q = (cos th, sin th), nq = 2, nv = 1): the angle th from the neutral
+    configuration; revolute joints give q itself."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    model.appendBodyToJoint(1, pin.Inertia.FromCylinder(1.0, 0.1, 0.05), pin.SE3.Identity())
+    p = Plant(model, motors(1))
+    assert (p.nq, p.nv) == (2, 1)
+    th = np.array([-3.0, -1.0, 0.0, 0.5, 2.9])
+    q = np.stack([np.cos(th), np.sin(th)], axis=1)
+    np.testing.assert_allclose(p.joint_angles(q), th[:, None], rtol=1e-12, atol=1e-14)
+    rigid = Plant(arm(2, vertical_plane=True), motors(2))
+    qs = np.array([[0.1, -0.2], [3.5, 7.0]])
+    np.testing.assert_array_equal(rigid.joint_angles(qs), qs)
