@@ -5,11 +5,13 @@ import pytest
 
 from notc_pin.apps.runner import run
 from notc_pin.control import TwoLayerPerceptron
+from notc_pin.errors import ConfigError
 from notc_pin.models import Payload, attach_payload
 from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 from notc_pin.scenarios.scenario import NOTCConfig, build
 from notc_pin.sim import (
     JointFriction,
+    ManifoldStepper,
     Plant,
     RK4Stepper,
     SimulationSettings,
@@ -18,6 +20,7 @@ from notc_pin.sim import (
     SumTorque,
     simulate,
 )
+from notc_pin.sim.steppers import block_for, check_steps
 
 H = 2e-4
 
@@ -206,3 +209,73 @@ def test_substep_counts_converge_at_fourth_order():
     assert err[1e-3] > err[5e-4] > err[2e-4] > err[1e-4] > err[5e-5] > 0
     for coarse, fine in ((2e-4, 1e-4), (1e-4, 5e-5)):
         assert 16 / np.sqrt(2) < err[coarse] / err[fine] < 16 * np.sqrt(2), (coarse, err)
+
+
+def test_block_for_folds_small_arms_and_short_periods_only():
+    assert block_for(3, 10) == 10 and block_for(1, 1) == 1 and block_for(2, 5) == 5
+    assert block_for(4, 5) == 1  # larger arms: one sub-step per map
+    assert block_for(3, 11) == 1  # long periods: the maps would grow
+
+
+def test_check_steps_counts_substeps_and_refuses_non_multiples():
+    assert check_steps(1e-3, 2e-4) == 5
+    assert check_steps(1e-3, 1e-3) == 1
+    assert check_steps(0.3, 0.1) == 3  # 0.3 / 0.1 = 2.9999999999999996 rounds to 3
+    for Ts, h in ((1e-3, 3e-4), (1e-4, 3e-4), (1e-3, 1e-3 * (1 + 1e-6))):
+        with pytest.raises(ConfigError, match="integer multiple"):
+            check_steps(Ts, h)
+    with pytest.raises(ConfigError, match=r"Ts \(control period, s\)"):
+        check_steps(0.0, 1e-4)
+    with pytest.raises(ConfigError, match=r"h \(integration step, s\)"):
+        check_steps(1e-3, -1e-4)
+
+
+def _wheel_plant():
+    """One continuous joint (nq = 2, nv = 1)."""
+    import pinocchio as pin
+    from mech_helpers import motors
+
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    model.appendBodyToJoint(1, pin.Inertia.FromCylinder(1.0, 0.1, 0.05), pin.SE3.Identity())
+    return Plant(model, motors(1))
+
+
+def test_steppers_refuse_bad_arguments():
+    plant = _plants()["electrical"]
+    with pytest.raises(ConfigError, match="nq == nv"):
+        RK4Stepper(_wheel_plant(), H)
+    for bad in (0, -2):
+        with pytest.raises(ConfigError, match="RK4Stepper.block must be >= 1"):
+            RK4Stepper(plant, H, block=bad)
+    for make in (lambda: RK4Stepper(plant, 0.0), lambda: ManifoldStepper(plant, -H)):
+        with pytest.raises(ConfigError, match=r"h \(integration step, s\)"):
+            make()
+    st = RK4Stepper(plant, H, block=5)
+    assert (st.block, st.n_stages) == (5, 20)
+    with pytest.raises(ConfigError, match="multiple of 5"):
+        st.advance(0.0, 7)
+    default = RK4Stepper(plant, H)
+    assert (default.block, default.n_stages, default.h) == (1, 4, H)
+
+
+def test_manifold_stepper_on_a_continuous_joint_is_rk4_on_the_circle():
+    """A free wheel (no voltage, no friction) spun at w: the motor's back-EMF and viscous torque
+    brake it, and the stepper's state after 4 sub-steps is 4 plain rk4_step calls; its angle
+    stays on the unit circle and the start acceleration is the plant's at t."""
+    p = _wheel_plant()
+    st = p.stepper(H, 4)
+    assert isinstance(st, ManifoldStepper)
+    x0 = p.make_state(np.array([np.cos(0.3), np.sin(0.3)]), np.array([5.0]), np.array([0.2]))
+    st.set_state(x0)
+    st.voltage[:] = 1.5
+    st.advance(0.2, 4)
+    x = x0
+    for s in range(4):
+        x = p.rk4_step(0.2 + s * H, x, np.array([1.5]), H)
+    np.testing.assert_allclose(st.x, x, rtol=1e-14, atol=1e-15)
+    assert not np.allclose(st.x, x0)
+    assert np.hypot(st.x[0], st.x[1]) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(
+        st.start_acceleration, p.acceleration(0.2, x0, np.array([1.5])), rtol=1e-14
+    )
