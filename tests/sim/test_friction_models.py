@@ -227,3 +227,91 @@ def test_energy_balance_with_lugre():
     r2, _ = lugre_energy_residual(5e-4)
     assert abs(r2) < abs(r1) / 10.0
     assert abs(r1) < 1e-3 * scale
+
+
+def test_joint_friction_formula_and_validation():
+    f = JointFriction((0.2, 0.0), (0.3, 0.5), smoothing=0.05)
+    v = np.array([0.1, -0.02])
+    want = -np.array([0.2, 0.0]) * v - np.array([0.3, 0.5]) * np.tanh(v / 0.05)
+    np.testing.assert_allclose(f.torque(v), want, rtol=1e-15)
+    # the default smoothing is 0.01 rad/s
+    np.testing.assert_allclose(
+        JointFriction((0.0,), (1.0,)).torque(np.array([0.01])), -np.tanh(1.0), rtol=1e-15
+    )
+    for args, words in (
+        (((0.1, 0.1), (0.1,)), "same size"),
+        (((-0.1,), (0.1,)), "JointFriction.viscous[0]"),
+        (((0.1, 0.1), (0.1, -0.1)), "JointFriction.coulomb[1]"),
+        (((0.1,), (0.1,), 0.0), "JointFriction.smoothing [rad/s]"),
+    ):
+        with pytest.raises(ConfigError) as err:
+            JointFriction(*args)
+        assert words in str(err.value)
+
+
+def test_deadzone_by_hand():
+    from notc_pin.sim.friction import deadzone
+
+    half = np.array([0.01, 0.0, 0.02])
+    np.testing.assert_allclose(
+        deadzone(np.array([0.015, -0.3, -0.005]), half), [0.005, -0.3, 0.0], rtol=1e-15
+    )
+    np.testing.assert_allclose(
+        deadzone(np.array([-0.04, 0.2, 0.02]), half), [-0.03, 0.2, 0.0], atol=1e-17
+    )
+
+
+def test_parameter_tables_validation():
+    from notc_pin.sim import Backlash, JointElasticity
+
+    with pytest.raises(ConfigError, match="needs at least one joint"):
+        JointElasticity((), ())
+    with pytest.raises(
+        ConfigError,
+        match=r"JointElasticity.damping \[N m s/rad\] has 1 entries, the other fields have 2",
+    ):
+        JointElasticity((1.0, 2.0), (0.1,))
+    with pytest.raises(ConfigError, match=r"must be a mapping, got list"):
+        Backlash.from_dict([0.01])
+    with pytest.raises(
+        ConfigError,
+        match=r"StribeckFriction.static\[1\] = 0.1 N m must be >= coulomb\[1\] = 0.2 N m",
+    ):
+        StribeckFriction((0.1, 0.2), (0.1, 0.1), (0.01, 0.01), (0.0, 0.0))
+    with pytest.raises(ConfigError, match=r"StribeckFriction.smoothing \[rad/s\] must be > 0"):
+        StribeckFriction((0.1,), (0.1,), (0.01,), (0.0,), smoothing=0.0)
+    with pytest.raises(
+        ConfigError, match=r"LuGreFriction.stribeck_velocity\[0\] \[rad/s\] must be > 0"
+    ):
+        LuGreFriction.from_dict(dict(GOOD, stribeck_velocity=0.0), nv=1)
+    # a scalar applies to every joint when nv is given, the smoothing stays a scalar
+    s = StribeckFriction.from_dict(
+        {
+            "coulomb": 0.1,
+            "static": 0.2,
+            "stribeck_velocity": 0.01,
+            "viscous": 0.0,
+            "smoothing": 0.002,
+        },
+        nv=3,
+    )
+    assert s.coulomb == (0.1, 0.1, 0.1) and s.smoothing == 0.002 and s.nv == 3
+    assert JointElasticity.from_dict(
+        {"stiffness": 100.0, "damping": [0.1, 0.2]}, nv=2
+    ).stiffness == (100.0, 100.0)
+    assert Backlash.from_dict({"width": 0.01}, nv=2).nv == 2
+    assert JointElasticity((1.0,), (0.0,)).nv == 1
+    # a boolean is not a number: refused, not spread over the joints
+    with pytest.raises(ConfigError, match="Backlash.width"):
+        Backlash.from_dict({"width": True}, nv=2)
+
+
+def test_lugre_bristle_rate_and_torque_by_hand():
+    f = lugre()
+    v, z = np.array([0.03, -0.2]), np.array([1e-3, -4e-3])
+    g = FC + (FS - FC) * np.exp(-((v / VS) ** 2))
+    np.testing.assert_allclose(f.level(v), g, rtol=1e-15)
+    rate = v - SIGMA0 * np.abs(v) * z / g
+    np.testing.assert_allclose(f.bristle_rate(v, z), rate, rtol=1e-14)
+    zr = np.array([0.5, -0.7])
+    np.testing.assert_allclose(f.torque(v, z, zr), -(SIGMA0 * z + SIGMA1 * zr + FV * v), rtol=1e-15)
