@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from closed_form import NOMINAL, TRUE, Arm, coriolis, gravity, kinetic_energy, mass_matrix
 from closed_form import potential_energy as closed_potential
-from mech_helpers import arm, link_inertia, motors
+from mech_helpers import LINKS, arm, link_inertia, motors
 
 from notc_pin.models import (
     LinkPerturbation,
@@ -23,7 +23,9 @@ from notc_pin.sim import (
     JointFriction,
     LuGreFriction,
     Plant,
+    SineTorque,
     StepTorque,
+    SumTorque,
 )
 
 RTOL = 1e-9
@@ -421,16 +423,17 @@ def test_derived_signals_of_elastic_joints_with_lugre_by_hand(electrical):
 
 
 def test_energy_with_backlash_by_hand():
-    """Horizontal link: E = 1/2 I_l v^2 + 1/2 J_r w_m^2 + 1/2 k dz(q_m - q)^2 (+ const)."""
+    """Link in the vertical plane (potential -m g c sin q about +y): E = 1/2 I_l v^2 - m g c sin q
+    + 1/2 J_r w_m^2 + 1/2 k dz(q_m - q)^2."""
     k, b = 300.0, 0.02
     mb = motors(1)
     p = Plant(
-        arm(1, vertical_plane=False),
+        arm(1, vertical_plane=True),
         mb,
         elasticity=JointElasticity((k,), (0.1,)),
         backlash=Backlash((b,)),
     )
-    e0 = p.energy(p.make_state(np.zeros(1)))
+    mass, c = LINKS[0][:2]
     for delta, dz in ((0.005, 0.0), (0.03, 0.02), (-0.025, -0.015)):
         x = p.make_state(
             np.array([0.3]),
@@ -438,8 +441,53 @@ def test_energy_with_backlash_by_hand():
             motor_angle=np.array([0.3 + delta]),
             motor_speed=np.array([-1.2]),
         )
-        want = 0.5 * link_inertia(0) * 0.49 + 0.5 * mb.armature[0] * 1.44 + 0.5 * k * dz**2
-        assert p.energy(x) - e0 == pytest.approx(want, rel=1e-12)
+        want = (
+            0.5 * link_inertia(0) * 0.49
+            - mass * 9.81 * c * np.sin(0.3)
+            + 0.5 * mb.armature[0] * 1.44
+            + 0.5 * k * dz**2
+        )
+        assert p.energy(x) == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["elastic", "lugre"])
+def test_inputs_of_the_extended_derivative_by_hand(kind):
+    """Horizontal link with a step at 0.1 s and a sine: the derivative takes the step at the
+    sub-step start (``substep_start``, default t) and the sine at t. Elastic: I_l v' = tau_s +
+    tau_ext, J_r w_m' = n K_m i - n^2 B_m w_m - tau_s; LuGre: (I_l + J_r) v' = n K_m i - n^2 B_m v
+    + tau_ext + tau_f."""
+    dist = SumTorque([StepTorque(0.1, (0.7,)), SineTorque((0.4,), 3.0)])
+    mb = motors(1)
+    gain, visc, Jr = 50.0 * 0.05, 50.0**2 * 1e-4, 50.0**2 * 2e-5
+    k, d = 300.0, 0.4
+    if kind == "elastic":
+        p = Plant(arm(1, vertical_plane=False), mb, dist, elasticity=JointElasticity((k,), (d,)))
+        x = p.make_state(
+            np.array([0.2]),
+            np.array([0.5]),
+            np.array([0.3]),
+            motor_angle=np.array([0.21]),
+            motor_speed=np.array([-0.4]),
+        )
+    else:
+        p = Plant(arm(1, vertical_plane=False), mb, dist, friction_model=_lugre_1())
+        x = p.make_state(
+            np.array([0.2]), np.array([0.5]), np.array([0.3]), bristle=np.array([1e-3])
+        )
+    assert p.bristle(x) is not None if kind == "lugre" else p.bristle(x) is None
+    t = 0.1 + 1e-4
+    for t0, on in ((0.1 - 1e-4, 0.0), (None, 1.0), (0.1, 1.0)):
+        ext = 0.7 * on + 0.4 * np.sin(2 * np.pi * 3.0 * t)
+        dx = p.derivative(t, x, np.array([2.0]), t0)
+        if kind == "elastic":
+            tau_s = k * 0.01 + d * (-0.9)
+            np.testing.assert_allclose(dx[1], (tau_s + ext) / link_inertia(0), rtol=1e-12)
+            np.testing.assert_allclose(dx[3], -0.4)
+            np.testing.assert_allclose(dx[4], (gain * 0.3 - visc * -0.4 - tau_s) / Jr, rtol=1e-12)
+        else:
+            tau = gain * 0.3 - visc * 0.5 + ext + _lugre_1_torque(0.5, 1e-3)
+            np.testing.assert_allclose(dx[1], tau / (link_inertia(0) + Jr), rtol=1e-12)
+        np.testing.assert_allclose(p.acceleration(t, x, np.array([2.0]), t0), dx[1:2], rtol=1e-15)
 
 
 def test_joint_angles_of_a_continuous_joint():
