@@ -487,6 +487,12 @@ def test_inputs_of_the_extended_derivative_by_hand(kind):
         else:
             tau = gain * 0.3 - visc * 0.5 + ext + _lugre_1_torque(0.5, 1e-3)
             np.testing.assert_allclose(dx[1], tau / (link_inertia(0) + Jr), rtol=1e-12)
+            z_rate = 0.5 - 200.0 * 0.5 * 1e-3 / (0.3 + 0.2 * np.exp(-((0.5 / 0.02) ** 2)))
+            np.testing.assert_allclose(dx[3], z_rate, rtol=1e-12)
+        # v, and L di/dt = V - R i - K_b n w_m (w_m = v for the rigid LuGre plant)
+        np.testing.assert_allclose(dx[0], 0.5)
+        w_m = -0.4 if kind == "elastic" else 0.5
+        np.testing.assert_allclose(dx[2], (2.0 - 2.0 * 0.3 - 0.05 * 50.0 * w_m) / 0.05, rtol=1e-12)
         np.testing.assert_allclose(p.acceleration(t, x, np.array([2.0]), t0), dx[1:2], rtol=1e-15)
 
 
