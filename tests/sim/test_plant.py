@@ -510,3 +510,49 @@ def test_joint_angles_of_a_continuous_joint():
     rigid = Plant(arm(2, vertical_plane=True), motors(2))
     qs = np.array([[0.1, -0.2], [3.5, 7.0]])
     np.testing.assert_array_equal(rigid.joint_angles(qs), qs)
+
+
+@pytest.mark.parametrize("electrical", [True, False])
+def test_initial_state_of_rigid_gears_is_at_rest_with_steady_currents(electrical):
+    """Rigid gears: x0 = (q, 0, V / R) (no current in the reduced model)."""
+    p = Plant(arm(2, vertical_plane=True), motors(2), electrical=electrical)
+    q, V = np.array([0.3, -0.4]), np.array([1.0, -3.0])
+    want = (
+        np.concatenate([q, np.zeros(2), V / 2.0])
+        if electrical
+        else np.concatenate([q, np.zeros(2)])
+    )
+    np.testing.assert_allclose(p.initial_state(q, V), want, rtol=1e-15)
+
+
+def test_zero_backlash_keeps_the_spring_damper_in_contact():
+    """A gap of width 0: tau_s = k (q_m - q) + d (w_m - v), the damping included at q_m = q."""
+    k, d = 300.0, 0.4
+    p = Plant(
+        arm(1, vertical_plane=False),
+        motors(1),
+        elasticity=JointElasticity((k,), (d,)),
+        backlash=Backlash((0.0,)),
+    )
+    for delta in (0.0, 0.01, -0.02):
+        tau = p.spring_torque(
+            np.array([0.2]), np.array([0.5]), np.array([0.2 + delta]), np.array([-0.1])
+        )
+        np.testing.assert_allclose(tau, k * delta + d * (-0.6), rtol=1e-12)
+
+
+def test_elastic_link_follows_a_model_change():
+    """Horizontal elastic link whose inertia grows by 0.02 kg m^2 at 0.1 s: I(t0) v' = tau_s."""
+    base = arm(1, vertical_plane=False)
+    k = 300.0
+    p = Plant(
+        base,
+        motors(1),
+        elasticity=JointElasticity((k,), (0.0,)),
+        model_changes=((0.1, _heavier(base, 0.02)),),
+    )
+    x = p.make_state(np.array([0.2]), motor_angle=np.array([0.21]))
+    for t, inertia in ((0.05, link_inertia(0)), (0.15, link_inertia(0) + 0.02)):
+        np.testing.assert_allclose(
+            p.derivative(t, x, np.zeros(1))[1], k * 0.01 / inertia, rtol=1e-10
+        )
