@@ -87,6 +87,9 @@ def test_sine_is_its_formula_and_switches_on_at_substep_starts():
         np.testing.assert_array_equal(s.torque(t), 0.0)
     # stage times: on/off decided at the sub-step start t0, the sine taken at t
     np.testing.assert_array_equal(s.stage_torque(TS - 1e-4, TS + 1e-4), 0.0)
+    np.testing.assert_allclose(
+        s.stage_torque(TS - 1e-9, TS + 1e-4), A * np.sin(2 * np.pi * f * 1e-4 + phase), rtol=1e-12
+    )
     t = TS + 1e-4
     np.testing.assert_allclose(
         s.stage_torque(TS, t), A * np.sin(2 * np.pi * f * (t - TS) + phase), rtol=1e-13

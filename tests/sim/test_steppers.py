@@ -221,16 +221,20 @@ def test_check_steps_counts_substeps_and_refuses_non_multiples():
     assert check_steps(1e-3, 2e-4) == 5
     assert check_steps(1e-3, 1e-3) == 1
     assert check_steps(0.3, 0.1) == 3  # 0.3 / 0.1 = 2.9999999999999996 rounds to 3
-    for Ts, h in ((1e-3, 3e-4), (1e-4, 3e-4), (1e-3, 1e-3 * (1 + 1e-6))):
-        with pytest.raises(ConfigError, match="integer multiple"):
+    for Ts, h, ratio in (
+        (1e-3, 3e-4, "3.33333"),
+        (1e-4, 3e-4, "0.333333"),
+        (1e-3, 1e-3 * (1 + 1e-6), "0.999999"),
+    ):
+        with pytest.raises(ConfigError, match=rf"integer multiple of h={h} s \(Ts/h = {ratio}\)$"):
             check_steps(Ts, h)
-    with pytest.raises(ConfigError, match=r"Ts \(control period, s\)"):
+    with pytest.raises(ConfigError, match=r"^Ts \(control period, s\) must be > 0"):
         check_steps(0.0, 1e-4)
-    with pytest.raises(ConfigError, match=r"h \(integration step, s\)"):
+    with pytest.raises(ConfigError, match=r"^h \(integration step, s\) must be > 0"):
         check_steps(1e-3, -1e-4)
 
 
-def _wheel_plant():
+def _wheel_plant(electrical: bool = True):
     """One continuous joint (nq = 2, nv = 1)."""
     import pinocchio as pin
     from mech_helpers import motors
@@ -238,7 +242,7 @@ def _wheel_plant():
     model = pin.Model()
     model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
     model.appendBodyToJoint(1, pin.Inertia.FromCylinder(1.0, 0.1, 0.05), pin.SE3.Identity())
-    return Plant(model, motors(1))
+    return Plant(model, motors(1), electrical=electrical)
 
 
 def test_steppers_refuse_bad_arguments():
@@ -249,7 +253,7 @@ def test_steppers_refuse_bad_arguments():
         with pytest.raises(ConfigError, match="RK4Stepper.block must be >= 1"):
             RK4Stepper(plant, H, block=bad)
     for make in (lambda: RK4Stepper(plant, 0.0), lambda: ManifoldStepper(plant, -H)):
-        with pytest.raises(ConfigError, match=r"h \(integration step, s\)"):
+        with pytest.raises(ConfigError, match=r"^h \(integration step, s\) must be > 0"):
             make()
     st = RK4Stepper(plant, H, block=5)
     assert (st.block, st.n_stages) == (5, 20)
@@ -259,14 +263,16 @@ def test_steppers_refuse_bad_arguments():
     assert (default.block, default.n_stages, default.h) == (1, 4, H)
 
 
-def test_manifold_stepper_on_a_continuous_joint_is_rk4_on_the_circle():
-    """A free wheel (no voltage, no friction) spun at w: the motor's back-EMF and viscous torque
-    brake it, and the stepper's state after 4 sub-steps is 4 plain rk4_step calls; its angle
-    stays on the unit circle and the start acceleration is the plant's at t."""
-    p = _wheel_plant()
+@pytest.mark.parametrize("electrical", [True, False])
+def test_manifold_stepper_on_a_continuous_joint_is_rk4_on_the_circle(electrical):
+    """A wheel spun at 5 rad/s under 1.5 V: the stepper's state after 4 sub-steps is 4 plain
+    rk4_step calls, its angle stays on the unit circle and the start acceleration is the
+    plant's at t."""
+    p = _wheel_plant(electrical)
     st = p.stepper(H, 4)
     assert isinstance(st, ManifoldStepper)
     x0 = p.make_state(np.array([np.cos(0.3), np.sin(0.3)]), np.array([5.0]), np.array([0.2]))
+    # the reduced model's current (V - K_b n v) / R, so its acceleration, depends on V
     st.set_state(x0)
     st.voltage[:] = 1.5
     st.advance(0.2, 4)
