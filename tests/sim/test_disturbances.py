@@ -124,6 +124,7 @@ def test_outputs_are_read_only():
         with pytest.raises(ValueError):
             a[0] = 1.0
     table = PiecewiseConstantTorque([s])
+    assert table.steps == (s,)
     for t in (0.0, 1.0):
         with pytest.raises(ValueError):
             table.torque(t)[0] = 1.0
@@ -180,10 +181,13 @@ def test_sum_of_two_sines_sums_at_the_stage_time():
         (lambda: SineTorque((1.0,), float("nan")), "SineTorque.frequency (Hz)"),
         (lambda: SineTorque((1.0,), 1.0, phase=float("inf")), "SineTorque.phase (rad)"),
         (lambda: SineTorque((1.0,), 1.0, start=float("nan")), "SineTorque.start (s)"),
-        (lambda: PiecewiseConstantTorque([]), "at least one StepTorque"),
+        (
+            lambda: PiecewiseConstantTorque([]),
+            "PiecewiseConstantTorque.steps must hold at least one StepTorque",
+        ),
         (
             lambda: PiecewiseConstantTorque([StepTorque(0.0, (1.0,)), StepTorque(1.0, (1.0, 2.0))]),
-            "a step has 2 joints, not 1",
+            "PiecewiseConstantTorque.steps: a step has 2 joints, not 1",
         ),
         (lambda: SumTorque([]), "SumTorque.parts must hold at least one torque"),
     ],
@@ -191,4 +195,4 @@ def test_sum_of_two_sines_sums_at_the_stage_time():
 def test_bad_parameters_are_named(make, words):
     with pytest.raises(ConfigError) as err:
         make()
-    assert words in str(err.value) and "\n" not in str(err.value)
+    assert str(err.value).startswith(words) and "\n" not in str(err.value)

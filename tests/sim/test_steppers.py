@@ -285,3 +285,20 @@ def test_manifold_stepper_on_a_continuous_joint_is_rk4_on_the_circle(electrical)
     np.testing.assert_allclose(
         st.start_acceleration, p.acceleration(0.2, x0, np.array([1.5])), rtol=1e-14
     )
+
+
+@pytest.mark.parametrize("block", [1, 5])
+def test_linear_map_stepper_takes_a_sine_at_the_stage_times(block):
+    """A 2.7 Hz sine (not a whole number of periods per second, so a stage time off by 1 s
+    shows): the stepper equals Plant.rk4_step, whose stages are at t, t + h/2, t + h/2, t + h."""
+    plant = Plant(
+        _plants()["electrical"].model, _plants()["electrical"].motors, SineTorque((2.0, -1.5), 2.7)
+    )
+    x = plant.make_state(np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([0.5, -0.2]))
+    st = RK4Stepper(plant, 1e-3, block=block)
+    st.set_state(x)
+    st.voltage[:] = (2.0, -1.0)
+    st.advance(0.1, 5)
+    for s in range(5):
+        x = plant.rk4_step(0.1 + s * 1e-3, x, np.array([2.0, -1.0]), 1e-3)
+    np.testing.assert_allclose(st.x, x, rtol=1e-12, atol=1e-14)
