@@ -118,3 +118,59 @@ def test_unstable_sampled_loop_shows_radius_above_one():
     hand = np.max(np.abs(np.linalg.eigvals(_rk4_closed_loop(m, 50.0, 60.0))))
     assert hand > 1.0
     assert lin.radius() == pytest.approx(hand, rel=1e-6)
+
+
+def _chain_by_hand(m, kp, kd, a, d):
+    """The single joint with a backward-difference filter w_k = a w_{k-1} + (1 - a)(q_k -
+    q_{k-1}) / Ts and a delay of d in {0, 1} periods, by hand: z = (x, y_{k-1}, w_{k-1}[, b])."""
+    cl0 = _rk4_closed_loop(m, 0.0, 0.0)
+    Gam = (cl0 - _rk4_closed_loop(m, 1.0, 0.0))[:, 0] / m.n  # the held voltage's column
+    g = (1.0 - a) / TS
+    V = np.zeros(5 + d)  # V_k as a row over z
+    V[0] = -m.n * (kp + kd * g)
+    V[3] = m.n * kd * g
+    V[4] = -m.n * kd * a
+    A = np.zeros((5 + d, 5 + d))
+    A[:3, :3] = cl0
+    A[:3] += np.outer(Gam, V) if d == 0 else 0.0
+    if d:
+        A[:3, 5] = Gam
+        A[5] = V
+    A[3, 0] = 1.0  # y_k = q_k
+    A[4, 0], A[4, 3], A[4, 4] = g, -g, a  # w_k
+    return A
+
+
+@pytest.mark.parametrize("d", [0, 1])
+def test_velocity_filter_and_delay_add_the_hand_derived_states(d):
+    """With a 50 Hz filter and d periods of delay the map is the augmented hand derivation."""
+    from notc_pin.sim import SensorSpec
+
+    m = paper_motor(False, 88.0)
+    model, bank = _one_joint(), MotorBank([m])
+    kp, kd = 3.0, 0.15
+    ctl = IndependentJointCT(model, bank, [kp], [kd], RampDwellReference((0.0,), ()))
+    sens = SensorSpec(velocity_cutoff_hz=50.0, delay_periods=d)
+    lin = linearise(Plant(model, bank), ctl, np.zeros(1), TS, H, sensors=sens)
+    a = np.exp(-2 * np.pi * 50.0 * TS)
+    np.testing.assert_allclose(lin.A, _chain_by_hand(m, kp, kd, a, d), atol=1e-7)
+    assert lin.n_plant == 5 + d and lin.radius() < 1.0
+
+
+def test_one_period_of_delay_destabilises_the_paper_shoulder_gains():
+    """Kd = 5 V s/rad on the true speed is stable; one period of delay makes it unstable (the
+    docs' finding), and the sampled per-joint model (ZOH) of the design agrees with the RK4 map
+    to the integrator's error."""
+    from notc_pin.control.design import sampled_joint_radius
+    from notc_pin.sim import SensorSpec
+
+    m = paper_motor(False, 88.0)
+    model, bank = _one_joint(), MotorBank([m])
+    ctl = IndependentJointCT(model, bank, [7.45], [5.0], RampDwellReference((0.0,), ()))
+    sens = SensorSpec(delay_periods=1)
+    ideal = linearise(Plant(model, bank), ctl, np.zeros(1), TS, H).radius()
+    late = linearise(Plant(model, bank), ctl, np.zeros(1), TS, H, sensors=sens).radius()
+    assert ideal < 1.0 < late
+    I = INERTIA + m.n**2 * m.J_m
+    zoh = sampled_joint_radius(I, m, 7.45, 5.0, TS, sensors=sens)
+    assert zoh == pytest.approx(late, rel=1e-4)

@@ -238,3 +238,25 @@ def test_observer_error_on_a_sine_within_the_stated_bound(counts):
     late = k >= K
     assert np.all(err[late] <= bound * (1 + 1e-9))
     assert err[k >= 3000].max() >= steady * (1 - 1e-4) - quantum * np.abs(impulse).sum()
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [SensorSpec(velocity_cutoff_hz=50.0), SensorSpec(velocity_observer_bandwidth=300.0)],
+    ids=["filter", "observer"],
+)
+def test_estimator_matrices_reproduce_the_estimators(spec):
+    """The linear form s+ = As s + Bs y, est = Cs s + Ds y (derived from the recursions in the
+    docstrings) gives the loop's own estimates on a random measured sequence, from rest at y0."""
+    rng = np.random.default_rng(1)
+    y = 0.3 + np.cumsum(rng.normal(0.0, 1e-3, 200))
+    As, Bs, Cs, Ds = spec.estimator_matrices(TS)
+    est = spec.estimator(TS, 1)
+    s = np.array([y[0], 0.0])  # y_{-1} = y_0 (or p_{-1} = y_0), w_{-1} = 0
+    for yk in y:
+        mine = (Cs @ s + Ds[:, 0] * yk)[0]
+        assert est.update(np.array([yk]))[0] == pytest.approx(mine, rel=1e-9, abs=1e-12)
+        s = As @ s + Bs[:, 0] * yk
+    np.testing.assert_allclose(est.get_state(np.zeros(1)), s, rtol=1e-9, atol=1e-12)
+    assert SensorSpec().estimator_matrices(TS) is None and not SensorSpec().has_chain
+    assert spec.has_chain and SensorSpec(delay_periods=1).has_chain

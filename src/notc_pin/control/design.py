@@ -11,6 +11,7 @@ the third-order model of :func:`joint_model` discretised exactly (matrix exponen
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -112,28 +113,93 @@ def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray
     return F[:n, :n], F[:n, n:]
 
 
-def sampled_joint_radius(
-    inertia: float, motor: DCMotor, kp: float, kd: float, Ts: float, torque_scale: float = 1.0
-) -> float:
-    """Spectral radius of the sampled PD loop of one joint: x_{k+1} = (Phi - Gamma K) x_k with
-    V_k = -(Kp n q_k + Kd n q'_k) held over Ts (error about a rest reference)."""
+@functools.lru_cache(maxsize=4096)
+def _joint_zoh(inertia: float, motor: DCMotor, torque_scale: float, Ts: float):
+    """:func:`zoh` of :func:`joint_model` (independent of the gains: kept across designs)."""
     Phi, Gam = zoh(*joint_model(inertia, motor, torque_scale), Ts)
-    Kx = np.array([[kp * motor.n, kd * motor.n, 0.0]])
-    return float(np.max(np.abs(np.linalg.eigvals(Phi - Gam @ Kx))))
+    Phi.setflags(write=False)
+    Gam.setflags(write=False)
+    return Phi, Gam
+
+
+def sampled_joint_loop(
+    inertia: float,
+    motor: DCMotor,
+    kp: float,
+    kd: float,
+    Ts: float,
+    torque_scale: float = 1.0,
+    sensors=None,
+) -> np.ndarray:
+    """The sampled PD loop of one joint, x_{k+1} = A x_k, about a rest reference: the ZOH plant
+    (q, q', i), then with ``sensors`` (a :class:`notc_pin.sim.SensorSpec`: its velocity estimate
+    and delay) the estimate's state s and the d delayed commands b (oldest first):
+
+        V_k = -(Kp n q_k + Kd n est_k),   est_k = Cs s_k + Ds q_k (true q'_k without estimate),
+        u_k = b_k[0] (V_k when d = 0),    s_{k+1} = As s_k + Bs q_k,  b_{k+1} = (b_k[1:], V_k).
+    """
+    Phi, Gam = _joint_zoh(float(inertia), motor, float(torque_scale), float(Ts))
+    est = None if sensors is None else sensors.estimator_matrices(Ts)
+    d = 0 if sensors is None else int(sensors.delay_periods)
+    ns = 0 if est is None else est[0].shape[0]
+    n = 3 + ns + d
+    Kv = np.zeros((1, n))  # V_k = Kv X_k
+    Kv[0, 0] = -kp * motor.n
+    if est is None:
+        Kv[0, 1] = -kd * motor.n
+    else:
+        As, Bs, Cs, Ds = est
+        Kv[0, 0] -= kd * motor.n * Ds[0, 0]
+        Kv[0, 3 : 3 + ns] = -kd * motor.n * Cs[0]
+    U = Kv.copy()  # u_k = U X_k
+    if d:
+        U = np.zeros((1, n))
+        U[0, 3 + ns] = 1.0
+    A = np.zeros((n, n))
+    A[:3, :3] = Phi
+    A[:3] += Gam @ U
+    if est is not None:
+        A[3 : 3 + ns, 3 : 3 + ns] = As
+        A[3 : 3 + ns, :1] = Bs
+    if d:
+        o = 3 + ns
+        A[o : o + d - 1, o + 1 : o + d] = np.eye(d - 1)
+        A[o + d - 1] = Kv[0]
+    return A
+
+
+def sampled_joint_radius(
+    inertia: float,
+    motor: DCMotor,
+    kp: float,
+    kd: float,
+    Ts: float,
+    torque_scale: float = 1.0,
+    sensors=None,
+) -> float:
+    """Spectral radius of the sampled PD loop of one joint (:func:`sampled_joint_loop`):
+    V_k = -(Kp n q_k + Kd n q'_k) held over Ts (error about a rest reference), with the velocity
+    estimate and the delay of ``sensors`` when given."""
+    A = sampled_joint_loop(inertia, motor, kp, kd, Ts, torque_scale, sensors)
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
 GAIN_MARGIN_SCALES = (0.5, 1.0, 2.0)
 """Torque-constant scales of the stability check: a 6 dB gain margin either way."""
 
 
-def sampled_check(inertias, motors_hat: MotorBank, kp, kd, Ts, scales=GAIN_MARGIN_SCALES):
+def sampled_check(
+    inertias, motors_hat: MotorBank, kp, kd, Ts, scales=GAIN_MARGIN_SCALES, sensors=None
+):
     """Largest sampled-loop spectral radius per joint over the inertias (rows: configurations)
-    and the torque-constant ``scales``; < 1 means stable."""
+    and the torque-constant ``scales`` (with the sensing chain ``sensors``); < 1 means stable."""
     inertias = np.atleast_2d(np.asarray(inertias, dtype=float))
     out = np.zeros(inertias.shape[1])
     for j, m in enumerate(motors_hat.motors):
         out[j] = max(
-            sampled_joint_radius(I, m, kp[j], kd[j], Ts, s) for I in inertias[:, j] for s in scales
+            sampled_joint_radius(I, m, kp[j], kd[j], Ts, s, sensors)
+            for I in inertias[:, j]
+            for s in scales
         )
     return out
 
@@ -147,23 +213,25 @@ def design_joint_gains(
     radius_limit: float = 1.0,
     derate: float = 0.8,
     min_bandwidth: float = 0.5,
+    sensors=None,
 ):
     """Per joint: gains from :func:`gains_for_inertia` at the largest inertia over
-    ``inertias`` (rows: configurations) for ``bandwidth`` [rad/s], ``damping``; then, while
-    the sampled loop (:func:`sampled_check`) has a radius >= ``radius_limit`` at any inertia and
+    ``inertias`` (rows: configurations) for ``bandwidth`` [rad/s] (one number or one per joint),
+    ``damping``; then, while the sampled loop (:func:`sampled_check`, with the velocity estimate
+    and delay of ``sensors``) has a radius >= ``radius_limit`` at any inertia and
     torque-constant scale, the joint's bandwidth is multiplied by ``derate``. Returns
     (kp, kd, bandwidth per joint, radius per joint); ConfigError below ``min_bandwidth``."""
     inertias = np.atleast_2d(np.asarray(inertias, dtype=float))
     I_max = inertias.max(axis=0)
     nv = I_max.size
-    w = np.full(nv, float(bandwidth))
+    w = np.array(np.broadcast_to(np.asarray(bandwidth, dtype=float), (nv,)))
     kp, kd = np.zeros(nv), np.zeros(nv)
     radius = np.zeros(nv)
     for j, m in enumerate(motors_hat.motors):
         bank = MotorBank([m])
         while True:
             p, d = gains_for_inertia(I_max[j : j + 1], bank, w[j], damping)
-            r = sampled_check(inertias[:, j : j + 1], bank, p, d, Ts)[0]
+            r = sampled_check(inertias[:, j : j + 1], bank, p, d, Ts, sensors=sensors)[0]
             if r < radius_limit:
                 break
             w[j] *= derate

@@ -8,6 +8,13 @@ eigenvalues inside the unit circle iff the sampled loop is locally stable, excep
 controller directions: d c with dF/dz (0, dc) = (0, dc) (they move nothing and nothing moves them,
 e.g. NOTC's hidden weights while W2 = 0, Slotine-Li parameters gravity does not see). Those span
 an invariant subspace on which F is the identity; they are factored out.
+
+With a sensing chain (:class:`~notc_pin.sim.SensorSpec`: velocity estimate, delay of d periods)
+z_k = (x_k, s_k, b_k, c_k): s the estimate's state (:class:`~notc_pin.sim.VelocityFilter` or
+:class:`~notc_pin.sim.TrackingObserver`, the loop's own code), b the d commands computed but not
+yet applied (oldest first). At t_k: est_k = E(s_k, q_k), V_k = controller(q_k, est_k, c_k), the
+plant advances with b_k[0] (V_k when d = 0), b_{k+1} = (b_k[1:], V_k). The encoder is left out
+(a quantiser has no derivative; its grid is far below the perturbation).
 """
 
 from __future__ import annotations
@@ -77,6 +84,7 @@ def linearise(
     rel_step: float = 1e-6,
     t0: float = 0.0,
     tol: float = 1e-7,
+    sensors=None,
 ) -> Linearisation | list[Linearisation]:
     """The Jacobian of the one-period map at rest at ``q`` [rad] (central differences), for
     one plant or each of a list (the controller's Jacobian is computed once).
@@ -87,6 +95,8 @@ def linearise(
     control period, t0 + k Ts, so rate-based states like an integrator see dt = Ts). Start:
     the controller reset, one step at t0 at rest, the current at V / R (electrical model).
     Neutral directions: tolerance ``tol`` relative to the largest Jacobian entry.
+    ``sensors``: the sensing chain in the loop (module docstring); its states count as plant
+    states (``n_plant``).
     """
     single = isinstance(plants, Plant)
     plants = [plants] if single else list(plants)
@@ -111,6 +121,27 @@ def linearise(
     controller.reset()
     Vy, Cy = Jc[:nv], Jc[nv:]
     rest_c = _rest(Vy[:, nq + nv :], Cy[:, nq + nv :], tol)
+    est, d = None, 0
+    if sensors is not None:
+        est = sensors.estimator(Ts, nv)
+        d = int(sensors.delay_periods)
+    if est is None:
+        ns = 0
+        Ey, Es, Sy, Ss = np.zeros((nv, nq)), np.zeros((nv, 0)), np.zeros((0, nq)), None
+    else:  # est_k = Ey q + Es s, s' = Sy q + Ss s: the estimator's own update, by differences
+        s0 = est.get_state(q)
+        ns = s0.size
+
+        def E(u: np.ndarray) -> np.ndarray:
+            est.set_state(u[nq:])
+            w = np.array(est.update(u[:nq].copy()))
+            return np.concatenate([w, est.get_state(q)])
+
+        Je = _jacobian(E, np.concatenate([q, s0]), rel_step)
+        Ey, Es, Sy, Ss = Je[:nv, :nq], Je[:nv, nq:], Je[nv:, :nq], Je[nv:, nq:]
+    Vq, Vv, Vc = Vy[:, :nq], Vy[:, nq : nq + nv], Vy[:, nq + nv :]
+    Cq, Cv, Cc = Cy[:, :nq], Cy[:, nq : nq + nv], Cy[:, nq + nv :]
+    nb = d * nv
     out = []
     for plant in plants:
         x0 = plant.make_state(q, np.zeros(nv), V0 / plant.motors.R if plant.electrical else None)
@@ -125,15 +156,40 @@ def linearise(
 
         Jp = _jacobian(P, np.concatenate([x0, V0]), rel_step)
         Xx, XV = Jp[:, :nx], Jp[:, nx:]
-        Vx = np.zeros((nv, nx))
-        Vx[:, : nq + nv] = Vy[:, : nq + nv]
-        Cx = np.zeros((nc, nx))
-        Cx[:, : nq + nv] = Cy[:, : nq + nv]
-        A = np.block([[Xx + XV @ Vx, XV @ Vy[:, nq + nv :]], [Cx, Cy[:, nq + nv :]]])
-        R = np.zeros((nx + nc, nx + rest_c.shape[1]))
-        R[:nx, :nx] = np.eye(nx)
-        R[nx:, nx:] = rest_c
-        out.append(Linearisation(A, np.concatenate([x0, c0]), nx, R))
+        n_p = nx + ns + nb
+        nz = n_p + nc
+        # V_k and c_{k+1} as rows over z = (x, s, b, c)
+        Vz = np.zeros((nv, nz))
+        Cz = np.zeros((nc, nz))
+        if est is None:
+            Vz[:, :nq], Vz[:, nq : nq + nv] = Vq, Vv
+            Cz[:, :nq], Cz[:, nq : nq + nv] = Cq, Cv
+        else:
+            Vz[:, :nq] = Vq + Vv @ Ey
+            Vz[:, nx : nx + ns] = Vv @ Es
+            Cz[:, :nq] = Cq + Cv @ Ey
+            Cz[:, nx : nx + ns] = Cv @ Es
+        Vz[:, n_p:], Cz[:, n_p:] = Vc, Cc
+        Uz = Vz  # the command applied over the period
+        if d:
+            Uz = np.zeros((nv, nz))
+            Uz[:, nx + ns : nx + ns + nv] = np.eye(nv)
+        A = np.zeros((nz, nz))
+        A[:nx, :nx] = Xx
+        A[:nx] += XV @ Uz
+        if est is not None:
+            A[nx : nx + ns, :nq] = Sy
+            A[nx : nx + ns, nx : nx + ns] = Ss
+        if d:
+            o = nx + ns
+            A[o : o + nb - nv, o + nv : o + nb] = np.eye(nb - nv)
+            A[o + nb - nv : o + nb] = Vz
+        A[n_p:] = Cz
+        z0 = np.concatenate([x0, np.zeros(0) if est is None else s0, np.tile(V0, d), c0])
+        R = np.zeros((nz, n_p + rest_c.shape[1]))
+        R[:n_p, :n_p] = np.eye(n_p)
+        R[n_p:, n_p:] = rest_c
+        out.append(Linearisation(A, z0, n_p, R))
     return out[0] if single else out
 
 

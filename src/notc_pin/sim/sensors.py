@@ -96,6 +96,38 @@ class SensorSpec:
         n = np.asarray(gear_ratios, dtype=float)
         return d / n if self.encoder_side == "motor" else np.full(n.shape, d)
 
+    @property
+    def has_chain(self) -> bool:
+        """A velocity estimate or a delay: dynamics of their own in the sampled loop."""
+        return self.estimator(1.0, 1) is not None or self.delay_periods > 0
+
+    def estimator(self, Ts: float, nv: int):
+        """The velocity estimate of ``nv`` joints at period ``Ts`` [s]
+        (:class:`VelocityFilter` or :class:`TrackingObserver`), or None (true speed)."""
+        if self.velocity_cutoff_hz is not None:
+            return VelocityFilter(self.velocity_cutoff_hz, Ts, nv)
+        if self.velocity_observer_bandwidth is not None:
+            return TrackingObserver(self.velocity_observer_bandwidth, Ts, nv)
+        return None
+
+    def estimator_matrices(self, Ts: float):
+        """One joint's velocity estimate as a discrete LTI system of the measured position y:
+        s_{k+1} = As s_k + Bs y_k, estimate_k = Cs s_k + Ds y_k (state s = (y_{k-1}, w_{k-1})
+        for the filter, (p_{k-1}, w_{k-1}) for the observer); None without an estimate."""
+        est = self.estimator(Ts, 1)
+        if est is None:
+            return None
+        if isinstance(est, VelocityFilter):
+            a, g = est.a, (1.0 - est.a) / Ts
+            C, D = np.array([[-g, a]]), np.array([[g]])
+            A = np.vstack([[0.0, 0.0], C])
+            return A, np.array([[1.0], [g]]), C, D
+        al, be = est.alpha, est.beta
+        g = (al + be) / Ts
+        C, D = np.array([[-g, 1.0 - g * Ts]]), np.array([[g]])
+        A = np.array([[1.0 - al, (1.0 - al) * Ts], [-be / Ts, 1.0 - be]])
+        return A, np.array([[al], [be / Ts]]), C, D
+
 
 class Encoder:
     """Incremental encoder, counts taken by rounding down (an edge is counted once passed):
@@ -139,6 +171,16 @@ class VelocityFilter:
         self.y[...] = y
         return self.w
 
+    def get_state(self, y0: np.ndarray) -> np.ndarray:
+        """(y_{k-1}, w_{k-1}) [rad, rad/s]; before the first call, the start from rest at y0."""
+        y = np.asarray(y0, dtype=float) if self.y is None else self.y
+        return np.concatenate([y, self.w])
+
+    def set_state(self, state: np.ndarray) -> None:
+        n = self.w.size
+        self.y = np.array(state[:n], dtype=float)
+        self.w[...] = state[n:]
+
 
 class TrackingObserver:
     """Second-order (PLL-type) tracking observer of the measured position y [rad]: predict with
@@ -173,6 +215,16 @@ class TrackingObserver:
         np.multiply(self.alpha / self.Ts, e, out=self.v)
         self.v += self.w
         return self.v
+
+    def get_state(self, y0: np.ndarray) -> np.ndarray:
+        """(p_{k-1}, w_{k-1}) [rad, rad/s]; before the first call, the start from rest at y0."""
+        p = np.asarray(y0, dtype=float) if self.p is None else self.p
+        return np.concatenate([p, self.w])
+
+    def set_state(self, state: np.ndarray) -> None:
+        n = self.w.size
+        self.p = np.array(state[:n], dtype=float)
+        self.w[...] = state[n:]
 
 
 class CommandDelay:
