@@ -175,3 +175,26 @@ def test_controller_hook_gets_the_applied_voltage():
     ctrl.applied = lambda V: got.append(np.array(V))
     r = simulate(plant, ctrl, ref, settings, drive=DriveSpec(supply_voltage=8.0))
     np.testing.assert_array_equal(np.array(got), r["voltage"])
+
+
+@pytest.mark.parametrize("supply, bits", [(24.0, 8), ((24.0, 12.0), 10)])
+def test_clip_tolerance_is_the_half_quantum_the_rounding_never_exceeds(supply, bits):
+    """V_s / 2^b: every command inside the supply is rounded by at most that much, so with it
+    the clipping test flags none of them; a command beyond the supply is flagged."""
+    from notc_pin.control.baselines import clipped_joints
+    from notc_pin.models import paper_motors
+
+    spec = DriveSpec(supply_voltage=supply, bits=bits)
+    v_s = max(supply) if isinstance(supply, tuple) else supply
+    assert spec.clip_tolerance == v_s / 2**bits
+    assert DriveSpec(supply_voltage=24.0).clip_tolerance is None
+    drive = spec.build(paper_motors(True))
+    lim = np.broadcast_to(np.asarray(supply, dtype=float), (2,))
+    rng = np.random.default_rng(0)
+    cmd = rng.uniform(-1.0, 1.0, (2000, 2)) * lim
+    applied = np.array([drive.apply(c, np.zeros(2), None) for c in cmd])
+    half = 2 * lim / 2**bits / 2
+    assert np.all(np.abs(applied - cmd) <= half * (1 + 1e-12))
+    assert not clipped_joints(applied, cmd, spec.clip_tolerance).any()
+    over = drive.apply(lim * 1.01, np.zeros(2), None)
+    assert clipped_joints(over, lim * 1.01, spec.clip_tolerance).all()

@@ -19,7 +19,7 @@ import pkgutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 
-from notc_pin.errors import ConfigError
+from notc_pin.errors import ConfigError, check_nonnegative
 
 
 @dataclass(eq=False)
@@ -158,10 +158,18 @@ def resolve(name: str) -> tuple[str, dict | None]:
     return name, None
 
 
+COMMON_PARAMETERS = ("clip_tolerance",)
+"""Keys every controller accepts, used by the scenario builder, not by the factory:
+``clip_tolerance`` [V] (>= 0) of the clipping test under a drive
+(:func:`notc_pin.control.baselines.clipped_joints`; default: the drive's half quantum)."""
+
+
 def parameter_names(name: str) -> tuple[str, ...]:
-    """The parameter keys the controller ``name`` accepts (its base's, for an alias)."""
+    """The parameter keys the controller ``name`` accepts (its base's, for an alias), then the
+    :data:`COMMON_PARAMETERS`."""
     entry = get_entry(resolve(name)[0])
-    return () if entry.params is None else tuple(f.name for f in fields(entry.params))
+    own = () if entry.params is None else tuple(f.name for f in fields(entry.params))
+    return (*own, *COMMON_PARAMETERS)
 
 
 def make_params(name: str, values: Mapping | None = None):
@@ -169,6 +177,9 @@ def make_params(name: str, values: Mapping | None = None):
     ConfigError names an unknown key (listing the valid ones) or a bad value."""
     values = dict(values or {})
     entry = get_entry(resolve(name)[0])
+    for key in COMMON_PARAMETERS:
+        if key in values:
+            check_nonnegative(f"controller {name!r}: {key} [V]", values.pop(key))
     if entry.params is None:
         if values:
             raise ConfigError(f"controller {name!r} takes no parameters, got {sorted(values)}")

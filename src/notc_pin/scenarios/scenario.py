@@ -237,6 +237,9 @@ class Scenario:
             term); an alias such as "notc" is stored as its base with ``notc`` set.
         controller_params: the controller's parameters, a table validated by the registry
             (:func:`notc_pin.control.make_params`); stored as sorted (key, value) pairs.
+            ``clip_tolerance`` [V] (any controller) sets the clipping test of the controllers
+            that react to a drive; default: the drive's half quantum
+            (:attr:`notc_pin.sim.DriveSpec.clip_tolerance`), else theirs (1e-12 V).
         notc: the compensator wrapped around the base controller, or None.
         disturbance: the external torque step (unstructured uncertainty), or None; its time
             and size feed the elimination-time metric.
@@ -539,6 +542,14 @@ def build_controller(
             output_limit=cfg.output_limit,
             freeze_when_saturated=cfg.freeze_when_saturated,
         )
+    tol = dict(scenario.controller_params).get("clip_tolerance")
+    drive = None if scenario.realism is None else scenario.realism.drive
+    if tol is None and drive is not None:
+        tol = drive.clip_tolerance
+    if tol is not None:  # the clipping test of every part that has one (NOTC and its base)
+        for part in (controller, getattr(controller, "base", None)):
+            if part is not None and hasattr(part, "clip_tolerance"):
+                part.clip_tolerance = float(tol)
     return controller
 
 

@@ -84,6 +84,17 @@ class DriveSpec:
     def limits_current(self) -> bool:
         return self.current_limit is not None
 
+    @property
+    def clip_tolerance(self) -> float | None:
+        """The controllers' default clipping tolerance [V] under this drive: half the PWM
+        quantum, V_s / 2^b (the largest over the motors), which the rounding alone never
+        exceeds; None without ``bits`` (the controllers keep their own default)."""
+        if self.bits is None:
+            return None
+        supply = self.supply_voltage
+        v_s = max(supply) if isinstance(supply, tuple) else supply
+        return float(v_s) / 2.0**self.bits
+
     def describe(self) -> dict:
         return {
             "supply_voltage_V": self.supply_voltage,
