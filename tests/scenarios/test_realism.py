@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from notc_pin.errors import ConfigError
@@ -95,3 +96,106 @@ def test_a_drive_in_a_scenario_logs_the_command_and_respects_the_supply():
     assert np.abs(res["voltage"]).max() <= 4.0 + 1e-12
     assert np.abs(res["v_cmd"]).max() > 4.0  # the paper's shoulder asks for more
     assert res.config["scenario"]["realism"]["drive"]["supply_voltage"] == 4.0
+
+
+# --- the drive preset -------------------------------------------------------------------------
+
+
+def _paper_preset(explicit=None):
+    from notc_pin.scenarios.setup import paper_setup, with_preset
+
+    return with_preset(paper_setup(check=False), "realistic", explicit, check=False)
+
+
+def test_preset_numbers_and_the_current_limit_rule():
+    """24 V, 2000 counts on the motor, 50 Hz filter, one period, Stribeck with F_s = 1.5 F_c
+    on the set-up's friction; i_max = min(4 A, 24 V / R): 4 A for the 3.5 ohm paper motor,
+    2.4 A for a 10 ohm motor."""
+    from notc_pin.scenarios.realism import PRESETS
+
+    r = _paper_preset().realism
+    assert r.drive.supply_voltage == 24.0 and r.drive.current_limit == (4.0, 4.0)
+    assert r.sensors.counts_per_rev == 2000 and r.sensors.encoder_side == "motor"
+    assert r.sensors.velocity_cutoff_hz == 50.0 and r.sensors.delay_periods == 1
+    assert r.friction.coulomb == (0.4, 0.2) and r.friction.viscous == (0.2, 0.1)
+    assert r.friction.static == pytest.approx((0.6, 0.3))
+    assert PRESETS["realistic"].current_limits([3.5, 10.0]) == (4.0, 2.4)
+
+
+def test_preset_redesigns_only_the_joints_the_chain_destabilises():
+    """The paper shoulder (Kd = 5 V s/rad) is unstable with the chain and is redesigned to a
+    stable loop; the elbow's own gains are stable with it and kept; the ideal set-up keeps the
+    paper's gains."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+    from notc_pin.scenarios.setup import paper_setup
+
+    ideal = paper_setup(check=False)
+    ps = _paper_preset()
+    assert ideal.kp == (7.45, 9.40) and ideal.kd == (5.0, 0.20) and ideal.realism is None
+    assert ps.kp[1] == 9.40 and ps.kd[1] == 0.20 and ps.kd[0] < 1.0
+    bank = MotorBank(ideal.model_motors)
+    inertias = [list(j.inertia) for j in ideal.joints]
+    rows = np.array(inertias).T  # (min, max) rows
+    before = sampled_check(rows, bank, ideal.kp, ideal.kd, 1e-3, sensors=ps.realism.sensors)
+    after = sampled_check(rows, bank, ps.kp, ps.kd, 1e-3, sensors=ps.realism.sensors)
+    assert before[0] > 1.0 and after.max() < 1.0
+    assert "shoulder Kp" in ps.design["preset_note"] and ps.lines()[1].startswith("  drive preset")
+
+
+def test_explicit_keys_win_over_the_preset():
+    r = _paper_preset({"drive.current_limit": 3.8, "sensors.counts_per_rev": 4096}).realism
+    assert r.drive.current_limit == 3.8 and r.sensors.counts_per_rev == 4096
+    assert r.drive.supply_voltage == 24.0 and r.sensors.delay_periods == 1
+
+
+def test_a_current_limit_that_cannot_hold_the_arm_is_refused():
+    """The paper shoulder needs about 3.6 A to hold the payload and the step load."""
+    with pytest.raises(ConfigError, match="cannot hold joints \\['shoulder'\\]"):
+        _paper_preset({"drive.current_limit": 2.5})
+
+
+@pytest.mark.parametrize("name", ["nope", "Realistic", 3])
+def test_unknown_preset_is_a_one_line_error_listing_the_names(name):
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    with pytest.raises(ConfigError) as err:
+        apply_overrides(PAPER_SCENARIOS["ct-disturbed"], {"drive.preset": name})
+    msg = str(err.value)
+    assert "\n" not in msg and "['realistic']" in msg and repr(name) in msg
+
+
+def test_preset_set_up_scenarios_carry_it_and_its_friction_replaces_the_scenarios():
+    ps = _paper_preset()
+    sc = ps.scenario("friction", friction=ps.friction)
+    assert sc.friction is None and sc.realism == ps.realism
+    assert sc.kp == ps.kp and sc.setup["design"]["preset"] == "realistic"
+
+
+def test_clip_tolerance_follows_the_drive_and_the_scenario_sets_it():
+    from notc_pin.models import MotorBank, load_robot
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+    from notc_pin.scenarios.overrides import apply_overrides
+    from notc_pin.scenarios.scenario import build_controller
+
+    def tol(changes):
+        sc = apply_overrides(PAPER_SCENARIOS["notc-disturbed"], changes)
+        robot = load_robot(sc.urdf, with_visuals=False)
+        ctl = build_controller(sc, robot, MotorBank(sc.model_motors), sc.reference())
+        pid = build_controller(
+            apply_overrides(
+                PAPER_SCENARIOS["ct-disturbed"], changes | {"controller": "pid", "notc": False}
+            ),
+            robot,
+            MotorBank(sc.model_motors),
+            sc.reference(),
+        )
+        return ctl.clip_tolerance, pid.clip_tolerance
+
+    assert tol({}) == (1e-12, 1e-12)
+    bits = {"drive.supply_voltage": 24.0, "drive.bits": 12}
+    assert tol(bits) == (24.0 / 4096, 24.0 / 4096)
+    assert tol(bits | {"controller.clip_tolerance": 0.5}) == (0.5, 0.5)
+    with pytest.raises(ConfigError, match="clip_tolerance"):
+        tol({"controller.clip_tolerance": -1.0})

@@ -428,8 +428,16 @@ def _scenario_from_dict(data: dict, base_dir: Path, robot: str | None, log) -> R
     resolved = ndof_scenario(robot, data.get("name"), log=log, **kw)
     sc = apply_overrides(resolved.scenario, changes)
     tables = {k: data[k] for k in ("drive", "sensors", "mechanics") if k in data}
+    preset = {}
+    if "preset" in tables.get("drive", {}):  # the preset, with the explicit keys winning
+        drive = dict(tables.pop("drive"))
+        preset["drive.preset"] = drive.pop("preset")
+        preset.update({f"drive.{k}": v for k, v in drive.items()})
+        preset.update({f"sensors.{k}": v for k, v in tables.pop("sensors", {}).items()})
     if tables:
         sc = sc.with_(realism=Realism.from_dict(tables, nv))
+    if preset:
+        sc = apply_overrides(sc, preset)
     return replace(resolved, scenario=sc)
 
 

@@ -17,7 +17,10 @@ Keys (a value always *sets* the field):
 * ``drive = false``, ``drive.<field>`` of :class:`~notc_pin.sim.DriveSpec` (``supply_voltage`` [V],
   ``current_limit`` [A], ``bits``); ``sensors = false``, ``sensors.<field>`` of
   :class:`~notc_pin.sim.SensorSpec` (``counts_per_rev``, ``velocity_cutoff_hz``, ``delay_periods``,
-  ...); the mechanics come by TOML (``[mechanics]``, :mod:`notc_pin.scenarios.realism`);
+  ...); ``drive.preset`` = a preset name (``"realistic"``,
+  :func:`notc_pin.scenarios.setup.apply_preset`: applied after the other keys, the explicit
+  ``drive.*`` / ``sensors.*`` keys winning over its values, ``kp`` / ``kd`` over its gains);
+  the mechanics come by TOML (``[mechanics]``, :mod:`notc_pin.scenarios.realism`);
 * ``windows.<dwell_before|ramp|dwell_after>`` = [t0, t1] [s]. A new ``duration`` moves the
   windows that no longer fit and are not given
   (:meth:`~notc_pin.analysis.metrics.Windows.for_duration`).
@@ -73,6 +76,7 @@ def override_keys() -> list[str]:
         "payload.time",
         "payload.mass",
         "drive",
+        "drive.preset",
         *(f"drive.{f}" for f in _DRIVE_FIELDS),
         "sensors",
         *(f"sensors.{f}" for f in _SENSOR_FIELDS),
@@ -99,6 +103,7 @@ def check_key(key: str) -> None:
         key in SCENARIO_FIELDS
         or key in ("kp", "kd", "notc", "disturbance", "noise", "friction", "payload")
         or key in ("drive", "sensors")
+        or key == "drive.preset"
         or (head == "drive" and len(parts) == 2 and parts[1] in _DRIVE_FIELDS)
         or (head == "sensors" and len(parts) == 2 and parts[1] in _SENSOR_FIELDS)
         or (head in ("kp", "kd") and len(parts) == 2)
@@ -135,6 +140,16 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
     validated again; ConfigError names the key."""
     for key in changes:
         check_key(key)
+    if "drive.preset" in changes:
+        from notc_pin.scenarios.setup import apply_preset
+
+        chain = ("drive.", "sensors.")
+        rest = {k: v for k, v in changes.items() if not k.startswith(chain)}
+        gains = {k: v for k, v in rest.items() if k.split(".")[0] in ("kp", "kd")}
+        sc = apply_overrides(sc, {k: v for k, v in rest.items() if k not in gains})
+        explicit = {k: v for k, v in changes.items() if k.startswith(chain) and k != "drive.preset"}
+        sc = apply_preset(sc, changes["drive.preset"], explicit)
+        return apply_overrides(sc, gains) if gains else sc
     fields_: dict = {}
     controller = changes.get("controller", sc.controller)
     base, alias_notc = resolve(controller)
@@ -145,6 +160,7 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
     links = sc.perturbation.as_dict()
     dist, noise, friction, payload = sc.disturbance, sc.noise, sc.friction, sc.payload
     realism = sc.realism or Realism()
+    chain: dict[str, dict] = {"drive": {}, "sensors": {}}
     kp, kd = list(sc.kp), list(sc.kd)
     duration = changes.get("duration", sc.duration)
     windows = dict(sc.windows.for_duration(duration).items()) if "duration" in changes else {}
@@ -208,14 +224,19 @@ def apply_overrides(sc: Scenario, changes: Mapping[str, object]) -> Scenario:
                 if val is not False:
                     raise ConfigError(f"key {key!r} can only be false (remove it)")
                 realism = replace(realism, **{key: None})
-            elif head in ("drive", "sensors"):
-                part = getattr(realism, head) or (DriveSpec() if head == "drive" else SensorSpec())
-                v = tuple(val) if isinstance(val, list) else val
-                realism = replace(realism, **{head: replace(part, **{parts[1]: v})})
+            elif head in ("drive", "sensors"):  # set together below (bits needs the supply)
+                chain[head][parts[1]] = tuple(val) if isinstance(val, list) else val
             elif head == "windows":
                 windows[parts[1]] = tuple(val)
         except TypeError as exc:
             raise ConfigError(f"key {key!r}: bad value {val!r} ({exc})") from None
+    for head, values in chain.items():
+        if values:
+            part = getattr(realism, head) or (DriveSpec() if head == "drive" else SensorSpec())
+            try:
+                realism = replace(realism, **{head: replace(part, **values)})
+            except TypeError as exc:
+                raise ConfigError(f"[{head}]: bad values {values!r} ({exc})") from None
     fields_.update(
         windows=Windows(**windows),
         controller=base,

@@ -5,7 +5,7 @@ optional; the paper's runs have none. TOML tables ``[drive]``, ``[sensors]``, ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from notc_pin.errors import ConfigError
 from notc_pin.sim import (
@@ -156,3 +156,102 @@ def _friction_keys() -> set[str]:
     for cls in FRICTION_TYPES.values():
         keys |= {f.name for f in fields(cls)}
     return keys
+
+
+# ---------------------------------------------------------------------------------------------
+# presets
+
+
+@dataclass(frozen=True)
+class DrivePreset:
+    """The numbers of a lab drive and sensing chain (docs/drive-and-sensing.md names the
+    component class of each).
+
+    Attributes:
+        supply_voltage: V_s [V] of every motor.
+        drive_peak_current: the drive's peak output current [A]; the current limit of a motor is
+            the lower of it and the motor's stall current at the supply, V_s / R (true motor).
+        counts_per_rev: motor-side encoder counts per revolution (after quadrature decoding).
+        velocity_cutoff_hz: cut-off [Hz] of the backward difference's first-order low-pass.
+        delay_periods: computation delay [control periods].
+        static_ratio: Stribeck F_s / F_c [-] (F_c and F_v: the scenario's friction, or the
+            set-up's rule, Coulomb 2 % and viscous 1 % per rad/s of the effort limit).
+        stribeck_velocity: v_s [rad/s], joint side.
+        smoothing: eps [rad/s] of the Stribeck model's tanh(v / eps).
+    """
+
+    supply_voltage: float
+    drive_peak_current: float
+    counts_per_rev: int
+    velocity_cutoff_hz: float
+    delay_periods: int
+    static_ratio: float
+    stribeck_velocity: float
+    smoothing: float
+
+    def current_limits(self, resistances) -> tuple[float, ...]:
+        """i_max [A] per motor: min(drive peak current, V_s / R) with R [ohm] per motor."""
+        return tuple(min(self.drive_peak_current, self.supply_voltage / r) for r in resistances)
+
+    def realism(self, resistances, coulomb, viscous) -> Realism:
+        """The preset for motors of resistances R [ohm] and joints of Coulomb friction F_c [N m]
+        and viscous friction F_v [N m s/rad] (one per joint)."""
+        return Realism(
+            drive=DriveSpec(
+                supply_voltage=self.supply_voltage,
+                current_limit=self.current_limits(resistances),
+            ),
+            sensors=SensorSpec(
+                counts_per_rev=self.counts_per_rev,
+                velocity_cutoff_hz=self.velocity_cutoff_hz,
+                delay_periods=self.delay_periods,
+            ),
+            friction=StribeckFriction(
+                coulomb=tuple(float(c) for c in coulomb),
+                static=tuple(self.static_ratio * float(c) for c in coulomb),
+                stribeck_velocity=tuple(self.stribeck_velocity for _ in coulomb),
+                viscous=tuple(float(v) for v in viscous),
+                smoothing=self.smoothing,
+            ),
+        )
+
+
+PRESETS: dict[str, DrivePreset] = {
+    "realistic": DrivePreset(
+        supply_voltage=24.0,  # a 24 V lab supply
+        drive_peak_current=4.0,  # 4-quadrant servo controller class of 2 A continuous, 4 A peak
+        counts_per_rev=2000,  # 500-line quadrature encoder, 4 counts per line
+        velocity_cutoff_hz=50.0,
+        delay_periods=1,  # the command computed at t_k is applied at t_{k+1}
+        static_ratio=1.5,
+        stribeck_velocity=0.05,
+        smoothing=0.005,
+    ),
+}
+"""The drive presets by name (``--drive NAME``, ``[drive] preset = NAME``)."""
+
+
+def drive_preset(name) -> DrivePreset:
+    """The preset called ``name``; ConfigError listing the valid names otherwise."""
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ConfigError(f"unknown drive preset {name!r}; valid presets: {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def merged(preset: Realism, explicit: dict) -> Realism:
+    """``preset`` with explicit ``drive.<field>`` / ``sensors.<field>`` values put in (they win)."""
+    parts = {"drive": {}, "sensors": {}}
+    for key, value in explicit.items():
+        head, _, name = key.partition(".")
+        if head not in parts or not name:
+            raise ConfigError(f"explicit key {key!r} is not drive.<field> or sensors.<field>")
+        allowed = {f.name for f in fields(DriveSpec if head == "drive" else SensorSpec)}
+        if name not in allowed:
+            raise ConfigError(f"[{head}] has unknown key {name!r}; allowed {sorted(allowed)}")
+        parts[head][name] = tuple(value) if isinstance(value, list) else value
+    drive, sensors = preset.drive, preset.sensors
+    if parts["drive"]:
+        drive = replace(drive, **parts["drive"])
+    if parts["sensors"]:
+        sensors = replace(sensors, **parts["sensors"])
+    return Realism(drive, sensors, preset.friction, preset.elasticity, preset.backlash)

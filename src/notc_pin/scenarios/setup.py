@@ -48,6 +48,7 @@ from notc_pin.models import (
     paper_reference,
     size_gears,
 )
+from notc_pin.scenarios.realism import Realism, drive_preset, merged
 from notc_pin.scenarios.scenario import FrictionSpec, NOTCConfig, Scenario
 
 PAPER_NOTC = NOTCConfig()
@@ -223,6 +224,8 @@ class RobotSetup:
         notc: the default compensator for this arm.
         check: the stability check of every controller, or None (not run).
         design: the requested design (rule, bandwidth, damping) and what was derated.
+        realism: the drive, sensing chain and friction every scenario of the set-up runs with
+            (a drive preset, :func:`with_preset`), or None (ideal).
     """
 
     name: str
@@ -246,6 +249,7 @@ class RobotSetup:
     sizing: object = field(default=None, hash=False, compare=False)
     check: StabilityCheck | None = None
     design: dict = field(default_factory=dict, hash=False, compare=False)
+    realism: Realism | None = None
 
     @property
     def gears(self) -> tuple[float, ...]:
@@ -286,6 +290,10 @@ class RobotSetup:
             base["reference_spec"] = self.reference_spec
         else:
             base["reference"] = self.reference
+        if self.realism is not None:
+            base["realism"] = self.realism
+            if self.realism.friction is not None:  # the preset's friction model replaces it
+                changes.pop("friction", None)
         base.update(changes)
         return Scenario(name, description, **base)
 
@@ -314,11 +322,14 @@ class RobotSetup:
             "notc": asdict(self.notc),
             "design": dict(self.design),
             "check": None if self.check is None else self.check.to_dict(),
+            **({} if self.realism is None else {"realism": self.realism.to_dict()}),
         }
 
     def lines(self) -> list[str]:
         """Compact printout: one line per joint, one for the check."""
         out = [f"set-up '{self.name}' ({self.design.get('rule', '')}), Ts {self.Ts * 1e3:g} ms:"]
+        if self.realism is not None and self.design.get("preset"):
+            out.append(f"  drive preset '{self.design['preset']}': {self.design['preset_note']}")
         for j in self.joints:
             m = j.true_motor
             out.append(
@@ -347,14 +358,22 @@ class RobotSetup:
 
 
 def _joints(
-    robot, true_m, model_m, kp, kd, reference: Reference, Ts: float, duration: float
+    robot,
+    true_m,
+    model_m,
+    kp,
+    kd,
+    reference: Reference,
+    Ts: float,
+    duration: float,
+    sensors=None,
 ) -> tuple[JointSetup, ...]:
     bank = MotorBank(model_m)
     inertias = _inertias(robot.model, bank, reference, duration)
     lo, hi = inertias.min(axis=0), inertias.max(axis=0)
     w_hi, z_hi = analyse_gains(hi, bank, kp, kd)
     w_lo, z_lo = analyse_gains(lo, bank, kp, kd)
-    radius = sampled_check(inertias, bank, kp, kd, Ts)
+    radius = sampled_check(inertias, bank, kp, kd, Ts, sensors=sensors)
     return tuple(
         JointSetup(
             robot.joint_names[j],
@@ -578,16 +597,26 @@ def _urdf_setup_cached(key) -> RobotSetup:
     return setup
 
 
-def _checked(setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8) -> RobotSetup:
+def _checked(
+    setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8, strict: bool = True
+) -> RobotSetup:
     """Run the linearised check; while a PD-based controller fails lower every joint's
     bandwidth by ``derate`` (gains scaled: Kp by derate^2, the damping kept), while only NOTC
-    fails halve its learning rate; ConfigError after ``max_rounds``."""
+    fails halve its learning rate; ConfigError after ``max_rounds`` (``strict``), else the
+    first set-up's gains with the failing controllers named in the check's notes."""
     notes = []
+    first = None
     for _ in range(max_rounds):
         chk = stability_check(setup, setup.duration)
+        if first is None:
+            first = (setup, chk)
         bad = chk.failing()
         if not bad:
             return replace(setup, check=replace(chk, notes="; ".join(notes)))
+        if not strict and not (set(bad) & set(MARGIN_CONTROLLERS)):
+            # only controllers whose own rules a lower PD bandwidth does not fix: keep the gains
+            note = f"{', '.join(bad)} unstable with these gains"
+            return replace(setup, check=replace(chk, notes="; ".join([*notes, note])))
         if bad == ["notc"]:
             lr = setup.notc.learning_rate / 2
             notes.append(f"NOTC learning rate -> {lr:g}")
@@ -595,6 +624,12 @@ def _checked(setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8) -> Rob
             continue
         setup = _derated(setup, derate)
         notes.append(f"bandwidth x {derate:g} ({', '.join(bad)} unstable)")
+    if not strict:
+        s0, c0 = first
+        note = (
+            f"{', '.join(c0.failing())} unstable; no stable gains in {max_rounds} derating rounds"
+        )
+        return replace(s0, check=replace(c0, notes=note))
     raise ConfigError(
         f"robot {setup.name!r}: no stable set-up after {max_rounds} derating rounds "
         f"({'; '.join(notes)}); radius {dict(chk.radius)}"
@@ -616,6 +651,7 @@ def _derated(setup: RobotSetup, f: float) -> RobotSetup:
         setup.reference(),
         setup.Ts,
         setup.duration,
+        _sensors(setup),
     )
     design = dict(setup.design, sampled_bandwidth_rad_per_s=[float(x) for x in w])
     return replace(setup, joints=joints, design=design)
@@ -664,7 +700,8 @@ def stability_check(
     constant x each of ``scales``) and the set-up's true arm (perturbed links, true motors; at
     q_d with the model's gravity feed-forward, so not exactly at rest: the local map there);
     the largest spectral radius per controller, neutral directions excluded. "Nominal": the
-    estimates unscaled and the true arm."""
+    estimates unscaled and the true arm. With the set-up's sensing chain (``realism.sensors``:
+    velocity estimate and delay) in the loop."""
     from notc_pin.control import controller_names
     from notc_pin.models import apply_perturbation
     from notc_pin.scenarios.scenario import build_controller
@@ -693,7 +730,9 @@ def stability_check(
             ]
             plants.append(Plant(true_model, MotorBank(setup.true_motors)))
             ctl = build_controller(sc, robot, MotorBank(setup.model_motors), probe, ref)
-            lins = linearise(plants, ctl, q, setup.Ts, setup.h, t0=setup.Ts)
+            lins = linearise(
+                plants, ctl, q, setup.Ts, setup.h, t0=setup.Ts, sensors=_sensors(setup)
+            )
             for s, lin in zip((*scales, "true"), lins, strict=True):
                 r = lin.radius()
                 r = r if math.isfinite(r) else math.inf
@@ -729,3 +768,200 @@ def setup_for(robot: str, check: bool = True) -> RobotSetup:
         f"--robot must be 'paper', an example-robot-data name ({', '.join(sorted(ERD_ROBOTS))}) "
         f"or a URDF file, got {robot!r}"
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# drive presets
+
+
+def _sensors(setup: RobotSetup):
+    return None if setup.realism is None else setup.realism.sensors
+
+
+def friction_rule(model) -> FrictionSpec:
+    """The set-up's joint friction: Coulomb 2 % [N m] and viscous 1 % [N m s/rad] of the URDF
+    effort limit; ConfigError for a joint without an effort limit > 0."""
+    effort = np.asarray(model.effortLimit, dtype=float)
+    bad = [j for j in range(model.nv) if not (np.isfinite(effort[j]) and effort[j] > 0)]
+    if bad:
+        raise ConfigError(f"joints {bad} have no effort limit > 0; the friction rule needs one")
+    return FrictionSpec(viscous=tuple(0.01 * effort), coulomb=tuple(0.02 * effort))
+
+
+def holding_current(setup: RobotSetup) -> np.ndarray:
+    """Largest current per motor [A] that holds the true arm (with its payload and step load)
+    still at the check configurations: |g(q) - tau_step| / (n K_m) of the true motors."""
+    from notc_pin.models import apply_perturbation
+
+    robot = load_robot(setup.urdf, with_visuals=False)
+    model = apply_perturbation(robot.model, setup.perturbation)
+    if setup.payload is not None:
+        model = attach_payload(model, setup.payload)
+    data = model.createData()
+    bank = MotorBank(setup.true_motors)
+    step = np.asarray(setup.step_torque, dtype=float)
+    worst = np.zeros(model.nv)
+    for q in _check_configurations(setup.reference(), setup.duration):
+        g = pin.computeGeneralizedGravity(model, data, np.asarray(q, dtype=float))
+        worst = np.maximum(worst, np.maximum(np.abs(g), np.abs(g - step)))
+    return worst / bank.torque_gain
+
+
+def with_preset(
+    setup: RobotSetup, name: str, explicit: dict | None = None, check: bool | None = None
+) -> RobotSetup:
+    """The set-up under the drive preset ``name`` (:data:`notc_pin.scenarios.realism.PRESETS`),
+    explicit ``drive.<field>`` / ``sensors.<field>`` values of ``explicit`` winning, gains
+    redesigned for the sensing chain and checked with it:
+
+    * friction: the preset's Stribeck model with the set-up's Coulomb and viscous values;
+    * gains: a joint whose sampled loop (:func:`notc_pin.control.sampled_check`, with the
+      velocity estimate and the delay) is stable at every inertia and torque-constant scale
+      keeps its gains; any other is redesigned (:func:`notc_pin.control.design_joint_gains`)
+      at its own natural frequency (at its largest inertia) with damping ratio
+      :data:`URDF_DAMPING`, derated until that loop is stable;
+    * the linearised check of every controller then runs with the chain; where it fails, the
+      PD bandwidth is derated (:func:`_checked`, not strict: a controller that stays unstable
+      is named in the check, not refused).
+
+    ``check`` (default: whether ``setup`` was checked) runs the linearised check. ConfigError
+    when the preset's current limit cannot hold the arm (:func:`holding_current`).
+    """
+    preset = drive_preset(name)
+    robot = load_robot(setup.urdf, with_visuals=False)
+    fr = setup.friction if setup.friction is not None else friction_rule(robot.model)
+    realism = preset.realism([m.R for m in setup.true_motors], fr.coulomb, fr.viscous)
+    realism = merged(realism, explicit or {})
+    if realism.drive.current_limit is not None:
+        need = holding_current(setup)
+        i_max = np.broadcast_to(np.asarray(realism.drive.current_limit, dtype=float), need.shape)
+        short = [setup.joints[j].name for j in range(need.size) if need[j] >= i_max[j]]
+        if short:
+            raise ConfigError(
+                f"drive preset {name!r}: current limit {[round(x, 3) for x in i_max]} A cannot "
+                f"hold joints {short} of robot {setup.name!r} (needs "
+                f"{[round(x, 3) for x in need]} A); set drive.current_limit"
+            )
+    sensors = realism.sensors
+    bank = MotorBank(setup.model_motors)
+    ref = setup.reference()
+    inertias = _inertias(robot.model, bank, ref, setup.duration)
+    kp, kd = np.array(setup.kp), np.array(setup.kd)
+    given = sampled_check(inertias, bank, kp, kd, setup.Ts, sensors=sensors)
+    w_own = analyse_gains(inertias.max(axis=0), bank, kp, kd)[0]
+    redo = given >= 1.0
+    w = w_own.copy()
+    if redo.any():
+        kp2, kd2, w2, _ = design_joint_gains(
+            inertias, bank, w_own, URDF_DAMPING, setup.Ts, sensors=sensors
+        )
+        kp[redo], kd[redo], w[redo] = kp2[redo], kd2[redo], w2[redo]
+    design = dict(
+        setup.design,
+        preset=name,
+        sampled_bandwidth_rad_per_s=[float(x) for x in w],
+        requested_damping=setup.design.get("requested_damping", URDF_DAMPING),
+    )
+    joints = _joints(
+        robot, setup.true_motors, setup.model_motors, kp, kd, ref, setup.Ts, setup.duration, sensors
+    )
+    out = replace(setup, joints=joints, realism=realism, design=design, check=None)
+    if (setup.check is not None) if check is None else check:
+        out = _checked(out, strict=False)
+    kp, kd = out.kp, out.kd
+    redo = [j for j in range(len(kp)) if (kp[j], kd[j]) != (setup.kp[j], setup.kd[j])]
+    changed = [
+        f"{setup.joints[j].name} Kp {setup.kp[j]:.4g} -> {kp[j]:.4g} V/rad, "
+        f"Kd {setup.kd[j]:.4g} -> {kd[j]:.4g} V s/rad"
+        for j in redo
+    ]
+    d, s = realism.drive, realism.sensors
+    lim = d.current_limit if isinstance(d.current_limit, tuple) else (d.current_limit,)
+    note = (
+        f"supply {d.supply_voltage} V, current limit "
+        f"{'/'.join(f'{x:.3g}' for x in lim)} A, "
+        f"encoder {s.counts_per_rev} counts/rev ({s.encoder_side}), velocity "
+        + (
+            f"filter {s.velocity_cutoff_hz:g} Hz"
+            if s.velocity_cutoff_hz is not None
+            else f"observer {s.velocity_observer_bandwidth:g} rad/s"
+            if s.velocity_observer_bandwidth is not None
+            else "true"
+        )
+        + f", delay {s.delay_periods} period(s), Stribeck friction; "
+        + (
+            "gains redesigned for the sensing chain: " + "; ".join(changed)
+            if changed
+            else "the set-up's gains kept (stable with the sensing chain)"
+        )
+    )
+    return replace(out, design=dict(out.design, preset_note=note))
+
+
+class _Fixed:
+    """A reference factory returning one given reference (picklable)."""
+
+    def __init__(self, reference: Reference) -> None:
+        self.reference = reference
+
+    def __call__(self) -> Reference:
+        return self.reference
+
+
+def _setup_of(sc: Scenario) -> RobotSetup:
+    """A set-up with the scenario's robot, motors, gains, timing, reference and compensator
+    (the inputs of the gain design and the check)."""
+    robot = load_robot(sc.urdf, with_visuals=False)
+    if sc.reference_spec is not None:
+        ref_factory = _Fixed(sc.reference_spec.build(robot.model))
+    elif isinstance(sc.reference, Reference):
+        ref_factory = _Fixed(sc.reference)
+    else:
+        ref_factory = sc.reference
+    ref = ref_factory()
+    recorded = sc.setup or {}
+    notc = NOTCConfig(**recorded["notc"]) if isinstance(recorded.get("notc"), dict) else PAPER_NOTC
+    nv = robot.nv
+    return RobotSetup(
+        name=str(recorded.get("name", robot.name)),
+        urdf=sc.urdf,
+        joints=_joints(
+            robot, sc.true_motors, sc.model_motors, sc.kp, sc.kd, ref, sc.Ts, sc.duration
+        ),
+        perturbation=sc.perturbation,
+        payload=None if sc.payload is None else sc.payload.payload,
+        payload_time=0.0 if sc.payload is None else sc.payload.time,
+        friction=sc.friction,
+        step_torque=tuple(sc.disturbance.torque) if sc.disturbance else (0.0,) * nv,
+        step_time=sc.disturbance.time if sc.disturbance else 0.0,
+        reference=ref_factory,
+        fast=ref_factory,
+        q0=tuple(float(x) for x in ref.sample(0.0)[0]),
+        Ts=sc.Ts,
+        h=sc.h,
+        notc=sc.notc or notc,
+        windows=sc.windows,
+        duration=sc.duration,
+        design=dict(recorded.get("design") or {}),
+    )
+
+
+def apply_preset(sc: Scenario, name: str, explicit: dict | None = None) -> Scenario:
+    """``sc`` under the drive preset ``name`` (:func:`with_preset` on the scenario's own
+    robot, motors, gains, timing and reference): its drive, sensing chain and Stribeck friction
+    (replacing ``sc.friction``; a friction model, elastic joints and backlash of ``sc.realism``
+    stay), the redesigned gains, and the set-up record with the new design and check."""
+    drive_preset(name)  # the name first: its error lists the presets
+    ps = with_preset(_setup_of(sc), name, explicit, check=True)
+    own = sc.realism or Realism()
+    realism = replace(
+        ps.realism,
+        friction=own.friction or ps.realism.friction,
+        elasticity=own.elasticity,
+        backlash=own.backlash,
+    )
+    record = dict(sc.setup or {})
+    record.update(
+        {k: v for k, v in ps.to_dict().items() if k in ("joints", "design", "check", "realism")}
+    )
+    return sc.with_(kp=ps.kp, kd=ps.kd, realism=realism, friction=None, setup=record)
