@@ -101,6 +101,8 @@ def option_overrides(args) -> dict:
         changes.pop("disturbance.torque", None)
     if args.notc:
         changes["notc"] = True
+    if getattr(args, "drive", None) is not None:
+        changes["drive.preset"] = args.drive
     for item in args.set or ():
         key, value = parse_assignment(item)
         changes[key] = value
@@ -169,6 +171,10 @@ def _log_setup(args) -> None:
     if name is not None and name.endswith(".toml"):
         return  # the TOML's own set-up is logged by its loader
     setup = urdf_setup(robot) if robot not in (None, "paper") else paper_setup()
+    if getattr(args, "drive", None) is not None:
+        from notc_pin.scenarios.setup import with_preset
+
+        setup = with_preset(setup, args.drive)
     _log("\n".join(setup.lines()))
 
 
@@ -214,6 +220,10 @@ def cmd_compare(args) -> int:
         params = {"slotine-li": {"gamma": args.adaptation_gain}}
     t0 = time.perf_counter()
     setup = setup_for(args.robot)
+    if args.drive is not None:
+        from notc_pin.scenarios.setup import with_preset
+
+        setup = with_preset(setup, args.drive)
     rows = compare(
         robot=setup,
         scenarios=args.scenarios,
@@ -319,6 +329,13 @@ def build_parser() -> argparse.ArgumentParser:
         "notc.learning_rate=0.02, perturbation.link1.mass_scale=1.1, windows.ramp=[2.5,2.9] "
         "(values are TOML; repeat for several; keys: notc_pin.scenarios.overrides)",
     )
+    u.add_argument(
+        "--drive",
+        metavar="PRESET",
+        help="drive preset: 'realistic' (24 V supply, current limit, 2000-count motor encoder, "
+        "50 Hz velocity filter, one period of delay, Stribeck friction; gains redesigned for it; "
+        "docs/drive-and-sensing.md); default: the ideal drive",
+    )
     u.add_argument("--quiet", action="store_true", help="no progress lines")
     u.set_defaults(func=cmd_run)
 
@@ -384,6 +401,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="exit 0 even when a run diverged (by default such a run makes the exit status 1)",
     )
+    c.add_argument(
+        "--drive",
+        metavar="PRESET",
+        help="drive preset: 'realistic' (24 V supply, current limit, 2000-count motor encoder, "
+        "50 Hz velocity filter, one period of delay, Stribeck friction; gains redesigned for it; "
+        "docs/drive-and-sensing.md); default: the ideal drive",
+    )
     c.add_argument("--quiet", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_compare)
     b = sub.add_parser(
@@ -425,6 +449,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--allow-diverged",
         action="store_true",
         help="exit 0 even when runs diverged (by default the exit status is then 1)",
+    )
+    w.add_argument(
+        "--drive",
+        metavar="PRESET",
+        help="drive preset: 'realistic' (24 V supply, current limit, 2000-count motor encoder, "
+        "50 Hz velocity filter, one period of delay, Stribeck friction; gains redesigned for it; "
+        "docs/drive-and-sensing.md); default: the ideal drive",
     )
     w.set_defaults(func=cmd_sweep)
 

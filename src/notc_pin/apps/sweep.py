@@ -148,7 +148,8 @@ class SweepSpec:
             scenario_for(point)
 
     @classmethod
-    def load(cls, path: str | Path) -> SweepSpec:
+    def load(cls, path: str | Path, drive: str | None = None) -> SweepSpec:
+        """Parse a sweep file; ``drive``: a drive preset for every run (``drive.preset``)."""
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"sweep file not found: {path}")
@@ -156,6 +157,8 @@ class SweepSpec:
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"sweep file {path} is not valid TOML: {exc}") from None
+        if drive is not None:
+            data["set"] = dict(data.get("set", {})) | {"drive.preset": drive}
         return cls(data)
 
     @property
@@ -468,7 +471,7 @@ def not_ok_summary(rows: list[dict], limit: int = 20) -> str:
 
 
 def sweep_command(args) -> int:
-    spec = SweepSpec.load(args.spec)
+    spec = SweepSpec.load(args.spec, drive=getattr(args, "drive", None))
     with make_engine(
         args.workers, args.scheduler, args.dask_local, preload=("notc_pin.apps.sweep",)
     ) as engine:
