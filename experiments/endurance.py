@@ -86,7 +86,7 @@ def run_one(duration: float, leakage: float, every: float, drive: str | None):
     sc = sc.with_(reference=_windowed(sc.reference()))
     sc = sc.with_(notc=replace(sc.notc, leakage=leakage))
     if drive is not None:
-        from notc_pin.scenarios.realism import apply_preset
+        from notc_pin.scenarios.setup import apply_preset
 
         sc = apply_preset(sc, drive)
     b = build(sc)

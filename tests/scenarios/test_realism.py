@@ -199,3 +199,37 @@ def test_clip_tolerance_follows_the_drive_and_the_scenario_sets_it():
     assert tol(bits | {"controller.clip_tolerance": 0.5}) == (0.5, 0.5)
     with pytest.raises(ConfigError, match="clip_tolerance"):
         tol({"controller.clip_tolerance": -1.0})
+
+
+def test_drive_option_of_run_is_the_preset_key():
+    from notc_pin.apps.cli import build_parser, option_overrides
+
+    for cmd in (["run", "ct-disturbed", "--out", "x"], ["compare", "--out", "x"]):
+        args = build_parser().parse_args([*cmd, "--drive", "realistic"])
+        assert args.drive == "realistic"
+    args = build_parser().parse_args(["run", "ct-disturbed", "--out", "x", "--drive", "realistic"])
+    assert option_overrides(args)["drive.preset"] == "realistic"
+
+
+@pytest.mark.slow
+def test_toml_preset_with_an_explicit_key_and_a_run_under_it():
+    """[drive] preset = "realistic" with current_limit given: the preset, the explicit value, the
+    redesigned gains; a short run stays within the supply and logs the chain's signals."""
+    from notc_pin.apps.runner import run
+    from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
+    from notc_pin.scenarios.config import scenario_from_dict
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    data = {"robot": "double_pendulum", "duration": 1.0}
+    data["drive"] = {"preset": "realistic", "current_limit": 3.9}
+    with pytest.raises(ConfigError, match="give \\[friction\\]"):
+        scenario_from_dict(data)  # no effort limits to size the friction from
+    data["friction"] = {"viscous": 0.01, "coulomb": 0.02}
+    sc = scenario_from_dict(data).scenario
+    assert sc.realism.drive.current_limit == 3.9 and sc.realism.sensors.delay_periods == 1
+    assert sc.setup["design"]["preset"] == "realistic"
+    sc = apply_overrides(PAPER_SCENARIOS["notc-disturbed"], {"drive.preset": "realistic"})
+    res = run(apply_overrides(sc, {"duration": 0.5}))
+    assert res.status == "ok" and {"q_meas", "dq_est", "v_cmd"} <= set(res.signals)
+    assert np.abs(res["voltage"]).max() <= 24.0 + 1e-12
+    assert sc.kd[0] < 1.0 and sc.friction is None and sc.realism.friction is not None

@@ -829,7 +829,13 @@ def with_preset(
     """
     preset = drive_preset(name)
     robot = load_robot(setup.urdf, with_visuals=False)
-    fr = setup.friction if setup.friction is not None else friction_rule(robot.model)
+    try:
+        fr = setup.friction if setup.friction is not None else friction_rule(robot.model)
+    except ConfigError as exc:
+        raise ConfigError(
+            f"drive preset {name!r} on robot {setup.name!r}: its Stribeck friction takes the "
+            f"scenario's friction or the effort-limit rule: {exc}; give [friction]"
+        ) from None
     realism = preset.realism([m.R for m in setup.true_motors], fr.coulomb, fr.viscous)
     realism = merged(realism, explicit or {})
     if realism.drive.current_limit is not None:
