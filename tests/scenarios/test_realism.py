@@ -233,3 +233,17 @@ def test_toml_preset_with_an_explicit_key_and_a_run_under_it():
     assert res.status == "ok" and {"q_meas", "dq_est", "v_cmd"} <= set(res.signals)
     assert np.abs(res["voltage"]).max() <= 24.0 + 1e-12
     assert sc.kd[0] < 1.0 and sc.friction is None and sc.realism.friction is not None
+
+
+@pytest.mark.slow
+def test_sweep_drive_option_sets_the_preset_key_of_every_point(tmp_path):
+    from notc_pin.apps.sweep import SweepSpec, scenario_for
+
+    path = tmp_path / "s.toml"
+    path.write_text('[sweep]\nscenario = "ct-disturbed"\n[set]\nduration = 0.5\n')
+    spec = SweepSpec.load(path, drive="realistic")
+    point = next(iter(spec.points()))
+    assert point["params"]["drive.preset"] == "realistic"
+    assert scenario_for(point).realism.sensors.delay_periods == 1
+    with pytest.raises(ConfigError, match="valid presets"):
+        SweepSpec.load(path, drive="ideal")
