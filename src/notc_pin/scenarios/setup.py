@@ -329,7 +329,9 @@ class RobotSetup:
         """Compact printout: one line per joint, one for the check."""
         out = [f"set-up '{self.name}' ({self.design.get('rule', '')}), Ts {self.Ts * 1e3:g} ms:"]
         if self.realism is not None and self.design.get("preset"):
-            out.append(f"  drive preset '{self.design['preset']}': {self.design.get('preset_note', '')}")
+            out.append(
+                f"  drive preset '{self.design['preset']}': {self.design.get('preset_note', '')}"
+            )
         for j in self.joints:
             m = j.true_motor
             out.append(
