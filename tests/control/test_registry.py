@@ -189,7 +189,11 @@ def test_factory_gets_default_or_given_params(private):
     private.get_factory("t-gain")(BuildContext(None, None, None, None, GainParams(gain=5.0)))
     assert seen == [GainParams(), GainParams(gain=5.0)]
     assert ctx.params is None  # the caller's context is not changed
-    assert private.parameter_names("t-gain") == ("gain", "name")
+    # the dataclass's fields, then the keys every controller takes (the drive's clip tolerance)
+    assert private.parameter_names("t-gain") == ("gain", "name", "clip_tolerance")
+    assert private.make_params("t-gain", {"clip_tolerance": 0.01}) == GainParams()
+    with pytest.raises(ConfigError, match=r"clip_tolerance \[V\]"):
+        private.make_params("t-gain", {"clip_tolerance": -1.0})
 
 
 def test_make_params_validates_and_names_the_culprit(private):
@@ -223,8 +227,8 @@ def test_aliases_resolve_and_are_not_factories(private):
     assert private.resolve("t-plain") == ("ct", {})
     assert private.resolve("ct") == ("ct", None)
     assert not private.get_entry("ct").is_alias
-    assert private.parameter_names("t-plain") == ("inductance",)
-    assert private.parameter_names("pd-ffc") == ()
+    assert private.parameter_names("t-plain") == ("inductance", "clip_tolerance")
+    assert private.parameter_names("pd-ffc") == ("clip_tolerance",)
     with pytest.raises(ConfigError, match="'t-alias' is an alias of 'pd-ffc' \\+ NOTC"):
         private.get_factory("t-alias")
 

@@ -169,32 +169,48 @@ def test_reference_peak_torque_is_the_largest_rnea_over_the_grid_end_included():
 
 
 def test_windows_for_a_quintic_reference():
-    """Dwells [0, 1], [2, 3], [4, 5], moves [1, 2], [3, 4]: before a split at 3.5 s the last
-    dwell ending by then is [2, 3] (its last 0.5 s); the ramp is the middle half of the first
-    move; the end window the run's last 0.5 s."""
+    """Segments by hand: dwells [0, 1], [2, 3], [4, inf), moves [1, 2], [3, 4] whose steady parts
+    are their middle halves. A window is the last 0.5 s of its segment on its side of the event
+    (the ramp: of the first move), and a segment part shorter than 0.1 s offers none."""
     ref = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3), (0.0, 0.0)], move_time=1.0, dwell=1.0)
     w = setup_mod._windows_for(ref, 3.5, 6.0)
     assert w == Windows(dwell_before=(2.5, 3.0), ramp=(1.25, 1.75), dwell_after=(5.5, 6.0))
-    assert setup_mod._windows_for(ref, 3.0, 6.0).dwell_before == (2.5, 3.0)  # ends at the split
-    # no dwell ends by the split: the first 0.5 s (or less); the split is capped at the run
-    assert setup_mod._windows_for(ref, 0.6, 6.0).dwell_before == (0.0, 0.5)
+    assert setup_mod._windows_for(ref, 3.0, 6.0).dwell_before == (2.5, 3.0)  # ends at the event
+    # the first dwell cut by an early event: its last 0.5 s before the event, or all of it
+    assert setup_mod._windows_for(ref, 0.6, 6.0).dwell_before == pytest.approx((0.1, 0.6))
     assert setup_mod._windows_for(ref, 0.3, 6.0).dwell_before == (0.0, 0.3)
-    assert setup_mod._windows_for(ref, 9.0, 4.2).dwell_before == (2.5, 3.0)
-    assert setup_mod._windows_for(ref, 9.0, 0.4).dwell_after == (0.0, 0.4)
-    # a short dwell (0.3 s): the whole of it; no dwell at all (0 s): the first 0.5 s
+    early = setup_mod._windows_for(ref, 0.05, 6.0)  # 0.05 s of dwell, no move before the event
+    assert early.dwell_before is None and early.ramp is None
+    # a dwell of 0.3 s is skipped for the later open one; a move without dwell before it
     short = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3)], move_time=1.0, dwell=0.3)
-    assert setup_mod._windows_for(short, 5.0, 6.0).dwell_before == (1.3, 1.6)
+    assert setup_mod._windows_for(short, 5.0, 6.0) == Windows(
+        dwell_before=(4.5, 5.0), ramp=(0.55, 1.05), dwell_after=(5.5, 6.0)
+    )
     none = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3)], move_time=2.0, dwell=0.0)
-    assert setup_mod._windows_for(none, 5.0, 6.0).dwell_before == (0.0, 0.5)
-    assert setup_mod._windows_for(none, 5.0, 6.0).ramp == (0.5, 1.5)
+    assert setup_mod._windows_for(none, 5.0, 6.0).ramp == (1.0, 1.5)  # last 0.5 s of [0.5, 1.5]
 
 
 def test_windows_for_other_references():
+    """The paper's ramps by hand: dwells [0, 1.5], [3, 6.5], [8, inf), moves with cruises
+    [1.55, 2.95], [6.55, 7.95]."""
     w = setup_mod._windows_for(paper_reference(), 5.0, 10.0)
-    assert w == Windows(dwell_before=(4.5, 5.0), ramp=(3.5, 4.0), dwell_after=(9.5, 10.0))
+    assert w == Windows(dwell_before=(4.5, 5.0), ramp=(2.45, 2.95), dwell_after=(9.5, 10.0))
+    given = Windows(dwell_before=(4.5, 5.0), ramp=(2.5, 2.95), dwell_after=(9.5, 10.0))
+    assert setup_mod._windows_for(paper_reference(), 5.0, 10.0, given) == given  # on their segments
+    moved = setup_mod._windows_for(paper_reference(), 5.0, 10.0, replace(given, ramp=(3.0, 3.4)))
+    assert moved.ramp == (2.45, 2.95)  # a "ramp" lying in a dwell is put back on the move
+    # an 8 s run ends in the second move: dwell_after is the end of the dwell [5, 6.5]
+    assert setup_mod._windows_for(paper_reference(), 5.0, 8.0).dwell_after == (6.0, 6.5)
     w = setup_mod._windows_for(paper_reference(), 0.8, 10.0)
-    assert w.dwell_before == pytest.approx((0.3, 0.8)) and w.ramp == (0.0, 0.5)
-    assert setup_mod._windows_for(paper_reference(), 0.2, 10.0).dwell_before == (0.0, 0.2)
+    assert w.dwell_before == pytest.approx((0.3, 0.8)) and w.ramp is None
+    for event, duration in ((12.0, 10.0), (0.0, 10.0)):
+        with pytest.raises(ConfigError, match="outside the run"):
+            setup_mod._windows_for(paper_reference(), event, duration)
+    with pytest.raises(ConfigError, match="duration must be > 0"):
+        setup_mod._windows_for(paper_reference(), None, 0.0)
+    # sines have no segments: 0.5 s before the mid-run split, [split - 1.5, split - 1], the end
+    sines = setup_mod._windows_for(None, None, 6.0)
+    assert sines == Windows(dwell_before=(2.5, 3.0), ramp=(1.5, 2.0), dwell_after=(5.5, 6.0))
 
 
 def test_reference_factory_kinds():
