@@ -48,6 +48,7 @@ def robots():
     return {name: load_robot(name, with_visuals=False) for name in ARMS}
 
 
+@pytest.mark.slow
 def test_erd_located_through_distribution_and_robots_load():
     share = erd_share_dir()
     assert (share / "example-robot-data" / "robots").is_dir()
@@ -444,6 +445,7 @@ def test_perturbation_toml_file_and_random_draw(tmp_path, robots):
         load_perturbation_toml(bad, model)
 
 
+@pytest.mark.slow
 def test_scenario_dict_torques_friction_and_errors():
     from notc_pin.scenarios.config import scenario_from_dict
 

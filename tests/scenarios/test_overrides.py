@@ -186,6 +186,7 @@ def test_from_dict_names_what_is_missing():
         Scenario.from_dict(table)
 
 
+@pytest.mark.slow
 def test_scenario_toml_goes_through_the_same_keys():
     from notc_pin.scenarios.config import scenario_from_dict
 

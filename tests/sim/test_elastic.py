@@ -198,6 +198,7 @@ def test_switches_off_reproduce_the_rigid_plant():
     np.testing.assert_array_equal(off.model.armature, mb.armature)
 
 
+@pytest.mark.slow
 def test_stiff_elastic_joint_tends_to_the_rigid_plant():
     """As k grows the elastic plant's link motion tends to the rigid one's: the deviation falls
     like 1/k (the spring's deflection ~ tau / k): a 4x stiffer spring divides it by 4, up to

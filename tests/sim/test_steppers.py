@@ -191,6 +191,7 @@ def _early_step_run(h: float):
     return run(sc)
 
 
+@pytest.mark.slow
 def test_substep_counts_converge_at_fourth_order():
     """The voltage is held over each control period and h divides Ts, so every period is a smooth
     ODE and RK4's global error is C h^4: halving h divides the error by 16. With errors measured

@@ -127,6 +127,7 @@ def test_example_robot_data_name():
     assert "example-robot-data" in str(robot.urdf_path)
 
 
+@pytest.mark.slow
 def test_override_replaces_the_robot_the_result_names(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "broken.urdf").write_text(GARBAGE)

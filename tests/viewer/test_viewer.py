@@ -327,6 +327,7 @@ def test_perturbed_visuals_box_sphere_mesh_and_fixed_part(tmp_path):
             assert len(anim[f"/meshcat/{root}/visuals/{name}"][".position"][0]) == 11
 
 
+@pytest.mark.slow
 def test_config_errors_are_clear(tmp_path, paper_run):
     result, _, _ = paper_run
     t = result.time[:50]
@@ -365,6 +366,7 @@ def test_config_errors_are_clear(tmp_path, paper_run):
 # ----------------------------------------------------------------------------------------------
 # frames and key frames
 # ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_frames_are_logged_samples_at_the_chosen_rate(paper_run):
     result, _, _ = paper_run
     fr = viewer.frames(result, 25)
@@ -381,6 +383,7 @@ def test_frames_are_logged_samples_at_the_chosen_rate(paper_run):
     assert fr_cut.q_des is None and fr_cut.index[-1] == 5999 and np.isfinite(fr_cut.q).all()
 
 
+@pytest.mark.slow
 def test_key_frames_match_the_logged_joint_angles(paper_run):
     """Forward kinematics of the written key frames gives back the logged q (and q_des)."""
     result, _, html_path = paper_run
@@ -424,6 +427,7 @@ def test_key_frames_match_the_logged_joint_angles(paper_run):
     assert [_digit_shown(anim, s, 10.0) for s in range(4)] == [1, 0, 0, 0]
 
 
+@pytest.mark.slow
 def test_html_is_self_contained_and_small(paper_run):
     _, _, html_path = paper_run
     size = html_path.stat().st_size
@@ -436,6 +440,7 @@ def test_html_is_self_contained_and_small(paper_run):
     assert not list(html_path.parent.glob(".notc.html.*"))  # no temporary left behind
 
 
+@pytest.mark.slow
 def test_speed_scales_playback_time_not_the_readout(paper_run, tmp_path, capsys):
     _, csv_path, _ = paper_run
     out = tmp_path / "fast.html"
