@@ -31,7 +31,7 @@ class Marks:
         event_time: time of the step disturbance [s] (a dotted line and the inset's centre), or
             None (no step: no line, no inset).
         windows: the metric read-out windows [s] (shaded), or None.
-        zoom_before, zoom_after: the inset spans [event - zoom_before, event + zoom_after] [s].
+        zoom_before, zoom_after: the inset spans ``[event - zoom_before, event + zoom_after]`` [s].
     """
 
     event_time: float | None = None
