@@ -108,4 +108,6 @@ def test_reproduce_writes_figures_report_and_passes(tmp_path, capsys):
     assert report.count("| ok |") == 9
     for name in ("ct-structured", "ct-disturbed", "notc-disturbed"):
         assert Result.load(tmp_path / f"{name}.csv").status == "ok"
-    assert "Contradictions" in capsys.readouterr().out
+    assert "## Contradictions in the paper" in report
+    out = capsys.readouterr().out  # the comparison table on screen, the rest in report.md
+    assert "| quantity | paper | target | ours | check |" in out and "Contradictions" not in out

@@ -291,7 +291,7 @@ def test_robot_setup_takes_example_robot_data_names():
 @pytest.mark.slow
 def test_baselines_run_on_the_ur5(tmp_path):
     """The controllers are written for any nv: a short UR5 comparison runs and tracks."""
-    rows = compare("ur5", ["paper"], ["pid", "ctc", "slotine-li"], tmp_path, 0.5, plots=False)
+    rows = compare("ur5", ["friction"], ["pid", "ctc", "slotine-li"], tmp_path, 0.5, plots=False)
     assert all(r["status"] == "ok" for r in rows)
     # tracking: the error stays below the reference's own excursion (amplitude 0.3 rad)
     assert all(r["max_err_rad"] < 0.3 for r in rows)

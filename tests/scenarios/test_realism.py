@@ -230,7 +230,7 @@ def test_toml_preset_with_an_explicit_key_and_a_run_under_it():
     assert sc.realism.drive.current_limit == 3.9 and sc.realism.sensors.delay_periods == 1
     assert sc.setup["design"]["preset"] == "realistic"
     sc = apply_overrides(PAPER_SCENARIOS["notc-disturbed"], {"drive.preset": "realistic"})
-    res = run(apply_overrides(sc, {"duration": 0.5}))
+    res = run(apply_overrides(sc, {"duration": 0.5, "disturbance": False}))
     assert res.status == "ok" and {"q_meas", "dq_est", "v_cmd"} <= set(res.signals)
     assert np.abs(res["voltage"]).max() <= 24.0 + 1e-12
     assert sc.kd[0] < 1.0 and sc.friction is None and sc.realism.friction is not None
@@ -241,7 +241,9 @@ def test_sweep_drive_option_sets_the_preset_key_of_every_point(tmp_path):
     from notc_pin.apps.sweep import SweepSpec, scenario_for
 
     path = tmp_path / "s.toml"
-    path.write_text('[sweep]\nscenario = "ct-disturbed"\n[set]\nduration = 0.5\n')
+    path.write_text(
+        '[sweep]\nscenario = "ct-disturbed"\n[set]\nduration = 0.5\ndisturbance = false\n'
+    )
     spec = SweepSpec.load(path, drive="realistic")
     point = next(iter(spec.points()))
     assert point["params"]["drive.preset"] == "realistic"
