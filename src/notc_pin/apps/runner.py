@@ -2,31 +2,150 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import itertools
+import json
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from notc_pin.analysis.metrics import payload_metrics, standard_metrics
-from notc_pin.scenarios.scenario import Scenario, build
+from notc_pin.control.paper_law import reference_key
+from notc_pin.errors import ConfigError
+from notc_pin.scenarios.scenario import Built, Scenario, build
 from notc_pin.sim import Result, simulate
+from notc_pin.sim.loop import BatchRun, iter_batch
+from notc_pin.sim.steppers import batch_refusal
+
+#: runs per batch of :func:`run_batch` unless told: most of the gain of batching at B = 256 with
+#: a quarter of its memory (docs/batch.md)
+BATCH_SIZE = 64
 
 
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:
     """Build and simulate a scenario; the result carries its configuration and metrics."""
     b = build(scenario)
-    described = scenario.describe()
-    if b.robot.urdf_path is not None:  # where the robot was found, for viewers in other folders
-        described["robot"]["urdf_resolved"] = str(Path(b.robot.urdf_path).resolve())
     result = simulate(
         b.plant,
         b.controller,
         b.reference,
         b.settings,
-        config={"scenario": described},
+        config=_run_config(scenario, b),
         progress=progress,
         **b.loop_options,
     )
     result.metrics = scenario_metrics(scenario, result)
     return result
+
+
+def _run_config(scenario: Scenario, b: Built) -> dict:
+    described = scenario.describe()
+    if b.robot.urdf_path is not None:  # where the robot was found, for viewers in other folders
+        described["robot"]["urdf_resolved"] = str(Path(b.robot.urdf_path).resolve())
+    return {"scenario": described}
+
+
+def batch_key(b: Built) -> str | None:
+    """Runs with equal keys can share a batch (same timing, reference, sensors, controller
+    structure, drive parts); None: this run cannot be batched (it runs alone)."""
+    if batch_refusal(b.plant) is not None:
+        return None
+    c = b.controller
+    base = getattr(c, "base", None)
+    drive = b.loop_options.get("drive")
+    parts = [
+        b.settings.__dict__,
+        reference_key(b.reference),
+        b.loop_options.get("sensors"),
+        type(c).__name__,
+        None if base is None else type(base).__name__,
+        None if drive is None else [x is None for x in vars(drive).values()],
+        b.plant.nx,
+    ]
+    return json.dumps(parts, sort_keys=True, default=repr)
+
+
+def run_batch(
+    scenarios: Iterable[Scenario],
+    batch_size: int = BATCH_SIZE,
+    threads: int = 1,
+) -> Iterator[tuple[int, Result | Exception]]:
+    """Run scenarios, batching the compatible ones (:func:`batch_key`, at most ``batch_size``
+    per batch, :func:`notc_pin.sim.loop.simulate_batch`); yields (index, result with metrics)
+    as batches finish, or (index, exception) for a scenario that could not be built or run.
+    A group whose controllers cannot be stacked runs one by one; every result equals the
+    scenario's :func:`run`."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+    groups: dict[str | None, list[tuple[int, Scenario, Built]]] = {}
+    for i, sc in enumerate(scenarios):
+        try:
+            b = build(sc)
+        except Exception as exc:  # a bad draw: reported, the others go on
+            yield i, exc
+            continue
+        key = batch_key(b)
+        if key is None:
+            yield from _run_alone([(i, sc, b)])
+            continue
+        group = groups.setdefault(key, [])
+        group.append((i, sc, b))
+        if len(group) >= batch_size:
+            yield from _run_group(groups.pop(key), threads)
+    for group in groups.values():
+        yield from _run_group(group, threads)
+
+
+def _run_alone(items) -> Iterator[tuple[int, Result | Exception]]:
+    for i, sc, b in items:
+        try:
+            result = simulate(
+                b.plant,
+                b.controller,
+                b.reference,
+                b.settings,
+                config=_run_config(sc, b),
+                **b.loop_options,
+            )
+            result.metrics = scenario_metrics(sc, result)
+        except Exception as exc:
+            yield i, exc
+            continue
+        yield i, result
+
+
+def _run_group(items, threads: int) -> Iterator[tuple[int, Result | Exception]]:
+    if len(items) == 1:
+        yield from _run_alone(items)
+        return
+    first = items[0][2]
+    runs = [
+        BatchRun(
+            b.plant,
+            b.controller,
+            config=_run_config(sc, b),
+            noise=b.loop_options.get("noise"),
+            drive=b.loop_options.get("drive"),
+        )
+        for _, sc, b in items
+    ]
+    try:
+        results = iter_batch(
+            runs, first.reference, first.settings, first.loop_options.get("sensors"), None, threads
+        )
+        head = next(results)  # the batch runs here: a refusal comes before any result
+    except ConfigError:  # runs that look alike but do not stack (e.g. another model): alone
+        yield from _run_alone(items)
+        return
+    except Exception as exc:
+        for i, _, _ in items:
+            yield i, exc
+        return
+    for (i, sc, _), result in zip(items, itertools.chain([head], results), strict=True):
+        try:
+            result.metrics = scenario_metrics(sc, result)
+        except Exception as exc:
+            yield i, exc
+            continue
+        yield i, result
 
 
 def scenario_metrics(scenario: Scenario, result: Result) -> dict:

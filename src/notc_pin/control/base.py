@@ -8,8 +8,11 @@ signals (per joint arrays, SI) in ``self.signals`` for the result log.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
 
 import numpy as np
+
+from notc_pin.errors import ConfigError
 
 
 class Controller(ABC):
@@ -24,6 +27,8 @@ class Controller(ABC):
     """
 
     nv: int
+    batch: int | None = None
+    """Runs advanced together: None for one run (arrays of shape (nv,)), else B (shape (B, nv))."""
     signal_names: tuple[str, ...] = ()
     scalar_signal_names: tuple[str, ...] = ()
     compensation_signals: tuple[str, ...] = ()
@@ -36,9 +41,26 @@ class Controller(ABC):
             self.nv = int(nv)
             self._init_signals()
 
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading shape of every per-run array: () for one run, (B,) for a batch of B."""
+        return () if self.batch is None else (self.batch,)
+
     def _init_signals(self) -> None:
-        self.signals = {name: np.zeros(self.nv) for name in self.signal_names}
-        self.signals.update({name: np.zeros(1) for name in self.scalar_signal_names})
+        bs = self.batch_shape
+        self.signals = {name: np.zeros((*bs, self.nv)) for name in self.signal_names}
+        self.signals.update({name: np.zeros((*bs, 1)) for name in self.scalar_signal_names})
+
+    @classmethod
+    def stack(cls, controllers: Sequence[Controller]) -> Controller:
+        """One controller advancing the runs of ``controllers`` (same type and structure) in
+        lockstep: ``step`` takes q, v of shape (B, nv) and returns (B, nv) [V], ``signals`` have
+        shape (B, nv) / (B, 1). Per-run parameters (gains, learning rates, seeds) may differ.
+        Controllers that do not support it refuse with a :class:`ConfigError`."""
+        raise ConfigError(
+            f"{cls.__name__} does not run in a batch; run these runs one by one "
+            "(sweep --engine pool)"
+        )
 
     def prepare(self, times: np.ndarray) -> None:  # noqa: B027 (optional hook)
         """Optional: precompute what depends only on time along the control grid ``times`` [s]
@@ -66,3 +88,29 @@ class Controller(ABC):
     def describe(self) -> dict:
         """JSON-friendly description of the controller and its parameters."""
         return {"type": type(self).__name__}
+
+
+def stacked(values: Sequence, name: str = "") -> np.ndarray:
+    """Per-run values as one array with the runs on a new first axis: scalars give (B, 1),
+    arrays of shape s give (B, *s), so each broadcasts against per-run arrays (B, nv)."""
+    arr = np.stack([np.asarray(v, dtype=float) for v in values])
+    return arr.reshape(len(values), 1) if arr.ndim == 1 else arr
+
+
+def require_same(items: Sequence, what: str, key: Callable = lambda x: x) -> None:
+    """Refuse (one-line :class:`ConfigError`) a batch whose runs differ in ``what``."""
+    first = key(items[0])
+    for i, item in enumerate(items[1:], start=1):
+        other = key(item)
+        same = first is other or _equal(first, other)
+        if not same:
+            raise ConfigError(
+                f"runs of a batch must share {what}; run {i} differs from run 0 "
+                "(group the runs by it, or run them one by one)"
+            )
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+    return bool(a == b)

@@ -143,9 +143,15 @@ class MotorPID(IndependentJointCT):
         self.vi_max = check_positive("MotorPID.vi_max [V]", vi_max)
         self.v_max = None if v_max is None else check_positive("MotorPID.v_max [V]", v_max)
         self._t_prev: float | None = None
-        self._vi_before = np.zeros(self.nv)  # V_i before this period's increment [V]
-        self._command = np.zeros(self.nv)  # this period's output [V]
-        self.saturated = np.zeros(self.nv, dtype=bool)  # last period clipped by the drive
+
+    batch_parameters = ("kp", "kd", "omega_i", "vi_max", "v_max", "clip_tolerance")
+
+    def _batch_buffers(self) -> None:
+        super()._batch_buffers()
+        shape = (*self.batch_shape, self.nv)
+        self._vi_before = np.zeros(shape)  # V_i before this period's increment [V]
+        self._command = np.zeros(shape)  # this period's output [V]
+        self.saturated = np.zeros(shape, dtype=bool)  # last period clipped by the drive
 
     def reset(self) -> None:
         super().reset()

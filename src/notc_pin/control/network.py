@@ -12,6 +12,7 @@ which is gradient descent on |t - y|^2 with t = y + e (Hagan, Demuth & Beale).
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 
@@ -60,6 +61,10 @@ class TwoLayerPerceptron:
         self._plain_input = bool(np.all(self.input_offset == 0) and np.all(self.input_scale == 1))
         self.reset()
 
+    batch: int | None = None
+    """Networks trained side by side: None for one (arrays as documented), else B: every array
+    gains a first axis of B (see :meth:`stack`), ``learning_rate`` is (B, 1), ``seed`` a tuple."""
+
     def reset(self) -> None:
         """Redraw the initial weights from the seed; clear the cached activations.
 
@@ -68,26 +73,57 @@ class TwoLayerPerceptron:
         one dot product; ``W1``, ``b1``, ``W2``, ``b2`` are views into it.
         """
         n_in, n_h, n_out = self.sizes
-        rng = np.random.default_rng(self.seed)
+        bs = () if self.batch is None else (self.batch,)
         r = self.init_range
-        self._theta = np.zeros(n_h * (n_in + 1) + n_out * (n_h + 1))
-        self._L1 = self._theta[: n_h * (n_in + 1)].reshape(n_h, n_in + 1)  # [W1 | b1]
-        self._L2 = self._theta[n_h * (n_in + 1) :].reshape(n_out, n_h + 1)  # [W2 | b2]
-        self._W1, self._b1 = self._L1[:, :n_in], self._L1[:, n_in]
-        self._W2, self._b2 = self._L2[:, :n_h], self._L2[:, n_h]
-        self.W1[:] = rng.uniform(-r, r, size=(n_h, n_in))
-        self.b1[:] = rng.uniform(-r, r, size=n_h)
-        self._xa = np.ones(n_in + 1)  # (x - offset) * scale, then 1
-        self._x = self._xa[:n_in]
-        self._a1a = np.ones(n_h + 1)  # hidden activations, then 1
-        self._a1 = self._a1a[:n_h]
-        self._n1 = np.zeros(n_h)
-        self._y = np.zeros(n_out)
-        self._S1, self._S2, self._g = np.zeros(n_h), np.zeros(n_out), np.zeros(n_h)
+        n1 = n_h * (n_in + 1)
+        self._theta = np.zeros((*bs, n1 + n_out * (n_h + 1)))
+        self._L1 = self._theta[..., :n1].reshape(*bs, n_h, n_in + 1)  # [W1 | b1]
+        self._L2 = self._theta[..., n1:].reshape(*bs, n_out, n_h + 1)  # [W2 | b2]
+        self._W1, self._b1 = self._L1[..., :n_in], self._L1[..., n_in]
+        self._W2, self._b2 = self._L2[..., :n_h], self._L2[..., n_h]
+        seeds = (self.seed,) if self.batch is None else self.seed
+        W1 = self._W1.reshape(-1, n_h, n_in)
+        b1 = self._b1.reshape(-1, n_h)
+        for k, seed in enumerate(seeds):  # one generator per network: W1, then b1
+            rng = np.random.default_rng(seed)
+            W1[k] = rng.uniform(-r, r, size=(n_h, n_in))
+            b1[k] = rng.uniform(-r, r, size=n_h)
+        self._xa = np.ones((*bs, n_in + 1))  # (x - offset) * scale, then 1
+        self._x = self._xa[..., :n_in]
+        self._a1a = np.ones((*bs, n_h + 1))  # hidden activations, then 1
+        self._a1 = self._a1a[..., :n_h]
+        self._n1 = np.zeros((*bs, n_h))
+        self._y = np.zeros((*bs, n_out))
+        self._S1, self._S2, self._g = (np.zeros((*bs, n)) for n in (n_h, n_out, n_h))
         self._G1, self._G2 = np.zeros_like(self._L1), np.zeros_like(self._L2)
         self._minus_2_alpha = -2.0 * self.learning_rate
-        self._S1col, self._S2col = self._S1[:, None], self._S2[:, None]
-        self._W2T = self.W2.T
+        self._S1col, self._S2col = self._S1[..., None], self._S2[..., None]
+        self._xrow, self._a1row = self._xa[..., None, :], self._a1a[..., None, :]
+        self._W2T = np.swapaxes(self.W2, -1, -2)
+        # matrix-vector products as (..., m, k) @ (..., k, 1), written into column views
+        self._xcol, self._n1col = self._xa[..., None], self._n1[..., None]
+        self._a1col, self._ycol = self._a1a[..., None], self._y[..., None]
+        self._S2vec, self._gcol = self._S2[..., None], self._g[..., None]
+
+    @classmethod
+    def stack(cls, networks: Sequence[TwoLayerPerceptron]) -> TwoLayerPerceptron:
+        """B networks of the same sizes, initial range and input normalisation, trained side by
+        side (their own seeds and learning rates): every array gains a first axis of B."""
+        from notc_pin.control.base import require_same, stacked
+
+        require_same(networks, "the network sizes", lambda n: n.sizes)
+        require_same(networks, "the network init_range", lambda n: n.init_range)
+        require_same(networks, "the network input_offset", lambda n: n.input_offset)
+        require_same(networks, "the network input_scale", lambda n: n.input_scale)
+        first = networks[0]
+        if first.batch is not None:
+            raise ConfigError("TwoLayerPerceptron.stack takes single networks")
+        net = copy.copy(first)
+        net.batch = len(networks)
+        net.seed = tuple(n.seed for n in networks)
+        net.learning_rate = stacked([n.learning_rate for n in networks])
+        net.reset()
+        return net
 
     # The layers are views into one flat vector; assigning a layer writes into it.
     def _set_layer(self, name: str, value) -> None:
@@ -128,15 +164,16 @@ class TwoLayerPerceptron:
         else:
             np.subtract(x, self.input_offset, self._x)
             self._x *= self.input_scale
-        self._L1.dot(self._xa, self._n1)  # W1 x + b1
+        np.matmul(self._L1, self._xcol, out=self._n1col)  # W1 x + b1
         expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
-        return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
+        np.matmul(self._L2, self._a1col, out=self._ycol)  # W2 a1 + b2
+        return self._y
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
         S1, S2 = self._S1, self._S2
         np.multiply(e, -2.0, S2)
-        np.dot(self.W2.T, S2, out=self._g)
+        np.matmul(self._W2T, self._S2vec, out=self._gcol)
         np.subtract(1.0, self._a1, S1)
         S1 *= self._a1
         S1 *= self._g  # a1 (1 - a1) W2^T S2
@@ -145,7 +182,9 @@ class TwoLayerPerceptron:
     def gradients(self, e: np.ndarray) -> tuple[np.ndarray, ...]:
         """(dW1, db1, dW2, db2): gradient of |t - y|^2, t = y + e, at the last forward pass."""
         S1, S2 = self.sensitivities(e)
-        return np.outer(S1, self._x), S1.copy(), np.outer(S2, self._a1), S2.copy()
+        dW1 = S1[..., :, None] * self._x[..., None, :]
+        dW2 = S2[..., :, None] * self._a1[..., None, :]
+        return dW1, S1.copy(), dW2, S2.copy()
 
     def train(self, e: np.ndarray) -> None:
         """One update by eqs. (1)-(4) with teaching error ``e``, after :meth:`forward`.
@@ -155,19 +194,25 @@ class TwoLayerPerceptron:
         product and one subtraction."""
         S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
         np.multiply(e, self._minus_2_alpha, S2)  # alpha S2
-        self._W2T.dot(S2, self._g)  # before W2 changes
+        np.matmul(self._W2T, self._S2vec, out=self._gcol)  # before W2 changes
         np.subtract(1.0, self._a1, S1)
         S1 *= self._a1
         S1 *= self._g  # alpha S1
-        np.multiply(self._S1col, self._xa, G1)  # outer product
+        np.multiply(self._S1col, self._xrow, G1)  # outer product
         self._L1 -= G1
-        np.multiply(self._S2col, self._a1a, G2)
+        np.multiply(self._S2col, self._a1row, G2)
         self._L2 -= G2
 
-    def weight_norm(self) -> float:
-        """Frobenius norm of all weights and biases [-]."""
-        return math.sqrt(self._theta.dot(self._theta))
+    def weight_norm(self) -> float | np.ndarray:
+        """Frobenius norm of all weights and biases [-] (one per network of a batch)."""
+        theta = self._theta
+        if theta.ndim == 1:
+            return math.sqrt(theta.dot(theta))
+        return np.sqrt(np.vecdot(theta, theta))  # per row the dot product above, to the bit
 
     def parameters(self) -> np.ndarray:
-        """All weights and biases as one flat vector (W1, b1, W2, b2)."""
-        return np.concatenate([self.W1.ravel(), self.b1, self.W2.ravel(), self.b2])
+        """All weights and biases as one flat vector (W1, b1, W2, b2) (a row per network of a
+        batch)."""
+        bs = self._theta.shape[:-1]
+        parts = (self.W1, self.b1, self.W2, self.b2)
+        return np.concatenate([p.reshape(*bs, -1) for p in parts], axis=-1)

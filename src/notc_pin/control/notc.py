@@ -7,11 +7,12 @@ signals (per joint arrays, SI) in ``self.signals`` for the result log.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 
 import numpy as np
 
-from notc_pin.control.base import Controller
+from notc_pin.control.base import Controller, require_same
 from notc_pin.control.baselines import clipped_joints
 from notc_pin.control.network import TwoLayerPerceptron
 from notc_pin.control.registry import register_alias
@@ -125,14 +126,38 @@ class NOTC(Controller):
         self.inputs = inputs
         self.signal_names = (*base.signal_names, "v_nn")
         self.compensation_signals = (*base.compensation_signals, "v_nn")
-        self._x = np.zeros(n_in)
         self._plain = self.leakage == 0.0 and self.dead_zone == 0.0 and output_limit is None
-        self._theta_before = np.zeros_like(network._theta)  # weights before this update
-        self._e = np.zeros(self.nv)  # teaching signal used this period [V]
-        self._command = np.zeros(self.nv)  # this period's output [V]
-        self.saturated = np.zeros(self.nv, dtype=bool)  # last period clipped by the drive
+        self._batch_buffers()
+
+    def _batch_buffers(self) -> None:
+        """Allocate the per-run buffers and signals for :attr:`batch_shape`."""
+        shape = (*self.batch_shape, self.nv)
+        self._x = np.zeros((*self.batch_shape, self.network.sizes[0]))
+        self._theta_before = np.zeros_like(self.network._theta)  # weights before this update
+        self._e = np.zeros(shape)  # teaching signal used this period [V]
+        self._command = np.zeros(shape)  # this period's output [V]
+        self.saturated = np.zeros(shape, dtype=bool)  # last period clipped by the drive
         self._init_signals()
-        self.signals.update(base.signals)  # share the base's arrays: no copy per step
+        self.signals.update(self.base.signals)  # share the base's arrays: no copy per step
+
+    @classmethod
+    def stack(cls, controllers):
+        """The runs' NOTCs as one (see :meth:`Controller.stack`): stacked base controllers and
+        networks (per-run gains, seeds, learning rates); the same inputs, teaching signal and
+        robustifications."""
+        first = controllers[0]
+        require_same(controllers, "the controller type", type)
+        names = ("teaching", "input_names", "nq", "leakage", "dead_zone", "output_limit")
+        names += ("freeze_when_saturated", "clip_tolerance")
+        for name in names:
+            require_same(controllers, f"NOTC.{name}", lambda c, n=name: getattr(c, n))
+        base = type(first.base).stack([c.base for c in controllers])
+        new = copy.copy(first)
+        new.batch = len(controllers)
+        new.base = base
+        new.network = type(first.network).stack([c.network for c in controllers])
+        new._batch_buffers()
+        return new
 
     def prepare(self, times) -> None:
         self.base.prepare(times)
@@ -144,8 +169,8 @@ class NOTC(Controller):
         self._e[:] = 0.0
         self._command[:] = 0.0
         self.saturated[:] = False
-        self.signals["v_nn"][:] = 0.0
-        self.signals["nn_weight_norm"][0] = self.network.weight_norm()
+        self.signals["v_nn"][...] = 0.0
+        self.signals["nn_weight_norm"][..., 0] = self.network.weight_norm()
 
     def get_state(self) -> np.ndarray:
         """The base controller's state, then the network's weights and biases (the bookkeeping
@@ -169,8 +194,9 @@ class NOTC(Controller):
         k = 0
         for name in self.input_names:
             x = parts[name]
-            self._x[k : k + x.size] = x
-            k += x.size
+            n = x.shape[-1]
+            self._x[..., k : k + n] = x
+            k += n
         return self._x
 
     def _learn(self, e: np.ndarray) -> None:
@@ -201,7 +227,7 @@ class NOTC(Controller):
                 e[out & (np.sign(e) == np.sign(y))] = 0.0
                 np.clip(v_nn, -self.output_limit, self.output_limit, out=v_nn)
         self._learn(e)
-        self.signals["nn_weight_norm"][0] = net.weight_norm()
+        self.signals["nn_weight_norm"][..., 0] = net.weight_norm()
         V = v_base + v_nn
         self._command[...] = V
         return V
@@ -222,10 +248,13 @@ class NOTC(Controller):
             return
         net = self.network
         net._theta[...] = self._theta_before
-        if not sat.all():  # the network still caches this period's forward pass
+        every = sat.all(axis=-1)  # per run: all its joints clipped
+        if not every.all():  # the network still caches this period's forward pass
             self._e[sat] = 0.0
-            self._learn(self._e)
-        self.signals["nn_weight_norm"][0] = net.weight_norm()
+            self._learn(self._e)  # (runs without a clipped joint: the same update again)
+            if every.any():  # a batch: these runs keep the weights before the update
+                net._theta[every] = self._theta_before[every]
+        self.signals["nn_weight_norm"][..., 0] = net.weight_norm()
 
     def describe(self) -> dict:
         net = self.network

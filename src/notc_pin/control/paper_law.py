@@ -7,13 +7,14 @@ signals (per joint arrays, SI) in ``self.signals`` for the result log.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from notc_pin.control.base import Controller
+from notc_pin.control.base import Controller, require_same, stacked
 from notc_pin.control.registry import BuildContext, register_controller
 from notc_pin.errors import ConfigError, check_vector
 from notc_pin.models import MotorBank, Reference
@@ -89,14 +90,48 @@ class IndependentJointCT(Controller):
             self._ff3 = m.L * m.J_m / m.K_m  # on th'''
         else:
             self._ff3 = np.zeros(self.nv)
-        self._out = np.zeros(self.nv)
-        self._tmp = np.zeros(self.nv)
         self._grid: dict[float, int] = {}  # control instant [s] -> row of the prepared arrays
-        self._init_signals()
+        self._batch_buffers()
 
     def reset(self) -> None:
         for arr in self.signals.values():
-            arr[:] = 0.0
+            arr[...] = 0.0
+
+    #: per-run parameters a batch may vary (:meth:`stack`); everything else must be shared
+    batch_parameters: tuple[str, ...] = ("kp", "kd")
+
+    @classmethod
+    def stack(cls, controllers):
+        """The runs' controllers as one (see :meth:`Controller.stack`): the same model, motors,
+        reference and options; the :attr:`batch_parameters` (gains) per run."""
+        first = controllers[0]
+        require_same(controllers, "the controller type", type)
+        if first.batch is not None:
+            raise ConfigError(f"{cls.__name__}.stack takes single controllers")
+        if not first._same_size:
+            raise ConfigError("continuous joints (nq != nv) do not run in a batch")
+        require_same(controllers, "the controller's model", lambda c: c.model)
+        require_same(controllers, "the controller's motors", lambda c: c.motors.motors)
+        require_same(controllers, "the reference", lambda c: reference_key(c.reference))
+        for name in ("inductance_feedforward", "computed_torque", "ct_inductance"):
+            require_same(controllers, f"{cls.__name__}.{name}", lambda c, n=name: getattr(c, n))
+        new = copy.copy(first)
+        new.batch = len(controllers)
+        for name in cls.batch_parameters:
+            values = [getattr(c, name) for c in controllers]
+            if any(v is None for v in values):
+                require_same(controllers, f"{cls.__name__}.{name}", lambda c, n=name: getattr(c, n))
+            else:
+                setattr(new, name, stacked(values))
+        new._batch_buffers()
+        return new
+
+    def _batch_buffers(self) -> None:
+        """Allocate the per-run buffers and signals for :attr:`batch_shape`."""
+        bs = self.batch_shape
+        self._out = np.zeros((*bs, self.nv))
+        self._tmp = np.zeros((*bs, self.nv))
+        self._init_signals()
 
     def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
         """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
@@ -197,3 +232,12 @@ def _pd_ffc(ctx: BuildContext) -> Controller:
     return IndependentJointCT(
         ctx.robot.model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, False
     )
+
+
+def reference_key(reference: Reference):
+    """What identifies a reference for sharing it in a batch: its table (``to_dict``) where it
+    has one, else the object itself."""
+    try:
+        return (type(reference).__name__, reference.to_dict())
+    except ConfigError:
+        return reference

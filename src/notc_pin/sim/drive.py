@@ -13,6 +13,7 @@ Applied voltage, per motor, from the command V_c [V]:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,25 @@ class Drive:
         self.quantum = None if spec.bits is None else 2.0 * self.supply / 2.0**spec.bits
         self.R = np.array(motors.R)
         self.kbn = np.array(motors.K_b * motors.n)  # back-EMF per joint speed [V s / rad]
+
+    @classmethod
+    def stack(cls, drives) -> Drive:
+        """The drives of B runs as one acting on rows (B, nv): the same parts in use, the
+        limits per run."""
+        first = drives[0]
+        parts = ("supply", "i_max", "quantum")
+        for d in drives:
+            if tuple(getattr(d, a) is None for a in parts) != tuple(
+                getattr(first, a) is None for a in parts
+            ):
+                raise ConfigError(
+                    "runs of a batch must use the same drive parts (supply, current limit, bits)"
+                )
+        new = copy.copy(first)
+        for name in (*parts, "R", "kbn"):
+            if getattr(first, name) is not None:
+                setattr(new, name, np.stack([getattr(d, name) for d in drives]))
+        return new
 
     def apply(self, command: np.ndarray, v: np.ndarray, current: np.ndarray | None) -> np.ndarray:
         """Voltage applied to the motors [V] from the command [V], the joint speeds v [rad/s] and

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from notc_pin.control import Controller
 from notc_pin.errors import ConfigError, SimulationDiverged, check_positive
 from notc_pin.models import Reference
-from notc_pin.sim.drive import DriveSpec
+from notc_pin.sim.drive import Drive, DriveSpec
 from notc_pin.sim.protocols import PlantBackend
 from notc_pin.sim.results import Result
 from notc_pin.sim.sensors import (
@@ -22,7 +23,7 @@ from notc_pin.sim.sensors import (
     TrackingObserver,
     VelocityFilter,
 )
-from notc_pin.sim.steppers import check_steps
+from notc_pin.sim.steppers import BatchRK4Stepper, block_for, check_steps
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,19 @@ class MeasurementNoise:
             raise ConfigError(f"MeasurementNoise.seed must be an integer, got {self.seed!r}")
 
 
+@dataclass(eq=False)
+class BatchRun:
+    """One run of :func:`simulate_batch`: what may differ from run to run (the arguments of
+    :func:`simulate` of the same names)."""
+
+    plant: PlantBackend
+    controller: Controller
+    q0: np.ndarray | None = None
+    config: dict | None = None
+    noise: MeasurementNoise | None = None
+    drive: DriveSpec | None = None
+
+
 def simulate(
     plant: PlantBackend,
     controller: Controller,
@@ -128,58 +142,137 @@ def simulate(
     parameter ``command``, also the command [V] the drive acted on (the controller's own, d
     periods old with a delay).
     """
-    nv, nq = plant.nv, plant.nq
-    if controller.nv != nv:
-        raise ConfigError(f"controller has {controller.nv} joints, the plant has {nv}")
-    if reference.nq != plant.nq:
-        raise ConfigError(f"reference has {reference.nq} joints, the plant has {plant.nq}")
+    run = BatchRun(plant, controller, q0, config, noise, drive)
+    return next(_simulate([run], reference, settings, sensors, progress, batched=False))
+
+
+def simulate_batch(
+    runs: Sequence[BatchRun],
+    reference: Reference,
+    settings: SimulationSettings,
+    sensors: SensorSpec | None = None,
+    progress: Callable[[float], None] | None = None,
+    threads: int = 1,
+) -> list[Result]:
+    """B runs of :func:`simulate` advanced in lockstep, one result per run, each as the run alone
+    would give it (the same signals, configuration and status; the values agree to rounding).
+
+    The runs share the reference, the timing and the sensors; each has its own plant (the same
+    sizes and state layout), controller (the same type and structure: per-run gains, seeds and
+    learning rates, see :meth:`Controller.stack`), start, noise and drive. States are rows of
+    arrays (B, nx); the plants advance in a
+    :class:`~notc_pin.sim.steppers.BatchRK4Stepper` (``pinocchio.abaInParallel`` for runs
+    sharing a true model, with ``threads`` threads). A run that leaves its bounds stops alone
+    (``status == "diverged"``, its log ends there); the others go on. What a batch cannot do
+    (another controller, LuGre friction, backlash, continuous joints) is refused with a
+    :class:`~notc_pin.errors.ConfigError` before the first step."""
+    return list(iter_batch(runs, reference, settings, sensors, progress, threads))
+
+
+def iter_batch(
+    runs: Sequence[BatchRun],
+    reference: Reference,
+    settings: SimulationSettings,
+    sensors: SensorSpec | None = None,
+    progress: Callable[[float], None] | None = None,
+    threads: int = 1,
+) -> Iterator[Result]:
+    """:func:`simulate_batch` giving the results one at a time, in the order of ``runs`` (each
+    is its own copy: dropping it frees it; the batch's logs go with the last)."""
+    runs = list(runs)
+    if not runs:
+        raise ConfigError("simulate_batch needs at least one run")
+    yield from _simulate(runs, reference, settings, sensors, progress, True, threads)
+
+
+def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) -> Iterator[Result]:
+    """The loop of :func:`simulate` (one run, arrays (nv,)) and :func:`simulate_batch` (arrays
+    (B, nv)): the same code for both."""
+    plant = runs[0].plant  # sizes, names and bounds: the same for every run
+    nv, nq, nx = plant.nv, plant.nq, plant.nx
+    for r in runs:
+        if r.controller.nv != r.plant.nv:
+            raise ConfigError(
+                f"controller has {r.controller.nv} joints, the plant has {r.plant.nv}"
+            )
+        if reference.nq != r.plant.nq:
+            raise ConfigError(f"reference has {reference.nq} joints, the plant has {r.plant.nq}")
+        if (r.plant.nq, r.plant.nv, r.plant.nx) != (nq, nv, nx):
+            raise ConfigError("the plants of a batch must have the same sizes and state layout")
+    B = len(runs)
+    bs = (B,) if batched else ()
     m = settings.substeps
     N = settings.control_steps
     Ts, h = settings.Ts, settings.h
     times = np.arange(N + 1) * Ts
     q_des, dq_des, _, _ = reference.sample_grid(times)
+    if batched:
+        controller = type(runs[0].controller).stack([r.controller for r in runs])
+    else:
+        controller = runs[0].controller
+    if batched:
+        stepper_for = partial(BatchRK4Stepper, [r.plant for r in runs], h, threads=threads)
+    else:
+        stepper_for = plant.stepper
     controller.prepare(times)  # work along the whole control grid, done once
 
-    q_start = q_des[0].copy() if q0 is None else np.asarray(q0, dtype=float)
-    x = plant.make_state(q_start, np.zeros(nv))
+    def rows(make) -> np.ndarray:
+        """make(b, run) for every run, as one array (*bs, ...)."""
+        out = np.stack([np.asarray(make(b, r), dtype=float) for b, r in enumerate(runs)])
+        return out if batched else out[0]
+
+    q_start = rows(lambda b, r: q_des[0] if r.q0 is None else r.q0)
+    x = rows(lambda b, r: r.plant.make_state(_run_row(q_start, b, batched), np.zeros(nv)))
     controller.reset()
-    V0 = np.array(controller.step(0.0, x[:nq].copy(), x[nq : nq + nv].copy()))
+    V0 = np.array(controller.step(0.0, x[..., :nq].copy(), x[..., nq : nq + nv].copy()))
     controller.reset()
-    if drive is None:
-        x = plant.initial_state(q_start, V0)
+    drives = _drives(runs)
+    if drives is None:
+        x = rows(
+            lambda b, r: r.plant.initial_state(
+                _run_row(q_start, b, batched), _run_row(V0, b, batched)
+            )
+        )
     else:  # at rest under the voltage the drive applies (i = V / R within the current limit)
-        x = plant.initial_state(q_start, drive.build(plant.motors).apply(V0, np.zeros(nv), None))
-    stepper = plant.stepper(h, m)
+        x = rows(
+            lambda b, r: r.plant.initial_state(
+                _run_row(q_start, b, batched),
+                drives[b].apply(_run_row(V0, b, batched), np.zeros(nv), None),
+            )
+        )
+    stepper = stepper_for(block_for(nv, m)) if batched else stepper_for(h, m)
     stepper.set_state(x)
 
     # Logs are preallocated; the loop only copies rows. Signals that are functions of logged
     # ones (currents of the reduced model, load and disturbance torques) are computed after it.
-    states = np.zeros((N + 1, plant.nx))
-    voltages = np.zeros((N + 1, nv))
-    accelerations = np.zeros((N + 1, nv))  # q'' at each control instant (first RK4 stage)
-    ctrl_log = {name: np.zeros((N + 1, nv)) for name in controller.signal_names}
-    scal_log = {name: np.zeros(N + 1) for name in controller.scalar_signal_names}
+    states = np.zeros((N + 1, *bs, nx))
+    voltages = np.zeros((N + 1, *bs, nv))
+    accelerations = np.zeros((N + 1, *bs, nv))  # q'' at each control instant (first RK4 stage)
+    ctrl_log = {name: np.zeros((N + 1, *bs, nv)) for name in controller.signal_names}
+    scal_log = {name: np.zeros((N + 1, *bs, 1)) for name in controller.scalar_signal_names}
     copies = [(ctrl_log[n], controller.signals[n]) for n in controller.signal_names]
-    copies += [
-        (scal_log[n][:, None], controller.signals[n]) for n in controller.scalar_signal_names
-    ]
-    if noise is not None and noise.q_std > 0:
-        rng = np.random.default_rng(noise.seed)
-        q_noise = rng.normal(0.0, noise.q_std, size=(N + 1, plant.nq))
-        q_meas = np.zeros((N + 1, nv))
+    copies += [(scal_log[n], controller.signals[n]) for n in controller.scalar_signal_names]
+    q_noise = _noise(runs, N, nq, batched)
+    q_meas = None if q_noise is None else np.zeros((N + 1, *bs, nv))
+    if drives is not None and batched:
+        drive = Drive.stack(drives)
     else:
-        q_noise = q_meas = None
-    chain = _Chain(plant, settings, drive, sensors, controller, V0, q_noise, N)
+        drive = None if drives is None else drives[0]
+    chain = _Chain(runs, plant, settings, drive, sensors, controller, V0, q_noise, N, bs)
     if chain.active:
         q_meas = chain.q_meas
         if chain.limits_current:
-            stepper = plant.stepper(h, 1)
+            stepper = stepper_for(1) if batched else stepper_for(h, 1)
             stepper.set_state(x)
     else:
         chain = None
-    status, message, last = "ok", "", N
+    status, message = ["ok"] * B, [""] * B
+    last = np.full(B, N)
+    active = np.ones(B, dtype=bool)
+    flat_states = states.reshape(N + 1, B, nx)
+    flat_voltages = voltages.reshape(N + 1, B, nv)
     every = max(1, N // 100)
-    check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_row
+    check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_rows
     checked = 0
     x_now, V_in = stepper.x, stepper.voltage
     step = controller.step
@@ -188,7 +281,7 @@ def simulate(
             t = k * Ts
             row = states[k]
             row[...] = x_now
-            q, v = row[:nq], row[nq : nq + nv]
+            q, v = row[..., :nq], row[..., nq : nq + nv]
             if chain is not None:
                 V = chain.control(k, t, q, v, row, step, voltages[k])
             elif q_noise is None:
@@ -201,13 +294,15 @@ def simulate(
             for dst, src in copies:
                 dst[k] = src
             if k == N or k - checked >= check_every:
-                bad = _first_bad_row(states, voltages, checked, k, plant, settings)
-                if bad is not None:
-                    status, last = "diverged", bad
+                bad = _first_bad_rows(flat_states, flat_voltages, checked, k, plant, settings)
+                for b in np.flatnonzero((bad >= 0) & active):
+                    status[b], last[b], active[b] = "diverged", bad[b], False
                     try:
-                        _check_bounds(bad * Ts, states[bad], voltages[bad], plant, settings)
+                        row_b = flat_states[bad[b], b]
+                        _check_bounds(bad[b] * Ts, row_b, flat_voltages[bad[b], b], plant, settings)
                     except SimulationDiverged as exc:
-                        message = str(exc)
+                        message[b] = str(exc)
+                if not active.any():
                     break
                 checked = k
             if k == N:
@@ -222,28 +317,86 @@ def simulate(
                 progress(k / N)
     if progress is not None:
         progress(1.0)
-    sl = slice(0, last + 1)
-    S, Vs = states[sl], voltages[sl]
+    logs = {"states": states, "voltages": voltages, "accelerations": accelerations}
+    logs.update({f"ctrl.{n}": a for n, a in ctrl_log.items()})
+    logs.update({f"scal.{n}": a[..., 0] for n, a in scal_log.items()})
+    if q_meas is not None:
+        logs["q_meas"] = q_meas
+    if chain is not None:
+        if chain.logs_command:
+            logs["v_cmd"] = chain.v_cmd
+        if chain.dq_est is not None:
+            logs["dq_est"] = chain.dq_est
+    for b, r in enumerate(runs):
+        sl = slice(0, int(last[b]) + 1)
+        run_logs = {
+            name: (np.ascontiguousarray(a[sl, b]) if batched else a[sl]) for name, a in logs.items()
+        }
+        yield _result(
+            r,
+            times[sl],
+            q_des[sl],
+            dq_des[sl],
+            run_logs,
+            controller,
+            settings,
+            sensors,
+            status[b],
+            message[b],
+        )
+
+
+def _run_row(a: np.ndarray, b: int, batched: bool) -> np.ndarray:
+    return a[b] if batched else a
+
+
+def _drives(runs) -> list | None:
+    """The runs' drives built for their motors, or None (every run ideal)."""
+    specs = [r.drive for r in runs]
+    if all(d is None for d in specs):
+        return None
+    if any(d is None for d in specs):
+        raise ConfigError("runs of a batch must all have a drive, or none")
+    return [d.build(r.plant.motors) for d, r in zip(specs, runs, strict=True)]
+
+
+def _noise(runs, N: int, nq: int, batched: bool) -> np.ndarray | None:
+    """Each run's seeded noise on the measured angles, (N + 1, *bs, nq), or None (none has any)."""
+    if not any(r.noise is not None and r.noise.q_std > 0 for r in runs):
+        return None
+    out = np.zeros((N + 1, len(runs), nq))
+    for b, r in enumerate(runs):
+        if r.noise is not None and r.noise.q_std > 0:
+            rng = np.random.default_rng(r.noise.seed)
+            out[:, b] = rng.normal(0.0, r.noise.q_std, size=(N + 1, nq))
+    return out if batched else out[:, 0]
+
+
+def _result(run, times, q_des, dq_des, logs, controller, settings, sensors, status, message):
+    """One run's :class:`Result` from its slices of the logs (rows up to its last one)."""
+    plant = run.plant
+    nq, nv = plant.nq, plant.nv
+    S, Vs, acc = logs["states"], logs["voltages"], logs["accelerations"]
     vs = S[:, nq : nq + nv]
     # joint angles, one per velocity dimension (continuous joints: not the configuration)
     qs, q_des = plant.joint_angles(S[:, :nq]), plant.joint_angles(q_des)
     # the last row was not stepped from (end of run, or the row that left the bounds)
-    accelerations[last] = plant.acceleration(last * Ts, S[-1], Vs[-1])
+    acc[-1] = plant.acceleration(times[-1], S[-1], Vs[-1])
     n = np.array(plant.motors.n)
-    comp = sum(ctrl_log[c][sl] for c in controller.compensation_signals)
-    derived = plant.derived_signals(times[sl], S, Vs, accelerations[sl], comp)
+    comp = sum(logs[f"ctrl.{c}"] for c in controller.compensation_signals)
+    derived = plant.derived_signals(times, S, Vs, acc, comp)
     signals = {
-        "q_des": q_des[sl],
+        "q_des": q_des,
         "q": qs,
-        "dq_des": dq_des[sl],
+        "dq_des": dq_des,
         "dq": vs,
-        "thm_des": q_des[sl] * n,
+        "thm_des": q_des * n,
         "thm": qs * n,
     }
-    signals.update({name: arr[sl] for name, arr in ctrl_log.items()})
+    signals.update({name: logs[f"ctrl.{name}"] for name in controller.signal_names})
     signals["current"] = derived["current"]
-    if chain is not None and chain.logs_command:
-        signals["v_cmd"] = chain.v_cmd[sl]
+    if "v_cmd" in logs:
+        signals["v_cmd"] = logs["v_cmd"]
     signals["voltage"] = Vs
     for name in ("tau_ext", "tau_load", "dist_motor"):
         signals[name] = derived[name]
@@ -251,26 +404,27 @@ def simulate(
     for name in ("thm", "q_motor", "dq_motor", "tau_spring", "z_bristle"):
         if name in derived:
             signals[name] = derived[name]
-    if q_meas is not None:
-        signals["q_meas"] = q_meas[sl]
-    if chain is not None and chain.dq_est is not None:
-        signals["dq_est"] = chain.dq_est[sl]
-    signals.update({name: arr[sl] for name, arr in scal_log.items()})
+    if "q_meas" in logs:
+        signals["q_meas"] = logs["q_meas"]
+    if "dq_est" in logs:
+        signals["dq_est"] = logs["dq_est"]
+    signals.update({name: logs[f"scal.{name}"] for name in controller.scalar_signal_names})
+    noise = run.noise
     run_config = {
-        "settings": {"duration_s": settings.duration, "Ts_s": Ts, "h_s": h},
-        "controller": controller.describe(),
+        "settings": {"duration_s": settings.duration, "Ts_s": settings.Ts, "h_s": settings.h},
+        "controller": run.controller.describe(),
         "electrical_model": plant.electrical,
         "measurement_noise": None
         if noise is None
         else {"q_std_rad": noise.q_std, "seed": noise.seed},
     }
-    if drive is not None:
-        run_config["drive"] = drive.describe()
+    if run.drive is not None:
+        run_config["drive"] = run.drive.describe()
     if sensors is not None:
         run_config["sensors"] = sensors.describe()
-    run_config.update(config or {})
+    run_config.update(run.config or {})
     return Result(
-        times[sl],
+        times,
         signals,
         tuple(plant.joint_names),
         config=run_config,
@@ -280,13 +434,16 @@ def simulate(
 
 
 class _Chain:
-    """Drive and sensing around the controller, for :func:`simulate` (inactive when both ideal)."""
+    """Drive and sensing around the controller, for :func:`simulate` (inactive when both ideal);
+    arrays of shape (*bs, nv): bs = () for one run, (B,) for a batch."""
 
-    def __init__(self, plant, settings, drive, sensors, controller, V0, q_noise, N) -> None:
+    def __init__(
+        self, runs, plant, settings, drive, sensors, controller, V0, q_noise, N, bs
+    ) -> None:
         nv, nq = plant.nv, plant.nq
         self.nq, self.nv, self.electrical = nq, nv, plant.electrical
-        self.drive = None if drive is None else drive.build(plant.motors)
-        self.limits_current = drive is not None and drive.limits_current
+        self.drive = drive
+        self.limits_current = drive is not None and drive.i_max is not None
         s = sensors if sensors is not None else SensorSpec()
         self.encoder = None
         if s.counts_per_rev is not None:
@@ -295,28 +452,30 @@ class _Chain:
                     f"SensorSpec.counts_per_rev needs revolute/prismatic joints (nq == nv), "
                     f"the plant has nq={nq}, nv={nv}"
                 )
-            self.encoder = Encoder(s.counts_per_rev, np.array(plant.motors.n), s.encoder_side)
+            gears = np.stack([np.array(r.plant.motors.n, dtype=float) for r in runs])
+            gears = gears if bs else gears[0]
+            self.encoder = Encoder(s.counts_per_rev, gears, s.encoder_side)
         self.filter = None
         if s.velocity_cutoff_hz is not None:
-            self.filter = VelocityFilter(s.velocity_cutoff_hz, settings.Ts, nv)
+            self.filter = VelocityFilter(s.velocity_cutoff_hz, settings.Ts, (*bs, nv))
         elif s.velocity_observer_bandwidth is not None:
-            self.filter = TrackingObserver(s.velocity_observer_bandwidth, settings.Ts, nv)
+            self.filter = TrackingObserver(s.velocity_observer_bandwidth, settings.Ts, (*bs, nv))
         self.delay = None if s.delay_periods == 0 else CommandDelay(s.delay_periods, V0)
         self.active = self.drive is not None or sensors is not None
         self.logs_command = self.drive is not None or self.delay is not None
         self.q_noise = q_noise
         measured = self.encoder is not None or q_noise is not None
-        self.q_meas = np.zeros((N + 1, nv)) if measured else None
-        self.dq_est = None if self.filter is None else np.zeros((N + 1, nv))
-        self.v_cmd = np.zeros((N + 1, nv))
+        self.q_meas = np.zeros((N + 1, *bs, nv)) if measured else None
+        self.dq_est = None if self.filter is None else np.zeros((N + 1, *bs, nv))
+        self.v_cmd = np.zeros((N + 1, *bs, nv))
         self.hook = getattr(controller, "applied", None)
         self.hook_takes_command = (
             self.hook is not None and "command" in inspect.signature(self.hook).parameters
         )
-        self.command = np.zeros(nv)  # the (delayed) command the drive acts on [V]
+        self.command = np.zeros((*bs, nv))  # the (delayed) command the drive acts on [V]
 
     def _current(self, x: np.ndarray) -> np.ndarray | None:
-        return x[self.nq + self.nv : self.nq + 2 * self.nv] if self.electrical else None
+        return x[..., self.nq + self.nv : self.nq + 2 * self.nv] if self.electrical else None
 
     def control(self, k, t, q, v, x, step, out) -> np.ndarray:
         """Measure, call the controller, delay, drive: the applied voltage [V] into ``out``."""
@@ -358,22 +517,23 @@ class _Chain:
         stepper.advance(t, 1)
         a0 = stepper.start_acceleration.copy()
         for s in range(1, m):
-            V_in[...] = self.drive.apply(self.command, x[nq : nq + nv], self._current(x))
+            V_in[...] = self.drive.apply(self.command, x[..., nq : nq + nv], self._current(x))
             stepper.advance(t + s * h, 1)
         stepper.start_acceleration[...] = a0
 
 
-def _first_bad_row(states, voltages, k0, k1, plant, s) -> int | None:
-    """First row in [k0, k1] whose state or voltage is out of bounds (as :func:`_check_bounds`)."""
+def _first_bad_rows(states, voltages, k0, k1, plant, s) -> np.ndarray:
+    """Per run (states (N + 1, B, nx)), the first row in [k0, k1] whose state or voltage is out
+    of bounds (as :func:`_check_bounds`), or -1."""
     nq, nv = plant.nq, plant.nv
     S, V = states[k0 : k1 + 1], voltages[k0 : k1 + 1]
-    bad = ~np.isfinite(S).all(axis=1) | ~np.isfinite(V).all(axis=1)
-    bad |= (np.abs(S[:, nq : nq + nv]) > s.max_speed).any(axis=1)
-    bad |= (np.abs(V) > s.max_voltage).any(axis=1)
+    bad = ~np.isfinite(S).all(axis=-1) | ~np.isfinite(V).all(axis=-1)
+    bad |= (np.abs(S[..., nq : nq + nv]) > s.max_speed).any(axis=-1)
+    bad |= (np.abs(V) > s.max_voltage).any(axis=-1)
     if plant.electrical:
-        bad |= (np.abs(S[:, nq + nv : nq + 2 * nv]) > s.max_current).any(axis=1)
-    idx = np.flatnonzero(bad)
-    return None if idx.size == 0 else k0 + int(idx[0])
+        bad |= (np.abs(S[..., nq + nv : nq + 2 * nv]) > s.max_current).any(axis=-1)
+    first = np.argmax(bad, axis=0)  # (B,): first True per run (0 if none)
+    return np.where(bad.any(axis=0), k0 + first, -1)
 
 
 def _check_bounds(

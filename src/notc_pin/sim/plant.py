@@ -36,7 +36,13 @@ from notc_pin.sim.friction import (
     StribeckFriction,
     deadzone,
 )
-from notc_pin.sim.steppers import ManifoldStepper, RK4Stepper, block_for, check_steps
+from notc_pin.sim.steppers import (
+    ABA_CONVENTION,
+    ManifoldStepper,
+    RK4Stepper,
+    block_for,
+    check_steps,
+)
 
 __all__ = [
     "Backlash",
@@ -297,7 +303,7 @@ class Plant:
         if self.friction is not None:
             tau += self.friction.torque(v)
         model, data = self.model_at(t0) if self.change_times else (self.model, self.data)
-        return pin.aba(model, data, q, v, tau).copy()
+        return pin.aba(model, data, q, v, tau, ABA_CONVENTION).copy()
 
     def derivative(
         self, t: float, x: np.ndarray, voltage: np.ndarray, substep_start: float | None = None
@@ -345,7 +351,7 @@ class Plant:
         if i is not None:
             dx[2 * nv : 3 * nv] = (voltage - self._R * i - self._kbn * w_m) / self._L
         model, data = self.model_at(t0) if self.change_times else (self.model, self.data)
-        dx[nv : 2 * nv] = pin.aba(model, data, q, v, tau)
+        dx[nv : 2 * nv] = pin.aba(model, data, q, v, tau, ABA_CONVENTION)
         return dx
 
     def linear_part(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

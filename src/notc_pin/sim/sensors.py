@@ -233,7 +233,8 @@ class CommandDelay:
 
     def __init__(self, d: int, initial: np.ndarray) -> None:
         self.d = _check_int("delay_periods", d, 0)
-        self.buf = np.tile(np.asarray(initial, dtype=float), (max(self.d, 1), 1))
+        initial = np.asarray(initial, dtype=float)  # (nv,), or (B, nv) for a batch of runs
+        self.buf = np.repeat(initial[None], max(self.d, 1), axis=0)
         self.k = 0
 
     def push(self, command: np.ndarray) -> np.ndarray:

@@ -9,6 +9,65 @@ import pinocchio as pin
 from notc_pin.errors import ConfigError, check_positive
 from notc_pin.sim.protocols import RK4Plant
 
+#: The frame convention of every ABA call of the plant: the one ``pinocchio.abaInParallel`` uses,
+#: so a run of a batch and the same run alone compute the same accelerations to the bit.
+ABA_CONVENTION = pin.Convention.WORLD
+
+
+class RK4Maps:
+    """The fixed linear maps of :class:`RK4Stepper` for one plant (see there): per RK4 stage of a
+    block of ``block`` sub-steps, the map U (3 nv, nz) from the work vector z to that stage's ABA
+    inputs (q, v, tau), and the map (nx, nz) from z to the state after the block.
+
+    Layout of z: ``[x (nx) | V (nv) | tau_ext per stage (S nv) | a_1..a_S (S nv)]``, S = 4 block;
+    ``iV``, ``iE``, ``iA`` are the offsets of V, the torques and the accelerations;
+    ``stage_rows[j]`` the offset of a_j; ``stage_times[j]`` its (sub-step index, offset [s])."""
+
+    def __init__(self, plant: RK4Plant, h: float, block: int | None = None) -> None:
+        if plant.nq != plant.nv:
+            raise ConfigError(
+                f"the RK4 stepper needs nq == nv (revolute/prismatic joints); "
+                f"the model has nq={plant.nq}, nv={plant.nv}"
+            )
+        self.h = h = check_positive("h (integration step, s)", h)
+        nv, nx = plant.nv, plant.nx
+        B = 1 if block is None else int(block)
+        if B < 1:
+            raise ConfigError(f"RK4Stepper.block must be >= 1, got {block}")
+        S = 4 * B
+        self.nv, self.nx, self.block, self.n_stages = nv, nx, B, S
+        self.iV, self.iE, self.iA = iV, iE, iA = nx, nx + nv, nx + nv + S * nv
+        self.nz = nz = iA + S * nv
+        I = np.eye(nv)
+        vr = slice(nv, 2 * nv)
+        D, DV, T, TV = plant.linear_part()
+
+        def select(start: int, rows: int) -> np.ndarray:
+            P = np.zeros((rows, nz))
+            P[:, start : start + rows] = np.eye(rows)
+            return P
+
+        PV = select(iV, nv)
+        X = select(0, nx)  # state at the start of the current sub-step, as a map of z
+        self.stage_maps, self.stage_rows, self.stage_times = [], [], []
+        coef = (0.5 * h, 0.5 * h, h)
+        for b in range(B):
+            Xs, K = X, []
+            for j in range(4):
+                g = 4 * b + j
+                U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(iE + g * nv, nv)])
+                a0 = iA + g * nv
+                self.stage_maps.append(U)
+                self.stage_rows.append(a0)
+                self.stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
+                Kj = D @ Xs + DV @ PV
+                Kj[vr, a0 : a0 + nv] += I  # v' = a_j
+                K.append(Kj)
+                if j < 3:
+                    Xs = X + coef[j] * Kj
+            X = X + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
+        self.final = X
+
 
 class RK4Stepper:
     """Classical RK4 of a :class:`~notc_pin.sim.plant.Plant` with the voltage held, at one Python-level cost per stage.
@@ -40,60 +99,27 @@ class RK4Stepper:
     """
 
     def __init__(self, plant: RK4Plant, h: float, block: int | None = None) -> None:
-        if plant.nq != plant.nv:
-            raise ConfigError(
-                f"the RK4 stepper needs nq == nv (revolute/prismatic joints); "
-                f"the model has nq={plant.nq}, nv={plant.nv}"
-            )
         self.plant = plant
-        self.h = h = check_positive("h (integration step, s)", h)
-        nv, nx = plant.nv, plant.nx
-        B = 1 if block is None else int(block)
-        if B < 1:
-            raise ConfigError(f"RK4Stepper.block must be >= 1, got {block}")
-        S = 4 * B
-        self.nv, self.nx, self.block, self.n_stages = nv, nx, B, S
-        iV, iE, iA = nx, nx + nv, nx + nv + S * nv
-        nz = iA + S * nv
-        self.z = np.zeros(nz)
+        maps = RK4Maps(plant, h, block)
+        self.maps = maps
+        self.h, self.block, self.n_stages = maps.h, maps.block, maps.n_stages
+        self.nv, self.nx = plant.nv, plant.nx
+        self.z = np.zeros(maps.nz)
         # views of z that the simulation writes into
-        self.x = self.z[:nx]
-        self.voltage = self.z[iV:iE]
-        self.tau_ext = self.z[iE:iA].reshape(S, nv)  # per stage
-        self.accelerations = self.z[iA:].reshape(S, nv)  # a_1 .. a_S of the last block
-        I = np.eye(nv)
-        vr = slice(nv, 2 * nv)
-        D, DV, T, TV = plant.linear_part()
-
-        def select(start: int, rows: int) -> np.ndarray:
-            P = np.zeros((rows, nz))
-            P[:, start : start + rows] = np.eye(rows)
-            return P
-
-        PV = select(iV, nv)
-        X = select(0, nx)  # state at the start of the current sub-step, as a map of z
+        self.x = self.z[: maps.nx]
+        self.voltage = self.z[maps.iV : maps.iE]
+        self.tau_ext = self.z[maps.iE : maps.iA].reshape(maps.n_stages, plant.nv)  # per stage
+        self.accelerations = self.z[maps.iA :].reshape(maps.n_stages, plant.nv)  # a_1 .. a_S
+        nv = plant.nv
         self._stages = []
-        self._stage_times = []  # (sub-step index, offset in it) per stage
-        coef = (0.5 * h, 0.5 * h, h)
-        for b in range(B):
-            Xs, K = X, []
-            for j in range(4):
-                g = 4 * b + j
-                U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(iE + g * nv, nv)])
-                u = np.zeros(3 * nv)
-                a0 = iA + g * nv
-                av = self.z[a0 : a0 + nv]
-                # the bound ``U.dot`` is the cheapest call of the product into u
-                self._stages.append((U.dot, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
-                self._stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
-                Kj = D @ Xs + DV @ PV
-                Kj[vr, a0 : a0 + nv] += I  # v' = a_j
-                K.append(Kj)
-                if j < 3:
-                    Xs = X + coef[j] * Kj
-            X = X + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
-        self._final = X
-        self._xnew = np.zeros(nx)
+        for U, a0 in zip(maps.stage_maps, maps.stage_rows, strict=True):
+            u = np.zeros(3 * nv)
+            av = self.z[a0 : a0 + nv]
+            # the bound ``U.dot`` is the cheapest call of the product into u
+            self._stages.append((U.dot, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
+        self._stage_times = maps.stage_times
+        self._final = maps.final
+        self._xnew = np.zeros(maps.nx)
         self.start_acceleration = np.zeros(nv)
 
     def set_state(self, x: np.ndarray) -> None:
@@ -117,7 +143,7 @@ class RK4Stepper:
         general = fric is not None or not p.constant_on(t, t + steps * h + 1e-12)
         if not general:
             self.tau_ext[:] = p.disturbance.torque(t)
-        aba = pin.aba
+        aba, world = pin.aba, ABA_CONVENTION
         stages, final_dot, xnew, x = self._stages, self._final.dot, self._xnew, self.x
         # (``a[...] = b`` is the cheapest way to copy into a small preallocated array)
         for n in range(0, steps, B):
@@ -132,11 +158,11 @@ class RK4Stepper:
                     Udot(z, u)
                     if fric is not None:
                         ut += fric.torque(uv)
-                    av[...] = aba(model, data, uq, uv, ut)
+                    av[...] = aba(model, data, uq, uv, ut, world)
             else:
                 for Udot, u, uq, uv, ut, av in stages:
                     Udot(z, u)  # u = U z: this stage's (q, v, tau)
-                    av[...] = aba(model, data, uq, uv, ut)
+                    av[...] = aba(model, data, uq, uv, ut, world)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[0]
             final_dot(z, xnew)
@@ -183,3 +209,195 @@ def check_steps(Ts: float, h: float) -> int:
     if m < 1 or abs(m * h - Ts) > 1e-9 * Ts:
         raise ConfigError(f"Ts={Ts} s must be an integer multiple of h={h} s (Ts/h = {Ts / h:g})")
     return m
+
+
+def group_by(items, key) -> list[tuple[object, np.ndarray | slice]]:
+    """Items grouped by equal ``key(item)``: (first item of the group, its indices); a group
+    holding every item gets ``slice(None)`` (indexing it makes views, not copies)."""
+    groups: list[tuple[object, object, list[int]]] = []
+    for i, item in enumerate(items):
+        k = key(item)
+        for g in groups:
+            if g[1] is k or _same(g[1], k):
+                g[2].append(i)
+                break
+        else:
+            groups.append((item, k, [i]))
+    if len(groups) == 1:
+        return [(groups[0][0], slice(None))]
+    return [(first, np.array(idx)) for first, _, idx in groups]
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.array_equal(a, b))
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return bool(a == b)
+
+
+def _pickled(obj) -> bytes | object:
+    """A comparable fingerprint of a plain Python object (its pickle), else the object."""
+    import pickle
+
+    try:
+        return pickle.dumps(obj)
+    except Exception:  # not picklable: only the object itself is equal to it
+        return obj
+
+
+def batch_refusal(plant: RK4Plant) -> str | None:
+    """Why ``plant`` cannot advance in a batch, or None (the batch needs the linear-map RK4)."""
+    if plant.nq != plant.nv:
+        return "continuous joints (nq != nv)"
+    if getattr(plant, "lugre", None) is not None:
+        return "LuGre friction"
+    if getattr(plant, "backlash", None) is not None:
+        return "backlash"
+    return None
+
+
+class BatchRK4Stepper:
+    """:class:`RK4Stepper` for B runs advancing in lockstep, one plant per run: state and work
+    vectors become rows of arrays (B, nx) and (B, nz); a stage is one matrix product for all runs
+    and one ABA per group of runs sharing a true model, ``pinocchio.abaInParallel`` over a
+    ``ModelPool`` (one ``pin.aba`` per run for runs with a model of their own). The maps are
+    those of :class:`RK4Maps` (shared when the runs' linear parts agree, else one per run); the
+    external torques, friction and model changes are taken per run as in :class:`RK4Stepper`.
+
+    Attributes as :class:`RK4Stepper` (``x`` (B, nx), ``voltage`` (B, nv),
+    ``start_acceleration`` (B, nv)).
+
+    Args:
+        plants: the runs' plants: the same sizes and state layout; each needs the linear-map
+            RK4 (:func:`batch_refusal`).
+        h: RK4 step [s].
+        block: as :class:`RK4Stepper`.
+        threads: threads of ``abaInParallel`` (1: batches are spread over processes instead).
+    """
+
+    def __init__(self, plants, h: float, block: int | None = None, threads: int = 1) -> None:
+        first = plants[0]
+        for p in plants:
+            why = batch_refusal(p)
+            if why is not None:
+                raise ConfigError(f"{why} does not run in a batch; run such runs one by one")
+            if (p.nq, p.nv, p.nx, p.electrical, p.elastic) != (
+                first.nq,
+                first.nv,
+                first.nx,
+                first.electrical,
+                first.elastic,
+            ):
+                raise ConfigError("the plants of a batch must have the same sizes and state layout")
+        self.plants = list(plants)
+        self.B = B = len(plants)
+        self.threads = int(threads)
+        self.nv, self.nx = nv, nx = first.nv, first.nx
+        linear = group_by(plants, lambda p: tuple(p.linear_part()))
+        maps = [RK4Maps(p, h, block) for p, _ in linear]
+        m = maps[0]
+        self.maps, self.h, self.block, self.n_stages = m, m.h, m.block, m.n_stages
+        self.Z = np.zeros((B, m.nz))
+        self.x = self.Z[:, :nx]
+        self.voltage = self.Z[:, m.iV : m.iE]
+        self.tau_ext = self.Z[:, m.iE : m.iA].reshape(B, m.n_stages, nv)
+        self.accelerations = self.Z[:, m.iA :].reshape(B, m.n_stages, nv)
+        self._u = np.zeros((B, 3 * nv))
+        self._xnew = np.zeros((B, nx))
+        self.start_acceleration = np.zeros((B, nv))
+        # products (B or 1, rows, nz) @ (B, nz, 1): one matrix-vector product per run, the one
+        # RK4Stepper computes (a (B, nz) @ (nz, rows) product would round differently)
+        if len(linear) == 1:
+            self._stage_maps = [U[None] for U in m.stage_maps]
+            self._final = m.final[None]
+        else:  # a set per run
+            per_run = np.empty(B, dtype=int)
+            for g, (_, idx) in enumerate(linear):
+                per_run[idx] = g
+            self._stage_maps = [
+                np.stack([maps[g].stage_maps[j] for g in per_run]) for j in range(m.n_stages)
+            ]
+            self._final = np.stack([maps[g].final for g in per_run])
+        self._stage_rows, self._stage_times = m.stage_rows, m.stage_times
+        # runs sharing a true model (schedule of models and change times)
+        self._models = []
+        for p, idx in group_by(plants, lambda p: (tuple(p.models), tuple(p.change_times))):
+            size = B if isinstance(idx, slice) else idx.size
+            pools = [pin.ModelPool(model, max(1, self.threads)) for model in p.models]
+            self._models.append((p, idx, pools if size > 1 else None))
+        self._disturbances = [
+            (p.disturbance, idx) for p, idx in group_by(plants, lambda p: _pickled(p.disturbance))
+        ]
+        self._frictions = [
+            (p.friction, idx)
+            for p, idx in group_by(plants, lambda p: _pickled(p.friction))
+            if p.friction is not None
+        ]
+
+    def set_state(self, x: np.ndarray) -> None:
+        self.x[...] = x
+
+    def _model_index(self, p, t: float) -> int:
+        return sum(1 for tc in p.change_times if t >= tc - 1e-9)
+
+    def _aba(self, t0: float, a0: int) -> None:
+        """Accelerations of every run from this stage's inputs, into z's rows a0 : a0 + nv."""
+        nv, u, Z = self.nv, self._u, self.Z
+        world = ABA_CONVENTION
+        for p, idx, pools in self._models:
+            k = self._model_index(p, t0)
+            if pools is None:  # one run: its own model
+                i = int(idx[0]) if not isinstance(idx, slice) else 0
+                model, data = p.models[k], p.datas[k]
+                Z[i, a0 : a0 + nv] = pin.aba(
+                    model, data, u[i, :nv], u[i, nv : 2 * nv], u[i, 2 * nv :], world
+                )
+            elif isinstance(idx, slice):  # every run: in place
+                pin.abaInParallel(
+                    self.threads,
+                    pools[k],
+                    u[:, :nv].T,
+                    u[:, nv : 2 * nv].T,
+                    u[:, 2 * nv :].T,
+                    Z[:, a0 : a0 + nv].T,
+                )
+            else:
+                ug = u[idx]
+                a = np.empty((nv, idx.size))
+                pin.abaInParallel(
+                    self.threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a
+                )
+                Z[idx, a0 : a0 + nv] = a.T
+
+    def advance(self, t: float, steps: int) -> None:
+        """``steps`` RK4 sub-steps of h from time t [s] for every run, ``self.voltage`` held
+        (as :meth:`RK4Stepper.advance`, run by run)."""
+        h, Z, B, nv = self.h, self.Z, self.block, self.nv
+        if steps % B:
+            raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
+        t1 = t + steps * h + 1e-12
+        constant = all(p.constant_on(t, t1) for p, _, _ in self._models)
+        constant = constant and all(d.constant_on(t, t1) for d, _ in self._disturbances)
+        general = bool(self._frictions) or not constant
+        if not general:
+            for d, idx in self._disturbances:
+                self.tau_ext[idx] = d.torque(t)
+        uv, ut = self._u[:, nv : 2 * nv], self._u[:, 2 * nv :]
+        z_col, u_col, xnew_col = Z[:, :, None], self._u[:, :, None], self._xnew[:, :, None]
+        for n in range(0, steps, B):
+            for j, (Mj, a0, (b, c)) in enumerate(
+                zip(self._stage_maps, self._stage_rows, self._stage_times, strict=True)
+            ):
+                t0 = t + (n + b) * h  # start of this stage's sub-step
+                if general:
+                    for d, idx in self._disturbances:
+                        self.tau_ext[idx, j] = d.stage_torque(t0, t0 + c)
+                np.matmul(Mj, z_col, out=u_col)
+                for fric, idx in self._frictions:
+                    ut[idx] += fric.torque(uv[idx])
+                self._aba(t0 if general else t, a0)
+            if n == 0:
+                self.start_acceleration[...] = self.accelerations[:, 0]
+            np.matmul(self._final, z_col, out=xnew_col)
+            self.x[...] = self._xnew
