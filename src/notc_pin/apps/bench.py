@@ -236,3 +236,152 @@ def bench(
                     f"{r['wall_per_simulated_s'] / base:.2f} x the 2-DOF paper run's"
                 )
     return rows
+
+
+# --- batched runs ------------------------------------------------------------------------------
+
+
+def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
+    """B scenarios of batch case ``name``:
+
+    * ``paper``: the paper's NOTC scenario (``notc-disturbed``), one true arm, network seeds
+      0..B-1 and learning rates spread over [0.5, 1.5] x the paper's;
+    * ``ur5``: NOTC (the set-up's) on the UR5's default set-up following its 'fast' sines, one
+      true arm, seeds and learning rates as above;
+    * ``perturbation``: the paper's NOTC scenario with the link masses and lengths of the true arm
+      drawn per run (uniform, the ranges of examples/sweep_mc_paper.toml; seed 0): one true model
+      per run.
+    """
+    from dataclasses import replace
+
+    from notc_pin.scenarios.overrides import apply_overrides
+
+    if isinstance(B, bool) or not isinstance(B, int) or B < 1:
+        raise ConfigError(f"--batch must be an integer >= 1, got {B!r}")
+    spread = np.linspace(0.5, 1.5, B) if B > 1 else np.ones(1)
+    if name == "paper":
+        base = paper_scenario("notc-disturbed")
+        if duration != base.duration:
+            base = apply_overrides(base, {"duration": duration})
+        lr = base.notc.learning_rate
+        return [
+            replace(base, notc=replace(base.notc, seed=b, learning_rate=float(lr * spread[b])))
+            for b in range(B)
+        ]
+    if name == "ur5":
+        setup = setup_for("ur5")
+        base = setup.scenario(
+            "ur5-notc",
+            controller="ct",
+            notc=setup.notc,
+            reference=setup.fast,
+            reference_spec=None,
+            duration=duration,
+            windows=_bench_windows(duration),
+        )
+        lr = base.notc.learning_rate
+        return [
+            replace(base, notc=replace(base.notc, seed=b, learning_rate=float(lr * spread[b])))
+            for b in range(B)
+        ]
+    if name == "perturbation":
+        base = paper_scenario("notc-disturbed")
+        ranges = {
+            "perturbation.link1.mass_scale": (1.0, 1.4),
+            "perturbation.link2.mass_scale": (1.1, 1.5),
+            "perturbation.link1.length_scale": (1.3, 1.5),
+            "perturbation.link2.length_scale": (1.8, 2.2),
+        }
+        rng = np.random.default_rng(0)
+        out = []
+        for b in range(B):
+            draw = {k: float(rng.uniform(*r)) for k, r in ranges.items()}
+            out.append(apply_overrides(base, {**draw, "notc.seed": b, "duration": duration}))
+        return out
+    raise ConfigError(f"unknown batch case {name!r}; choose from {list(BATCH_CASES)}")
+
+
+BATCH_CASES = ("paper", "ur5", "perturbation")
+
+
+def batch_bench(
+    names: Sequence[str] = BATCH_CASES,
+    B: int = 256,
+    serial: int = 8,
+    duration: float = 10.0,
+    log: Callable[[str], None] = print,
+) -> list[dict]:
+    """Time B batched runs of each case (:func:`batch_scenarios`) beside the first ``serial`` of
+    the same runs one after another, in this process; print runs per CPU-second of both, the
+    largest difference between a run alone and in the batch, and ``batched / serial throughput``.
+    """
+    from notc_pin.scenarios.scenario import build
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    if isinstance(serial, bool) or not isinstance(serial, int) or serial < 1:
+        raise ConfigError(f"--serial must be an integer >= 1, got {serial!r}")
+    rows = []
+    for name in names:
+        scenarios = batch_scenarios(name, B, duration)
+        builds = [build(sc) for sc in scenarios]  # set-up outside the timing, as in bench
+        k = min(serial, B)
+        c0 = time.process_time()
+        alone = [
+            simulate(b.plant, b.controller, b.reference, b.settings, **b.loop_options)
+            for b in builds[:k]
+        ]
+        serial_cpu = time.process_time() - c0
+        builds = [build(sc) for sc in scenarios]  # fresh controllers
+        runs = [
+            BatchRun(
+                b.plant,
+                b.controller,
+                noise=b.loop_options["noise"],
+                drive=b.loop_options.get("drive"),
+            )
+            for b in builds
+        ]
+        first = builds[0]
+        c0, t0 = time.process_time(), time.perf_counter()
+        batch = simulate_batch(
+            runs, first.reference, first.settings, first.loop_options.get("sensors")
+        )
+        batch_cpu, batch_wall = time.process_time() - c0, time.perf_counter() - t0
+        worst = max(_largest_difference(a, r) for a, r in zip(alone, batch, strict=False))
+        row = {
+            "case": name,
+            "B": B,
+            "serial_runs": k,
+            "serial_cpu_s": serial_cpu,
+            "batch_cpu_s": batch_cpu,
+            "batch_wall_s": batch_wall,
+            "serial_runs_per_cpu_s": k / serial_cpu,
+            "batch_runs_per_cpu_s": B / batch_cpu,
+            "ratio": (B / batch_cpu) / (k / serial_cpu),
+            "largest_difference": worst,
+            "diverged": sum(r.status != "ok" for r in batch),
+        }
+        rows.append(row)
+        log(
+            f"{name:12s} B={B}: {duration:g} s simulated per run; serial: {k} runs in "
+            f"{serial_cpu:.2f} s CPU = {row['serial_runs_per_cpu_s']:.3f} runs per CPU-second; "
+            f"batched: {B} runs in {batch_cpu:.2f} s CPU ({batch_wall:.2f} s wall) = "
+            f"{row['batch_runs_per_cpu_s']:.3f} runs per CPU-second; largest difference alone vs "
+            f"batched {worst:.1e} (relative to each signal's largest value), "
+            f"{row['diverged']} diverged"
+        )
+        log(f"{name}: batched / serial throughput = {row['ratio']:.2f}")
+    return rows
+
+
+def _largest_difference(a, b) -> float:
+    """Largest |a - b| over the signals of two results, relative to each signal's max |a|."""
+    worst = 0.0
+    for n, x in a.signals.items():
+        y = b.signals[n]
+        if x.shape != y.shape:
+            return float("inf")
+        scale = float(np.max(np.abs(x))) if x.size else 0.0
+        d = float(np.max(np.abs(x - y))) if x.size else 0.0
+        worst = max(worst, d / scale if scale > 0 else d)
+    return worst

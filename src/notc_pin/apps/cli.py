@@ -288,9 +288,16 @@ def cmd_compare(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from notc_pin.apps.bench import bench
+    from notc_pin.apps.bench import BATCH_CASES, CASES, batch_bench, bench
 
-    bench(args.cases, repeats=args.repeats, duration=args.duration, setup_log=_log)
+    if args.batch is not None:
+        cases = args.cases or list(BATCH_CASES)
+        for c in cases:
+            if c not in BATCH_CASES:
+                raise ConfigError(f"unknown batch case {c!r}; choose from {list(BATCH_CASES)}")
+        batch_bench(cases, B=args.batch, serial=args.serial, duration=args.duration)
+        return 0
+    bench(args.cases or list(CASES), repeats=args.repeats, duration=args.duration, setup_log=_log)
     return 0
 
 
@@ -497,13 +504,30 @@ def build_parser() -> argparse.ArgumentParser:
         "simulated, Ts = 1 ms, h = 0.2 ms, full electrical model). Prints the median wall time, "
         "the real-time factor, the split between plant sub-steps and control steps, the floor "
         "(the Pinocchio calls alone: 4 ABA per RK4 sub-step, 1 RNEA per control step) and the "
-        "ratio run / floor. Figures only, no pass/fail.",
+        "ratio run / floor. With --batch B: runs per CPU-second of B batched runs beside the "
+        "same runs one by one, and their ratio. Figures only, no pass/fail.",
     )
     b.add_argument(
-        "cases", nargs="*", default=["paper", "ur5", "panda"], help="paper, ur5, panda (all)"
+        "cases",
+        nargs="*",
+        help="paper, ur5, panda; with --batch: paper, ur5, perturbation (default: all)",
     )
     b.add_argument("--repeats", type=int, default=7, help="runs per case; the median is shown")
     b.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
+    b.add_argument(
+        "--batch",
+        type=int,
+        metavar="B",
+        help="time B batched runs per case (same true model, other seeds and learning rates; "
+        "'perturbation': one true model per run) beside the same runs one by one, and print "
+        "'batched / serial throughput = R' (default: single runs)",
+    )
+    b.add_argument(
+        "--serial",
+        type=int,
+        default=8,
+        help="with --batch: how many of the B runs are also run one by one for the serial figure",
+    )
     b.set_defaults(func=cmd_bench)
 
     w = sub.add_parser(

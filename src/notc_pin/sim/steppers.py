@@ -19,9 +19,12 @@ class RK4Maps:
     block of ``block`` sub-steps, the map U (3 nv, nz) from the work vector z to that stage's ABA
     inputs (q, v, tau), and the map (nx, nz) from z to the state after the block.
 
-    Layout of z: ``[x (nx) | V (nv) | tau_ext per stage (S nv) | a_1..a_S (S nv)]``, S = 4 block;
-    ``iV``, ``iE``, ``iA`` are the offsets of V, the torques and the accelerations;
-    ``stage_rows[j]`` the offset of a_j; ``stage_times[j]`` its (sub-step index, offset [s])."""
+    Layout of z: ``[x (nx) | V (nv) | e_1 a_1 | e_2 a_2 | ... | e_S a_S]`` (nv each), S = 4 block,
+    e_j the external torque at stage j, a_j its ABA output. Stage j's inputs depend on x, V,
+    e_j and a_1..a_(j-1) only, a prefix of z: ``stage_maps[j]`` is U restricted to its first
+    ``stage_columns[j]`` columns (the rest are zero). ``iV`` and ``iE`` are the offsets of V and
+    of e_1; ``stage_rows[j]`` the offset of a_j; ``stage_times[j]`` its (sub-step index,
+    offset [s])."""
 
     def __init__(self, plant: RK4Plant, h: float, block: int | None = None) -> None:
         if plant.nq != plant.nv:
@@ -36,8 +39,8 @@ class RK4Maps:
             raise ConfigError(f"RK4Stepper.block must be >= 1, got {block}")
         S = 4 * B
         self.nv, self.nx, self.block, self.n_stages = nv, nx, B, S
-        self.iV, self.iE, self.iA = iV, iE, iA = nx, nx + nv, nx + nv + S * nv
-        self.nz = nz = iA + S * nv
+        self.iV, self.iE = iV, iE = nx, nx + nv
+        self.nz = nz = iE + 2 * S * nv
         I = np.eye(nv)
         vr = slice(nv, 2 * nv)
         D, DV, T, TV = plant.linear_part()
@@ -50,14 +53,19 @@ class RK4Maps:
         PV = select(iV, nv)
         X = select(0, nx)  # state at the start of the current sub-step, as a map of z
         self.stage_maps, self.stage_rows, self.stage_times = [], [], []
+        self.stage_columns = []
         coef = (0.5 * h, 0.5 * h, h)
         for b in range(B):
             Xs, K = X, []
             for j in range(4):
                 g = 4 * b + j
-                U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(iE + g * nv, nv)])
-                a0 = iA + g * nv
-                self.stage_maps.append(U)
+                e0 = iE + 2 * g * nv  # e_g, then a_g
+                U = np.vstack([Xs[: 2 * nv], T @ Xs + TV @ PV + select(e0, nv)])
+                a0 = e0 + nv
+                if np.any(U[:, a0:]):  # would be a bug in the maps: stage g needs a later value
+                    raise AssertionError("an RK4 stage map reaches beyond its prefix")
+                self.stage_maps.append(np.ascontiguousarray(U[:, :a0]))
+                self.stage_columns.append(a0)
                 self.stage_rows.append(a0)
                 self.stage_times.append((b, (0.0, 0.5 * h, 0.5 * h, h)[j]))
                 Kj = D @ Xs + DV @ PV
@@ -108,15 +116,16 @@ class RK4Stepper:
         # views of z that the simulation writes into
         self.x = self.z[: maps.nx]
         self.voltage = self.z[maps.iV : maps.iE]
-        self.tau_ext = self.z[maps.iE : maps.iA].reshape(maps.n_stages, plant.nv)  # per stage
-        self.accelerations = self.z[maps.iA :].reshape(maps.n_stages, plant.nv)  # a_1 .. a_S
+        pairs = self.z[maps.iE :].reshape(maps.n_stages, 2, plant.nv)
+        self.tau_ext = pairs[:, 0]  # per stage
+        self.accelerations = pairs[:, 1]  # a_1 .. a_S of the last block
         nv = plant.nv
         self._stages = []
         for U, a0 in zip(maps.stage_maps, maps.stage_rows, strict=True):
             u = np.zeros(3 * nv)
             av = self.z[a0 : a0 + nv]
             # the bound ``U.dot`` is the cheapest call of the product into u
-            self._stages.append((U.dot, u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
+            self._stages.append((U.dot, self.z[:a0], u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
         self._stage_times = maps.stage_times
         self._final = maps.final
         self._xnew = np.zeros(maps.nx)
@@ -149,19 +158,19 @@ class RK4Stepper:
         for n in range(0, steps, B):
             if general:
                 stage_torque = p.disturbance.stage_torque
-                for (Udot, u, uq, uv, ut, av), (b, c), e in zip(
+                for (Udot, zp, u, uq, uv, ut, av), (b, c), e in zip(
                     stages, self._stage_times, self.tau_ext, strict=True
                 ):
                     t0 = t + (n + b) * h  # start of this stage's sub-step, as in rk4_step
                     e[...] = stage_torque(t0, t0 + c)
                     model, data = p.model_at(t0)
-                    Udot(z, u)
+                    Udot(zp, u)
                     if fric is not None:
                         ut += fric.torque(uv)
                     av[...] = aba(model, data, uq, uv, ut, world)
             else:
-                for Udot, u, uq, uv, ut, av in stages:
-                    Udot(z, u)  # u = U z: this stage's (q, v, tau)
+                for Udot, zp, u, uq, uv, ut, av in stages:
+                    Udot(zp, u)  # u = U z: this stage's (q, v, tau)
                     av[...] = aba(model, data, uq, uv, ut, world)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[0]
@@ -301,8 +310,8 @@ class BatchRK4Stepper:
         self.Z = np.zeros((B, m.nz))
         self.x = self.Z[:, :nx]
         self.voltage = self.Z[:, m.iV : m.iE]
-        self.tau_ext = self.Z[:, m.iE : m.iA].reshape(B, m.n_stages, nv)
-        self.accelerations = self.Z[:, m.iA :].reshape(B, m.n_stages, nv)
+        pairs = self.Z[:, m.iE :].reshape(B, m.n_stages, 2, nv)
+        self.tau_ext, self.accelerations = pairs[:, :, 0], pairs[:, :, 1]
         self._u = np.zeros((B, 3 * nv))
         self._xnew = np.zeros((B, nx))
         self.start_acceleration = np.zeros((B, nv))
@@ -320,6 +329,14 @@ class BatchRK4Stepper:
             ]
             self._final = np.stack([maps[g].final for g in per_run])
         self._stage_rows, self._stage_times = m.stage_rows, m.stage_times
+        u = self._u
+        self._z_all, self._xnew_col = self.Z[:, :, None], self._xnew[:, :, None]
+        self._abi = (u[:, :nv].T, u[:, nv : 2 * nv].T, u[:, 2 * nv :].T)  # (nv, B) views
+        # per stage: the prefix of z it reads, as columns (B, a0, 1), and where its a_j goes
+        self._stage_io = [
+            (Mj, self.Z[:, :a0, None], self.Z[:, a0 : a0 + nv])
+            for Mj, a0 in zip(self._stage_maps, self._stage_rows, strict=True)
+        ]
         # runs sharing a true model (schedule of models and change times)
         self._models = []
         for p, idx in group_by(plants, lambda p: (tuple(p.models), tuple(p.change_times))):
@@ -338,42 +355,32 @@ class BatchRK4Stepper:
     def set_state(self, x: np.ndarray) -> None:
         self.x[...] = x
 
-    def _model_index(self, p, t: float) -> int:
-        return sum(1 for tc in p.change_times if t >= tc - 1e-9)
-
-    def _aba(self, t0: float, a0: int) -> None:
-        """Accelerations of every run from this stage's inputs, into z's rows a0 : a0 + nv."""
-        nv, u, Z = self.nv, self._u, self.Z
+    def _aba(self, t0: float, out: np.ndarray) -> None:
+        """Accelerations of every run from this stage's inputs ``self._u``, into ``out`` (B, nv),
+        the models in force at t0 [s]."""
+        nv, u = self.nv, self._u
         world = ABA_CONVENTION
         for p, idx, pools in self._models:
-            k = self._model_index(p, t0)
+            k = sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
             if pools is None:  # one run: its own model
-                i = int(idx[0]) if not isinstance(idx, slice) else 0
-                model, data = p.models[k], p.datas[k]
-                Z[i, a0 : a0 + nv] = pin.aba(
-                    model, data, u[i, :nv], u[i, nv : 2 * nv], u[i, 2 * nv :], world
+                i = 0 if isinstance(idx, slice) else int(idx[0])
+                out[i] = pin.aba(
+                    p.models[k], p.datas[k], u[i, :nv], u[i, nv : 2 * nv], u[i, 2 * nv :], world
                 )
             elif isinstance(idx, slice):  # every run: in place
-                pin.abaInParallel(
-                    self.threads,
-                    pools[k],
-                    u[:, :nv].T,
-                    u[:, nv : 2 * nv].T,
-                    u[:, 2 * nv :].T,
-                    Z[:, a0 : a0 + nv].T,
-                )
+                pin.abaInParallel(self.threads, pools[k], *self._abi, out.T)
             else:
                 ug = u[idx]
                 a = np.empty((nv, idx.size))
                 pin.abaInParallel(
                     self.threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a
                 )
-                Z[idx, a0 : a0 + nv] = a.T
+                out[idx] = a.T
 
     def advance(self, t: float, steps: int) -> None:
         """``steps`` RK4 sub-steps of h from time t [s] for every run, ``self.voltage`` held
         (as :meth:`RK4Stepper.advance`, run by run)."""
-        h, Z, B, nv = self.h, self.Z, self.block, self.nv
+        h, B, nv = self.h, self.block, self.nv
         if steps % B:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         t1 = t + steps * h + 1e-12
@@ -384,10 +391,10 @@ class BatchRK4Stepper:
             for d, idx in self._disturbances:
                 self.tau_ext[idx] = d.torque(t)
         uv, ut = self._u[:, nv : 2 * nv], self._u[:, 2 * nv :]
-        z_col, u_col, xnew_col = Z[:, :, None], self._u[:, :, None], self._xnew[:, :, None]
+        u_col = self._u[:, :, None]
         for n in range(0, steps, B):
-            for j, (Mj, a0, (b, c)) in enumerate(
-                zip(self._stage_maps, self._stage_rows, self._stage_times, strict=True)
+            for j, ((Mj, z_col, out), (b, c)) in enumerate(
+                zip(self._stage_io, self._stage_times, strict=True)
             ):
                 t0 = t + (n + b) * h  # start of this stage's sub-step
                 if general:
@@ -396,8 +403,8 @@ class BatchRK4Stepper:
                 np.matmul(Mj, z_col, out=u_col)
                 for fric, idx in self._frictions:
                     ut[idx] += fric.torque(uv[idx])
-                self._aba(t0 if general else t, a0)
+                self._aba(t0 if general else t, out)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[:, 0]
-            np.matmul(self._final, z_col, out=xnew_col)
+            np.matmul(self._final, self._z_all, out=self._xnew_col)
             self.x[...] = self._xnew
