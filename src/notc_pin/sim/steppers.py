@@ -338,11 +338,22 @@ class BatchRK4Stepper:
             for Mj, a0 in zip(self._stage_maps, self._stage_rows, strict=True)
         ]
         # runs sharing a true model (schedule of models and change times)
-        self._models = []
+        self._models, alone = [], []
         for p, idx in group_by(plants, lambda p: (tuple(p.models), tuple(p.change_times))):
             size = B if isinstance(idx, slice) else idx.size
-            pools = [pin.ModelPool(model, max(1, self.threads)) for model in p.models]
-            self._models.append((p, idx, pools if size > 1 else None))
+            if size > 1:
+                pools = [pin.ModelPool(model, max(1, self.threads)) for model in p.models]
+                self._models.append((p, idx, pools))
+            else:
+                alone.append((p, 0 if isinstance(idx, slice) else int(idx[0])))
+        # runs with a model of their own: one Pinocchio model of their arms side by side per
+        # model index (for each set of change times), so one ABA call advances them all
+        self._alone = []
+        for p, idx in group_by([p for p, _ in alone], lambda p: tuple(p.change_times)):
+            runs = [alone[i] for i in (range(len(alone)) if isinstance(idx, slice) else idx)]
+            rows = np.array([i for _, i in runs])
+            combined = [side_by_side([q.models[k] for q, _ in runs]) for k in range(len(p.models))]
+            self._alone.append((p, rows, [(m, m.createData()) for m in combined]))
         self._disturbances = [
             (p.disturbance, idx) for p, idx in group_by(plants, lambda p: _pickled(p.disturbance))
         ]
@@ -359,15 +370,9 @@ class BatchRK4Stepper:
         """Accelerations of every run from this stage's inputs ``self._u``, into ``out`` (B, nv),
         the models in force at t0 [s]."""
         nv, u = self.nv, self._u
-        world = ABA_CONVENTION
         for p, idx, pools in self._models:
             k = sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
-            if pools is None:  # one run: its own model
-                i = 0 if isinstance(idx, slice) else int(idx[0])
-                out[i] = pin.aba(
-                    p.models[k], p.datas[k], u[i, :nv], u[i, nv : 2 * nv], u[i, 2 * nv :], world
-                )
-            elif isinstance(idx, slice):  # every run: in place
+            if isinstance(idx, slice):  # every run: in place
                 pin.abaInParallel(self.threads, pools[k], *self._abi, out.T)
             else:
                 ug = u[idx]
@@ -376,6 +381,19 @@ class BatchRK4Stepper:
                     self.threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a
                 )
                 out[idx] = a.T
+        for p, rows, combined in self._alone:
+            k = sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
+            model, data = combined[k]
+            ur = u[rows]
+            a = pin.aba(
+                model,
+                data,
+                ur[:, :nv].ravel(),
+                ur[:, nv : 2 * nv].ravel(),
+                ur[:, 2 * nv :].ravel(),
+                ABA_CONVENTION,
+            )
+            out[rows] = a.reshape(-1, nv)
 
     def advance(self, t: float, steps: int) -> None:
         """``steps`` RK4 sub-steps of h from time t [s] for every run, ``self.voltage`` held
@@ -408,3 +426,34 @@ class BatchRK4Stepper:
                 self.start_acceleration[...] = self.accelerations[:, 0]
             np.matmul(self._final, self._z_all, out=self._xnew_col)
             self.x[...] = self._xnew
+
+
+def side_by_side(models) -> pin.Model:
+    """One Pinocchio model of the arms of ``models`` (same joint structure, nq == nv) side by
+    side, each tree on the world: arm i's joints are i nv .. (i + 1) nv - 1 of the result, with
+    arm i's own joint placements, inertias and armature (copied exactly, so an ABA of the result
+    gives each arm's accelerations to the bit)."""
+    first = models[0]
+    nj, nv = first.njoints - 1, first.nv
+    parts = []
+    for i, m in enumerate(models):
+        c = pin.Model(m)
+        for j in range(1, c.njoints):
+            c.names[j] = f"{i}/{c.names[j]}"
+        for f in range(1, len(c.frames)):
+            frame = c.frames[f]
+            frame.name = f"{i}/{frame.name}"
+            c.frames[f] = frame
+        parts.append(c)
+    out = parts[0]
+    for c in parts[1:]:
+        out = pin.appendModel(out, c, 0, pin.SE3.Identity())
+    for i, m in enumerate(models):
+        for j in range(1, m.njoints):
+            J = i * nj + j
+            if out.names[J] != f"{i}/{m.names[j]}" or out.idx_vs[J] != i * nv + m.idx_vs[j]:
+                raise ConfigError("side_by_side needs arms whose joints keep their order")
+            out.jointPlacements[J] = m.jointPlacements[j]
+            out.inertias[J] = m.inertias[j]
+    out.armature = np.concatenate([np.asarray(m.armature, dtype=float) for m in models])
+    return out
