@@ -11,6 +11,7 @@ import time
 import warnings
 from pathlib import Path
 
+from notc_pin.apps.engines import BATCH_SIZE
 from notc_pin.errors import ConfigError, SimulationDiverged
 
 _QUIET = {"on": False}  # --quiet: no output but errors (set by main for one command)
@@ -554,6 +555,26 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="N",
         help="start a local Dask cluster of N workers (default: no Dask)",
+    )
+    w.add_argument(
+        "--engine",
+        choices=("batch", "pool", "dask"),
+        default="batch",
+        help="batch: compatible runs advance together in batches, spread over the local "
+        "processes (or the Dask workers with --scheduler/--dask-local); pool: one run per task "
+        "on the local processes; dask: one run per task on Dask",
+    )
+    w.add_argument(
+        "--batch-size",
+        type=int,
+        metavar="B",
+        help=f"with --engine batch: runs per batch at most (default: {BATCH_SIZE})",
+    )
+    w.add_argument(
+        "--save-runs",
+        action="store_true",
+        help="with --engine batch: also write each run's full result to OUT/runs/RUN_ID.csv/.json "
+        "(by default only the metrics are kept)",
     )
     w.add_argument(
         "--limit", type=int, help="run at most this many new runs, then stop (default: all)"

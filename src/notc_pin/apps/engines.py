@@ -16,6 +16,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from notc_pin.errors import ConfigError
 
+#: runs per batch unless told (sweep --engine batch, run_batch): most of the gain of batching at
+#: B = 256 with a quarter of its memory (docs/batch.md)
+BATCH_SIZE = 64
+
 
 def cpu_count() -> int:
     """Cores this process may use (affinity-aware)."""

@@ -8,16 +8,13 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from notc_pin.analysis.metrics import payload_metrics, standard_metrics
+from notc_pin.apps.engines import BATCH_SIZE
 from notc_pin.control.paper_law import reference_key
 from notc_pin.errors import ConfigError
 from notc_pin.scenarios.scenario import Built, Scenario, build
 from notc_pin.sim import Result, simulate
 from notc_pin.sim.loop import BatchRun, iter_batch
 from notc_pin.sim.steppers import batch_refusal
-
-#: runs per batch of :func:`run_batch` unless told: most of the gain of batching at B = 256 with
-#: a quarter of its memory (docs/batch.md)
-BATCH_SIZE = 64
 
 
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:

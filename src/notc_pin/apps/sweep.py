@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from notc_pin.apps.engines import Engine, make_engine
+from notc_pin.apps.engines import BATCH_SIZE, Engine, make_engine
 from notc_pin.errors import ConfigError
 from notc_pin.scenarios.catalogue import paper_scenario
 from notc_pin.scenarios.overrides import apply_overrides, check_key
@@ -252,6 +252,61 @@ def run_point(point: Mapping) -> dict:
     """Run one sweep point and return its table row; never raises (a failure is a row)."""
     from notc_pin.apps.runner import run
 
+    row = _row_head(point)
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        sc = scenario_for(point)
+        row["controller_label"] = _label(sc)
+        with np.errstate(all="ignore"):
+            result = run(sc)
+        _row_result(row, result)
+    except Exception as exc:  # a bad draw or a bug: recorded, the sweep goes on
+        _row_error(row, exc)
+    # timings go to the resume log only, not into the table (it must not depend on the engine)
+    row["timing"] = {
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+        "pid": os.getpid(),
+    }
+    return row
+
+
+def run_points(task: tuple[list[Mapping], str | None]) -> list[dict]:
+    """Run a batch of sweep points (``task`` = (points, folder for each run's full result or
+    None)): compatible runs advance together (:func:`notc_pin.apps.runner.run_batch`); one
+    table row per point, as :func:`run_point` gives it; never raises."""
+    from notc_pin.apps.runner import run_batch
+
+    points, save = task
+    rows = [_row_head(p) for p in points]
+    scenarios, where = [], []
+    for k, (point, row) in enumerate(zip(points, rows, strict=True)):
+        try:
+            sc = scenario_for(point)
+        except Exception as exc:
+            _row_error(row, exc)
+            continue
+        row["controller_label"] = _label(sc)
+        scenarios.append(sc)
+        where.append(k)
+    t0, c0 = time.perf_counter(), time.process_time()
+    with np.errstate(all="ignore"):
+        for i, outcome in run_batch(scenarios, batch_size=max(1, len(scenarios))):
+            row = rows[where[i]]
+            if isinstance(outcome, Exception):
+                _row_error(row, outcome)
+                continue
+            _row_result(row, outcome)
+            if save is not None:
+                outcome.save(Path(save) / row["run_id"])
+    n = max(1, len(scenarios))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    for row in rows:  # the batch's time, shared out (resume log only)
+        row["timing"] = {"wall_s": wall / n, "cpu_s": cpu / n, "pid": os.getpid(), "batch": n}
+    return rows
+
+
+def _row_head(point: Mapping) -> dict:
     row = {
         "run_id": point["run_id"],
         "grid": point["grid"],
@@ -260,27 +315,42 @@ def run_point(point: Mapping) -> dict:
         "spec_hash": point["spec_hash"],
     }
     row.update({f"param.{k}": _cell(v) for k, v in sorted(point["params"].items())})
-    t0, c0 = time.perf_counter(), time.process_time()
-    try:
-        sc = scenario_for(point)
-        row["controller_label"] = sc.controller + ("+notc" if sc.notc is not None else "")
-        with np.errstate(all="ignore"):
-            result = run(sc)
-        row["status"] = result.status
-        row["error"] = result.message
-        row.update(flatten_metrics(result.metrics))
-    except Exception as exc:  # a bad draw or a bug: recorded, the sweep goes on
-        row["status"] = "failed"
-        last = traceback.extract_tb(exc.__traceback__)[-1:]
-        where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
-        row["error"] = f"{type(exc).__name__}: {exc}{where}"
-    # timings go to the resume log only, not into the table (it must not depend on the engine)
-    row["timing"] = {
-        "wall_s": time.perf_counter() - t0,
-        "cpu_s": time.process_time() - c0,
-        "pid": os.getpid(),
-    }
     return row
+
+
+def _label(sc: Scenario) -> str:
+    return sc.controller + ("+notc" if sc.notc is not None else "")
+
+
+def _row_result(row: dict, result) -> None:
+    row["status"] = result.status
+    row["error"] = result.message
+    row.update(flatten_metrics(result.metrics))
+
+
+def _row_error(row: dict, exc: BaseException) -> None:
+    row["status"] = "failed"
+    last = traceback.extract_tb(exc.__traceback__)[-1:]
+    where = f" ({Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+    row["error"] = f"{type(exc).__name__}: {exc}{where}"
+
+
+def chunks(points: list, batch_size: int, workers: int) -> list[list]:
+    """``points`` in consecutive chunks of at most ``batch_size``, as even as possible and at
+    least one per worker (so no worker idles while another runs a long tail)."""
+    if not points:
+        return []
+    n = max(1, min(len(points), max(workers, math.ceil(len(points) / batch_size))))
+    if n > workers and n % workers:
+        n += workers - n % workers  # a multiple of the workers: they finish together
+    n = min(n, len(points))
+    size, extra = divmod(len(points), n)
+    out, start = [], 0
+    for k in range(n):
+        stop = start + size + (k < extra)
+        out.append(points[start:stop])
+        start = stop
+    return out
 
 
 def flatten_metrics(metrics: Mapping) -> dict:
@@ -467,8 +537,14 @@ def run_sweep(
     limit: int | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    batch_size: int | None = None,
+    save_runs: bool = False,
 ) -> list[dict]:
-    """Run the points of ``spec`` not yet in ``out``; write table and figure; return all rows."""
+    """Run the points of ``spec`` not yet in ``out``; write table and figure; return all rows.
+
+    ``batch_size``: run compatible points in batches of at most this many on each worker
+    (:func:`run_points`); None: one point per task (:func:`run_point`). ``save_runs``: also
+    write each run's full result to ``out/runs/<run_id>.csv/.json`` (batches only)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "rows.jsonl"
@@ -492,9 +568,17 @@ def run_sweep(
     wanted = {same_as[p["run_id"]] for p in copies} - set(finished)
     queued = {p["run_id"] for p in todo}
     todo += [p for p in points if p["run_id"] in wanted and p["run_id"] not in queued]
+    how = engine.describe()
+    if batch_size is not None:
+        todo.sort(key=lambda p: (p["grid"], p["draw"]))  # a batch: one grid point's draws
+        tasks = chunks(todo, batch_size, engine.workers)
+        save = str(out / "runs") if save_runs else None
+        if save is not None:
+            (out / "runs").mkdir(exist_ok=True)
+        how += f", in batches of up to {batch_size} runs ({len(tasks)} tasks)"
     log(
         f"sweep '{spec.name}': {len(spec)} runs, {len(finished)} already done, "
-        f"{len(todo)} to run on {engine.describe()}"
+        f"{len(todo)} to run on {how}"
         + (
             f"; {len(copies)} repeat the scenario of another grid point (e.g. a learning rate "
             "of a run without NOTC) and copy its row (column same_as)"
@@ -510,14 +594,19 @@ def run_sweep(
     t0 = time.perf_counter()
     n_bad = 0
     with open(log_path, "a", encoding="utf-8") as f:
-        for row in engine.map_unordered(run_point, todo):
-            f.write(json.dumps(row, sort_keys=True) + "\n")
+        if batch_size is None:
+            results = ([row] for row in engine.map_unordered(run_point, todo))
+        else:
+            results = engine.map_unordered(run_points, [(t, save) for t in tasks])
+        for rows in results:
+            for row in rows:
+                f.write(json.dumps(row, sort_keys=True) + "\n")
+                done.append(row)
+                finished[row["run_id"]] = row
+                n_bad += row["status"] != "ok"
             f.flush()
-            done.append(row)
-            finished[row["run_id"]] = row
-            n_bad += row["status"] != "ok"
             if bar is not None:
-                bar.update(1)
+                bar.update(len(rows))
                 bar.set_postfix(failed=n_bad, refresh=False)
         new_rows = done[len(done) - len(todo) :] if todo else []
         for p in copies:
@@ -592,8 +681,29 @@ def not_ok_summary(rows: list[dict], limit: int = 20) -> str:
     return "\n".join(lines)
 
 
+ENGINES = ("batch", "pool", "dask")
+
+
 def sweep_command(args) -> int:
     spec = SweepSpec.load(args.spec, drive=getattr(args, "drive", None))
+    engine_name = getattr(args, "engine", "batch")
+    if engine_name not in ENGINES:
+        raise ConfigError(f"--engine must be one of {list(ENGINES)}, got {engine_name!r}")
+    batch_size = getattr(args, "batch_size", None)
+    if engine_name == "batch":
+        batch_size = BATCH_SIZE if batch_size is None else batch_size
+        if isinstance(batch_size, bool) or batch_size < 1:
+            raise ConfigError(f"--batch-size must be an integer >= 1, got {batch_size!r}")
+    elif batch_size is not None:
+        raise ConfigError(f"--batch-size needs --engine batch (got --engine {engine_name})")
+    else:
+        batch_size = None
+    if getattr(args, "save_runs", False) and engine_name != "batch":
+        raise ConfigError("--save-runs needs --engine batch")
+    if engine_name == "dask" and args.scheduler is None and args.dask_local is None:
+        raise ConfigError("--engine dask needs --scheduler ADDRESS or --dask-local N")
+    if engine_name == "pool" and (args.scheduler is not None or args.dask_local is not None):
+        raise ConfigError("--engine pool runs on local processes: drop --scheduler/--dask-local")
     with make_engine(
         args.workers, args.scheduler, args.dask_local, preload=("notc_pin.apps.sweep",)
     ) as engine:
@@ -604,6 +714,8 @@ def sweep_command(args) -> int:
             limit=args.limit,
             progress=not args.no_progress,
             log=lambda m: print(m, file=sys.stderr, flush=True),
+            batch_size=batch_size,
+            save_runs=getattr(args, "save_runs", False),
         )
     failed = any(r.get("status") == "failed" for r in rows)
     diverged = any(r.get("status") == "diverged" for r in rows)
