@@ -7,7 +7,7 @@ import pytest
 
 from notc_pin.apps.cli import main
 from notc_pin.apps.engines import DaskEngine, InProcess, LocalPool
-from notc_pin.apps.sweep import SweepSpec, read_rows, run_sweep, scenario_for
+from notc_pin.apps.sweep import SweepSpec, chunks, read_rows, run_sweep, scenario_for
 from notc_pin.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -96,9 +96,17 @@ def test_engines_give_identical_tables(spec, tmp_path):
     with DaskEngine(local_workers=2) as local:
         with DaskEngine(address=local.address) as e:  # as with --scheduler ADDRESS
             run_sweep(spec, tmp_path / "c", e, progress=False, log=_quiet)
+    # batched: compatible runs advance together (the bad draws fail alone, the large learning
+    # rates diverge alone inside their batch), in-process, on the pool and on Dask
+    with InProcess() as e:
+        run_sweep(spec, tmp_path / "d", e, progress=False, log=_quiet, batch_size=3)
+    with LocalPool(2) as e:
+        run_sweep(spec, tmp_path / "e", e, progress=False, log=_quiet, batch_size=64)
+    with DaskEngine(local_workers=2) as e:
+        run_sweep(spec, tmp_path / "f", e, progress=False, log=_quiet, batch_size=64)
     ref = (tmp_path / "a" / "results.csv").read_bytes()
-    assert (tmp_path / "b" / "results.csv").read_bytes() == ref
-    assert (tmp_path / "c" / "results.csv").read_bytes() == ref
+    for other in "bcdef":
+        assert (tmp_path / other / "results.csv").read_bytes() == ref, other
     header = ref.decode().splitlines()[0].split(",")
     assert header[:8] == [
         "run_id",
@@ -252,3 +260,36 @@ def test_failed_runs_set_the_exit_status_and_the_summary_says_why():
     ]
     assert _axis_label("rms_em_rad") == "rms_em [rad]"
     assert _axis_label("dist_motor_mean_dwell_after_Nm") == "dist_motor_mean_dwell_after [N m]"
+
+
+def test_batches_are_even_and_keep_every_worker_busy():
+    points = list(range(200))
+    parts = chunks(points, 64, 2)
+    assert [len(c) for c in parts] == [50, 50, 50, 50]  # 4 = ceil(200 / 64), a multiple of 2
+    assert sum(parts, []) == points  # consecutive, nothing lost or repeated
+    assert [len(c) for c in chunks(points, 64, 1)] == [50, 50, 50, 50]
+    assert [len(c) for c in chunks(list(range(5)), 64, 2)] == [3, 2]  # one per worker
+    # ceil(7 / 2) = 4 chunks, rounded up to 6 (a multiple of 3 workers): 7 = 2 + 5 x 1
+    assert [len(c) for c in chunks(list(range(7)), 2, 3)] == [2, 1, 1, 1, 1, 1]
+    assert chunks([], 64, 2) == []
+    assert max(len(c) for c in chunks(list(range(1000)), 64, 2)) <= 64
+
+
+def test_sweep_saves_each_run_only_when_asked(spec, tmp_path):
+    small = SweepSpec.load(_write(tmp_path, SPEC.replace("draws = 4", "draws = 1")))
+    with InProcess() as e:
+        rows = run_sweep(small, tmp_path / "s", e, progress=False, log=_quiet, batch_size=8)
+    assert not (tmp_path / "s" / "runs").exists()
+    with InProcess() as e:
+        run_sweep(
+            small, tmp_path / "t", e, progress=False, log=_quiet, batch_size=8, save_runs=True
+        )
+    saved = sorted(p.name for p in (tmp_path / "t" / "runs").glob("*.csv"))
+    ran = sorted(f"{r['run_id']}.csv" for r in rows if r["status"] != "failed")
+    assert saved == ran and saved
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "spec.toml"
+    p.write_text(text)
+    return p

@@ -924,9 +924,9 @@ def with_preset(
         short = [setup.joints[j].name for j in range(need.size) if need[j] >= i_max[j]]
         if short:
             raise ConfigError(
-                f"drive preset {name!r}: current limit {[round(x, 3) for x in i_max]} A cannot "
-                f"hold joints {short} of robot {setup.name!r} (needs "
-                f"{[round(x, 3) for x in need]} A); set drive.current_limit"
+                f"drive preset {name!r}: current limit {[round(float(x), 3) for x in i_max]} A "
+                f"cannot hold joints {short} of robot {setup.name!r} (needs "
+                f"{[round(float(x), 3) for x in need]} A); set drive.current_limit"
             )
     sensors = realism.sensors
     bank = MotorBank(setup.model_motors)
