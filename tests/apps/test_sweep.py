@@ -276,7 +276,8 @@ def test_batches_are_even_and_keep_every_worker_busy():
 
 
 def test_sweep_saves_each_run_only_when_asked(spec, tmp_path):
-    small = SweepSpec.load(_write(tmp_path, SPEC.replace("draws = 4", "draws = 1")))
+    text = SPEC.split("[random]")[0].replace("draws = 4", "draws = 1")  # no bad draws
+    small = SweepSpec.load(_write(tmp_path, text))
     with InProcess() as e:
         rows = run_sweep(small, tmp_path / "s", e, progress=False, log=_quiet, batch_size=8)
     assert not (tmp_path / "s" / "runs").exists()
@@ -285,8 +286,7 @@ def test_sweep_saves_each_run_only_when_asked(spec, tmp_path):
             small, tmp_path / "t", e, progress=False, log=_quiet, batch_size=8, save_runs=True
         )
     saved = sorted(p.name for p in (tmp_path / "t" / "runs").glob("*.csv"))
-    ran = sorted(f"{r['run_id']}.csv" for r in rows if r["status"] != "failed")
-    assert saved == ran and saved
+    assert saved == sorted(f"{r['run_id']}.csv" for r in rows) and len(saved) == 2
 
 
 def _write(tmp_path, text):
