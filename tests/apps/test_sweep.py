@@ -275,6 +275,7 @@ def test_batches_are_even_and_keep_every_worker_busy():
     assert max(len(c) for c in chunks(list(range(1000)), 64, 2)) <= 64
 
 
+@pytest.mark.slow
 def test_sweep_saves_each_run_only_when_asked(spec, tmp_path):
     text = SPEC.split("[random]")[0].replace("draws = 4", "draws = 1")  # no bad draws
     small = SweepSpec.load(_write(tmp_path, text))
