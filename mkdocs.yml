@@ -73,6 +73,7 @@ nav:
     - Mechanics: mechanics.md
   - Runs at scale:
     - Sweeps: sweeps.md
+    - Batched runs: batch.md
     - Speed and bench: bench.md
   - Developing:
     - Architecture: architecture.md
