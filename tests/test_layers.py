@@ -180,6 +180,7 @@ def test_top_level_names_are_the_layers_public_objects():
     import notc_pin.scenarios.catalogue
     import notc_pin.scenarios.scenario
     import notc_pin.sim
+    import notc_pin.sim.loop
 
     expected = {
         "Result": notc_pin.sim.Result,
@@ -191,6 +192,9 @@ def test_top_level_names_are_the_layers_public_objects():
         "Scenario": notc_pin.scenarios.scenario.Scenario,
         "paper_scenario": notc_pin.scenarios.catalogue.paper_scenario,
         "run": notc_pin.apps.runner.run,
+        "run_batch": notc_pin.apps.runner.run_batch,
+        "simulate_batch": notc_pin.sim.loop.simulate_batch,
+        "BatchRun": notc_pin.sim.loop.BatchRun,
         "plots": notc_pin.analysis.plots,
     }
     for name, obj in expected.items():

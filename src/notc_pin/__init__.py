@@ -6,6 +6,7 @@ use, so ``import notc_pin`` stays light and has no side effects:
 
     import notc_pin as nc
     result = nc.run(nc.paper_scenario("notc-disturbed"))  # simulated, metrics filled
+    results = dict(nc.run_batch(scenarios))  # index -> result: compatible runs batched
 """
 
 from __future__ import annotations
@@ -19,8 +20,11 @@ _EXPORTS = {
     "Scenario": ("notc_pin.scenarios.scenario", "Scenario"),
     "paper_scenario": ("notc_pin.scenarios.catalogue", "paper_scenario"),
     "run": ("notc_pin.apps.runner", "run"),
+    "run_batch": ("notc_pin.apps.runner", "run_batch"),
     "Result": ("notc_pin.sim.results", "Result"),
     "simulate": ("notc_pin.sim.loop", "simulate"),
+    "simulate_batch": ("notc_pin.sim.loop", "simulate_batch"),
+    "BatchRun": ("notc_pin.sim.loop", "BatchRun"),
     "Controller": ("notc_pin.control.base", "Controller"),
     "BuildContext": ("notc_pin.control.registry", "BuildContext"),
     "register_controller": ("notc_pin.control.registry", "register_controller"),
