@@ -198,3 +198,25 @@ def test_clip_tolerance_is_the_half_quantum_the_rounding_never_exceeds(supply, b
     assert not clipped_joints(applied, cmd, spec.clip_tolerance).any()
     over = drive.apply(lim * 1.01, np.zeros(2), None)
     assert clipped_joints(over, lim * 1.01, spec.clip_tolerance).all()
+
+
+def test_a_stacked_drive_applies_each_runs_own_limits():
+    """Drive.stack: rows (B, nv), each as that run's drive alone (supply, current limit, bits)."""
+    from notc_pin.models import DCMotor, MotorBank
+    from notc_pin.sim.drive import Drive
+
+    bank = MotorBank([DCMotor(R=2.0, L=1e-3, K_b=0.05, K_m=0.05, J_m=1e-5, B_m=1e-4, n=50.0)] * 2)
+    specs = [
+        DriveSpec(supply_voltage=24.0, current_limit=3.0, bits=8),
+        DriveSpec(supply_voltage=(6.0, 12.0), current_limit=(1.0, 2.0), bits=8),
+    ]
+    drives = [s.build(bank) for s in specs]
+    both = Drive.stack(drives)
+    rng = np.random.default_rng(0)
+    V, v, i = rng.uniform(-30, 30, (2, 2)), rng.uniform(-1, 1, (2, 2)), rng.uniform(-4, 4, (2, 2))
+    out = both.apply(V, v, i)
+    for k, d in enumerate(drives):
+        np.testing.assert_array_equal(out[k], d.apply(V[k], v[k], i[k]))
+    assert np.all(np.abs(out[1]) <= [6.0, 12.0])
+    with pytest.raises(ConfigError, match="same drive parts"):
+        Drive.stack([drives[0], DriveSpec(supply_voltage=24.0).build(bank)])

@@ -260,3 +260,17 @@ def test_estimator_matrices_reproduce_the_estimators(spec):
     np.testing.assert_allclose(est.get_state(np.zeros(1)), s, rtol=1e-9, atol=1e-12)
     assert SensorSpec().estimator_matrices(TS) is None and not SensorSpec().has_chain
     assert spec.has_chain and SensorSpec(delay_periods=1).has_chain
+
+
+def test_a_delay_of_a_batch_shifts_every_run_by_d_rows():
+    from notc_pin.sim import CommandDelay
+
+    d, B, nv = 3, 4, 2
+    initial = np.arange(B * nv, dtype=float).reshape(B, nv)
+    delay = CommandDelay(d, initial)
+    pushed = [np.full((B, nv), float(k + 100)) + initial for k in range(8)]
+    out = [delay.push(c) for c in pushed]
+    for k in range(d):
+        np.testing.assert_array_equal(out[k], initial)  # the initial command, per run
+    for k in range(d, 8):
+        np.testing.assert_array_equal(out[k], pushed[k - d])
