@@ -312,9 +312,9 @@ def batch_bench(
     log: Callable[[str], None] = print,
 ) -> list[dict]:
     """Time B batched runs of each case (:func:`batch_scenarios`) beside the first ``serial`` of
-    the same runs one after another, in this process; print runs per CPU-second of both, the
-    largest difference between a run alone and in the batch, and ``batched / serial throughput``.
-    """
+    the same runs one after another, in this process (half of them before the batch, half
+    after); print runs per CPU-second of both, the largest difference between a run alone and in
+    the batch, and ``batched / serial throughput``."""
     from notc_pin.scenarios.scenario import build
     from notc_pin.sim.loop import BatchRun, simulate_batch
 
@@ -323,15 +323,22 @@ def batch_bench(
     rows = []
     for name in names:
         scenarios = batch_scenarios(name, B, duration)
-        builds = [build(sc) for sc in scenarios]  # set-up outside the timing, as in bench
         k = min(serial, B)
-        c0 = time.process_time()
-        alone = [
-            simulate(b.plant, b.controller, b.reference, b.settings, **b.loop_options)
-            for b in builds[:k]
-        ]
-        serial_cpu = time.process_time() - c0
-        builds = [build(sc) for sc in scenarios]  # fresh controllers
+
+        def one_by_one(which, scenarios=scenarios):
+            """The runs ``which`` alone, one after another: (results, CPU seconds)."""
+            singles = [build(scenarios[i]) for i in which]  # set-up outside the timing
+            c0 = time.process_time()
+            out = [
+                simulate(b.plant, b.controller, b.reference, b.settings, **b.loop_options)
+                for b in singles
+            ]
+            return out, time.process_time() - c0
+
+        # half of the serial runs before the batch and half after, so that a change in the
+        # machine's load during the batch weighs on both figures alike
+        first_half, cpu_a = one_by_one(range(0, k, 2))
+        builds = [build(sc) for sc in scenarios]
         runs = [
             BatchRun(
                 b.plant,
@@ -347,7 +354,11 @@ def batch_bench(
             runs, first.reference, first.settings, first.loop_options.get("sensors")
         )
         batch_cpu, batch_wall = time.process_time() - c0, time.perf_counter() - t0
-        worst = max(_largest_difference(a, r) for a, r in zip(alone, batch, strict=False))
+        second_half, cpu_b = one_by_one(range(1, k, 2))
+        serial_cpu = cpu_a + cpu_b
+        pairs = [(r, batch[i]) for r, i in zip(first_half, range(0, k, 2), strict=True)]
+        pairs += [(r, batch[i]) for r, i in zip(second_half, range(1, k, 2), strict=True)]
+        worst = max(_largest_difference(a, r) for a, r in pairs)
         row = {
             "case": name,
             "B": B,
