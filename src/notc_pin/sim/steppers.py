@@ -9,6 +9,10 @@ import pinocchio as pin
 from notc_pin.errors import ConfigError, check_positive
 from notc_pin.sim.protocols import RK4Plant
 
+#: Velocity dimensions of one side-by-side model of a batch's arms at most: Pinocchio's Data
+#: holds nv^3 tensors (second-order derivatives), 2 MB at nv = 32, 1 GB at nv = 512.
+SIDE_BY_SIDE_NV = 32
+
 #: The frame convention of every ABA call of the plant: the one ``pinocchio.abaInParallel`` uses,
 #: so a run of a batch and the same run alone compute the same accelerations to the bit.
 ABA_CONVENTION = pin.Convention.WORLD
@@ -268,11 +272,13 @@ def batch_refusal(plant: RK4Plant) -> str | None:
 
 class BatchRK4Stepper:
     """:class:`RK4Stepper` for B runs advancing in lockstep, one plant per run: state and work
-    vectors become rows of arrays (B, nx) and (B, nz); a stage is one matrix product for all runs
-    and one ABA per group of runs sharing a true model, ``pinocchio.abaInParallel`` over a
-    ``ModelPool`` (one ``pin.aba`` per run for runs with a model of their own). The maps are
-    those of :class:`RK4Maps` (shared when the runs' linear parts agree, else one per run); the
-    external torques, friction and model changes are taken per run as in :class:`RK4Stepper`.
+    vectors become rows of arrays (B, nx) and (B, nz); a stage is one matrix-vector product per
+    run (the one :class:`RK4Stepper` makes) and one ABA call per group of runs sharing a true
+    model, ``pinocchio.abaInParallel`` over a ``ModelPool``; runs with a model of their own go
+    through :func:`side_by_side` models of at most :data:`SIDE_BY_SIDE_NV` velocity dimensions,
+    one ``pin.aba`` call each. The maps are those of :class:`RK4Maps` (shared when the runs'
+    linear parts agree, else one per run); the external torques, friction and model changes are
+    taken per run as in :class:`RK4Stepper`.
 
     Attributes as :class:`RK4Stepper` (``x`` (B, nx), ``voltage`` (B, nv),
     ``start_acceleration`` (B, nv)).
@@ -349,11 +355,16 @@ class BatchRK4Stepper:
         # runs with a model of their own: one Pinocchio model of their arms side by side per
         # model index (for each set of change times), so one ABA call advances them all
         self._alone = []
+        per_model = max(1, SIDE_BY_SIDE_NV // nv)  # arms per model (its Data grows as nv^3)
         for p, idx in group_by([p for p, _ in alone], lambda p: tuple(p.change_times)):
             runs = [alone[i] for i in (range(len(alone)) if isinstance(idx, slice) else idx)]
-            rows = np.array([i for _, i in runs])
-            combined = [side_by_side([q.models[k] for q, _ in runs]) for k in range(len(p.models))]
-            self._alone.append((p, rows, [(m, m.createData()) for m in combined]))
+            for start in range(0, len(runs), per_model):
+                part = runs[start : start + per_model]
+                rows = np.array([i for _, i in part])
+                combined = [
+                    side_by_side([q.models[k] for q, _ in part]) for k in range(len(p.models))
+                ]
+                self._alone.append((p, rows, [(m, m.createData()) for m in combined]))
         self._disturbances = [
             (p.disturbance, idx) for p, idx in group_by(plants, lambda p: _pickled(p.disturbance))
         ]
