@@ -765,3 +765,86 @@ def test_spec_home_below_zero_and_sines_limits_on_both_sides():
 
 def test_spec_from_a_partial_table_takes_the_defaults():
     assert reference_from_dict({"type": "spec", "kind": "sines"}) == ReferenceSpec(kind="sines")
+
+
+def _ramp_by_hand(q0, moves, t):
+    """q, q', q'', q''' of dwells and blended ramps, move by move from the blend's closed form:
+    over a blend in, x = tau / tb, v = V (3x^2 - 2x^3), so q gains V tb (x^3 - x^4 / 2); at
+    cruise q has gained V (tb / 2 + tau - tb); over the blend out, w = (D - tau) / tb, it lacks
+    V tb (w^3 - w^4 / 2) of the full V (D - tb)."""
+    out = [np.tile(np.asarray(q0, float), (t.size, 1))] + [np.zeros((t.size, len(q0)))] * 3
+    for m in moves:
+        V, tb, D = np.asarray(m.velocity), m.blend, m.duration
+        tau = (t - m.start)[:, None]
+        x, w = tau / tb, (D - tau) / tb
+        blend_in, cruise = (tau > 0) & (tau < tb), (tau >= tb) & (tau <= D - tb)
+        blend_out, done = (tau > D - tb) & (tau < D), tau >= D
+        pos = np.select(
+            [blend_in, cruise, blend_out, done],
+            [
+                V * tb * (x**3 - x**4 / 2),
+                V * (tau - tb / 2),
+                V * (D - tb) - V * tb * (w**3 - w**4 / 2),
+                V * (D - tb),
+            ],
+        )
+        vel = np.select(
+            [blend_in, cruise, blend_out], [V * (3 * x**2 - 2 * x**3), V, V * (3 * w**2 - 2 * w**3)]
+        )
+        acc = np.select(
+            [blend_in, blend_out], [V / tb * (6 * x - 6 * x**2), -V / tb * (6 * w - 6 * w**2)]
+        )
+        jerk = np.select(
+            [blend_in, blend_out], [V / tb**2 * (6 - 12 * x), V / tb**2 * (6 - 12 * w)]
+        )
+        out = [a + b for a, b in zip(out, (pos, vel, acc, jerk), strict=True)]
+    return out
+
+
+@pytest.mark.parametrize("in_order", [True, False])
+def test_ramp_dwell_many_moves_against_the_closed_form(in_order):
+    """Twenty moves sampled at unsorted times (and at every blend edge and its neighbours): the
+    values match the closed form; in order, the bisection path gives the move-by-move sums bit
+    for bit; out of order (or overlapping) the move-by-move sums are used."""
+    rng = np.random.default_rng(3)
+    moves = [
+        Move(
+            2.0 * k,
+            1.0 + 0.5 * (k % 2),
+            (0.3 * (-1) ** k, -0.1, 0.0 if k % 3 else -0.0),
+            0.1 + 0.05 * (k % 3),
+        )
+        for k in range(20)
+    ]
+    if not in_order:
+        moves = moves[::-1] + [Move(0.5, 1.0, (1.0, 0.0, -0.0), 0.2)]
+    q0 = (0.1, -0.0, -0.0)  # signed zeros: the sums keep the loop's sign of zero
+    ref = RampDwellReference(q0, moves)
+    edges = np.array(
+        [
+            e
+            for m in moves
+            for e in (
+                m.start,
+                m.start + m.blend,
+                m.start + m.duration - m.blend,
+                m.start + m.duration,
+            )
+        ]
+    )
+    t = np.concatenate(
+        [rng.uniform(-1.0, 45.0, 600), edges, np.nextafter(edges, -1e9), np.nextafter(edges, 1e9)]
+    )
+    rng.shuffle(t)
+    got = ref.sample(t)
+    # |V| <= 1 rad/s, tb >= 0.1 s: |q| <= 0.1 + 21 x 1.5 rad, |q'| <= 1 rad/s, |q''| <= 6 |V| / tb
+    # = 60 rad/s^2, |q'''| <= 6 |V| / tb^2 = 600 rad/s^3; the rounding of ~21 terms of a few eps
+    scale = (32.0, 1.0, 60.0, 600.0)
+    for k, (a, b) in enumerate(zip(got, _ramp_by_hand(q0, moves, t), strict=True)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=100 * EPS * scale[k], err_msg=str(k))
+    fast = ref._sample_in_order(t)
+    assert (fast is not None) == in_order
+    if in_order:
+        each = ref._sample_each_move(t)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(fast, each, strict=True))
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(got, each, strict=True))

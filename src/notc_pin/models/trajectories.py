@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
@@ -70,6 +71,38 @@ def _blend_profile(x: np.ndarray) -> tuple[np.ndarray, ...]:
     return x**3 - 0.5 * x**4, 3 * x**2 - 2 * x**3, 6 * x - 6 * x**2, 6 - 12 * x
 
 
+def _move_terms(mv: Move, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A move's terms at the times ``tau`` [s] after its start ((k, 1) array): the position
+    from its blends and from its cruise [rad], the velocity, acceleration and jerk."""
+    V = np.asarray(mv.velocity)
+    tb, D = mv.blend, mv.duration
+    # blend in
+    x = np.clip(tau / tb, 0.0, 1.0)
+    i_in, s_in, ds_in, dds_in = _blend_profile(x)
+    active_in = (tau > 0) & (tau < tb)
+    # cruise
+    cruise = np.clip(tau - tb, 0.0, D - 2 * tb)
+    active_cr = (tau >= tb) & (tau <= D - tb)
+    # blend out, w = (D - tau)/tb from 1 to 0
+    w = np.clip((D - tau) / tb, 0.0, 1.0)
+    i_w, s_w, ds_w, dds_w = _blend_profile(w)
+    active_out = (tau > D - tb) & (tau < D)
+    out_disp = 0.5 - i_w  # integral of s from w to 1
+    return (
+        V * tb * (i_in + out_disp),
+        V * cruise,
+        V * (s_in * active_in + active_cr + s_w * active_out),
+        V / tb * (ds_in * active_in - ds_w * active_out),
+        V / tb**2 * (dds_in * active_in + dds_w * active_out),
+    )
+
+
+def _add_zeros(x: np.ndarray, all_negative: np.ndarray) -> np.ndarray:
+    """``x`` plus a run of signed zeros (IEEE: x unchanged, a zero stays -0.0 only when it is
+    -0.0 and every added zero is -0.0): ``all_negative`` per column."""
+    return np.where((x == 0) & ~(np.signbit(x) & all_negative), 0.0, x)
+
+
 class RampDwellReference(Reference):
     """Dwells joined by blended constant-velocity ramps (the paper's reference)."""
 
@@ -108,34 +141,107 @@ class RampDwellReference(Reference):
     def sample(self, t):
         t_arr = np.asarray(t, dtype=float)
         scalar = t_arr.ndim == 0
-        tt = t_arr.reshape(-1, 1)
+        tt = t_arr.reshape(-1)
+        out = self._sample_in_order(tt) if np.all(np.isfinite(tt)) else None
+        if out is None:
+            out = self._sample_each_move(tt)
+        if scalar:
+            return tuple(a[0] for a in out)
+        return out
+
+    def _sample_each_move(self, tt: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Every move's terms at every time, summed in the moves' order: O(moves x samples)."""
+        tt = tt.reshape(-1, 1)
         q = np.tile(self.q0, (tt.shape[0], 1))
         qd = np.zeros_like(q)
         qdd = np.zeros_like(q)
         qddd = np.zeros_like(q)
         for mv in self.moves:
-            V = np.asarray(mv.velocity)
-            tb, D = mv.blend, mv.duration
-            tau = tt - mv.start
-            # blend in
-            x = np.clip(tau / tb, 0.0, 1.0)
-            i_in, s_in, ds_in, dds_in = _blend_profile(x)
-            active_in = (tau > 0) & (tau < tb)
-            # cruise
-            cruise = np.clip(tau - tb, 0.0, D - 2 * tb)
-            active_cr = (tau >= tb) & (tau <= D - tb)
-            # blend out, w = (D - tau)/tb from 1 to 0
-            w = np.clip((D - tau) / tb, 0.0, 1.0)
-            i_w, s_w, ds_w, dds_w = _blend_profile(w)
-            active_out = (tau > D - tb) & (tau < D)
-            out_disp = 0.5 - i_w  # integral of s from w to 1
-            q = q + V * tb * (i_in + out_disp) + V * cruise
-            qd = qd + V * (s_in * active_in + active_cr + s_w * active_out)
-            qdd = qdd + V / tb * (ds_in * active_in - ds_w * active_out)
-            qddd = qddd + V / tb**2 * (dds_in * active_in + dds_w * active_out)
-        if scalar:
-            return q[0], qd[0], qdd[0], qddd[0]
+            dq_blends, dq_cruise, dqd, dqdd, dqddd = _move_terms(mv, tt - mv.start)
+            q = q + dq_blends + dq_cruise
+            qd = qd + dqd
+            qdd = qdd + dqdd
+            qddd = qddd + dqddd
         return q, qd, qdd, qddd
+
+    def _sample_in_order(self, tt: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """The same sums, bit for bit, in O(samples log samples + moves log samples), when the
+        moves follow one another at the sampled times (None otherwise).
+
+        Sorted by time, the samples where move k is under way (started, not finished) form a
+        slice [lo_k, hi_k), found by bisection with the same floating-point tests as
+        :func:`_move_terms`. When the slices are in the moves' order and disjoint, each sample
+        sees finished moves, then at most one under way, then moves not started: the finished
+        ones give constant terms (their running sum is kept per move), the ones not started
+        give signed zeros, which only set the sign of a zero sum."""
+        moves = self.moves
+        if not moves:
+            return None
+        order = np.argsort(tt, kind="stable")
+        ts = tt[order]
+        lo, hi = [], []
+        for mv in moves:
+            s, D, end_cruise = mv.start, mv.duration, mv.duration - mv.blend
+            lo.append(bisect_left(ts, True, key=lambda t, s=s: t - s > 0))
+            hi.append(bisect_left(ts, True, key=lambda t, s=s: t - s >= D and t - s > end_cruise))
+        if any(hi[k] > lo[k + 1] for k in range(len(moves) - 1)):
+            return None
+        tables = self._in_order_tables()
+        if tables is None:
+            return None
+        prefix, neg = tables
+        n = ts.size
+        outs = [np.empty((n, self.nq)) for _ in range(4)]
+        bounds = [0, *hi]
+        for k in range(len(moves) + 1):  # the dwell before move k (or after the last)
+            a, b = bounds[k], lo[k] if k < len(moves) else n
+            for i in range(4):
+                outs[i][a:b] = _add_zeros(prefix[k][i], neg[k][i])
+        for k, mv in enumerate(moves):  # move k under way
+            if lo[k] == hi[k]:
+                continue
+            tau = ts[lo[k] : hi[k]].reshape(-1, 1) - mv.start
+            terms = _move_terms(mv, tau)
+            sums = (
+                prefix[k][0] + terms[0] + terms[1],
+                *(p + d for p, d in zip(prefix[k][1:], terms[2:], strict=True)),
+            )
+            for i in range(4):
+                outs[i][lo[k] : hi[k]] = _add_zeros(sums[i], neg[k + 1][i])
+        result = []
+        for a in outs:
+            back = np.empty_like(a)
+            back[order] = a
+            result.append(back)
+        return tuple(result)
+
+    def _in_order_tables(self):
+        """Per move k: the sums (q, qd, qdd, qddd) over the moves before k, all finished, and
+        per signal whether every term of the moves from k on, not started, is -0.0."""
+        if getattr(self, "_tables", None) is None:
+            # at tau = +inf (-inf) every clip saturates as after the end (before the start)
+            done = [_move_terms(mv, np.array([[np.inf]])) for mv in self.moves]
+            idle = [_move_terms(mv, np.array([[-np.inf]])) for mv in self.moves]
+            prefix = [(self.q0, *(np.zeros(self.nq) for _ in range(3)))]
+            for d in done:
+                p = prefix[-1]
+                prefix.append(
+                    (
+                        p[0] + d[0][0] + d[1][0],
+                        *(x + y[0] for x, y in zip(p[1:], d[2:], strict=True)),
+                    )
+                )
+            neg = [tuple(np.ones(self.nq, dtype=bool) for _ in range(4))]
+            for z in reversed(idle):
+                if any(np.any(x != 0) for x in z):  # cannot happen: then sum every move
+                    return None
+                signs = (
+                    np.signbit(z[0][0]) & np.signbit(z[1][0]),
+                    *(np.signbit(x[0]) for x in z[2:]),
+                )
+                neg.append(tuple(a & b for a, b in zip(signs, neg[-1], strict=True)))
+            self._tables = (prefix, neg[::-1])
+        return self._tables
 
 
 def paper_reference() -> RampDwellReference:
