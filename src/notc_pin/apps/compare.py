@@ -224,6 +224,8 @@ def run_one(sc: Scenario) -> dict:
         "rms_V": float(np.sqrt(np.mean(res["voltage"] ** 2, axis=0)).max()),
         "peak_V": float(np.abs(res["voltage"]).max()),
         "step_us": 1e6 * ctl.total / max(1, ctl.calls),
+        "clipped_s": max(res.metrics.get("saturated_time_s", [math.nan])),
+        "peak_cmd_V": float(np.abs(res["v_cmd"]).max()) if "v_cmd" in res else math.nan,
         "wall_s": wall,
         "message": res.message,
     }
@@ -244,6 +246,11 @@ COLUMNS = (
     ("peak_V", "peak V [V]"),
     ("step_us", "step [us]"),
 )
+
+
+DRIVE_COLUMNS = ("clipped_s", "peak_cmd_V")
+"""compare.csv only: the time [s] the drive clipped the command (worst joint; nan without a
+supply) and the peak |v_cmd| [V] (nan when the loop logs no command)."""
 
 
 def _fmt(key: str, x: float) -> str:
@@ -345,7 +352,8 @@ def compare(
 
 
 def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
-    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s", "message"]
+    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], *DRIVE_COLUMNS]
+    keys += ["wall_s", "message"]
     lines = [",".join(keys)]
     for r in rows:
         cells = [csv_cell(r[k]) if isinstance(r[k], float) else str(r[k]) for k in keys[:-1]]
