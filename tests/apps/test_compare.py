@@ -1,12 +1,15 @@
 """`compare` on the hand-written arms (no diverged row) and its report of diverged runs."""
 
+import inspect
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from notc_pin.apps.cli import main
-from notc_pin.apps.compare import compare
+from notc_pin.apps.compare import TimedController, compare
+from notc_pin.control.base import Controller
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -62,3 +65,39 @@ def test_diverged_run_shows_its_reason_and_fails_the_command(tmp_path, capsys):
     assert out.err.startswith("1 of 1 runs did not end ok")
     argv[-1] = str(tmp_path / "b")
     assert main([*argv, "--allow-diverged"]) == 0
+
+
+class _Hooked(Controller):
+    """A constant command that records the loop's optional calls."""
+
+    def __init__(self):
+        super().__init__(nv=1)
+        self.calls = []
+
+    def reset(self):
+        pass
+
+    def step(self, t, q, v):
+        return np.array([30.0])
+
+    def prepare(self, times):
+        self.calls.append(("prepare", len(times)))
+
+    def applied(self, voltage, command=None):
+        self.calls.append(("applied", float(voltage[0]), float(command[0])))
+
+
+class _Plain(_Hooked):
+    applied = None  # no hook: the loop must find none
+
+
+def test_timed_controller_passes_the_drive_hooks_to_the_controller():
+    """Under a drive the loop calls ``applied`` (anti-windup, NOTC's freeze): the timing
+    wrapper of compare must offer the controller's own hook, with its ``command`` parameter."""
+    inner = _Hooked()
+    timed = TimedController(inner)
+    timed.prepare(np.zeros(3))
+    timed.applied(np.array([24.0]), np.array([30.0]))
+    assert inner.calls == [("prepare", 3), ("applied", 24.0, 30.0)]
+    assert "command" in inspect.signature(timed.applied).parameters
+    assert getattr(TimedController(_Plain()), "applied", None) is None

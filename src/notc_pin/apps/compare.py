@@ -138,11 +138,15 @@ def _names(
 
 
 class TimedController(Controller):
-    """Wraps a controller and measures the wall time of each ``step`` [s]."""
+    """Wraps a controller and measures the wall time of each ``step`` [s]; its optional hooks
+    (``prepare``, ``applied``) are the inner controller's own."""
 
     def __init__(self, inner: Controller) -> None:
         super().__init__()
         self.inner = inner
+        self.prepare = inner.prepare
+        if hasattr(inner, "applied"):  # the loop looks for it and reads its signature
+            self.applied = inner.applied
         self.nv = inner.nv
         self.signal_names = inner.signal_names
         self.scalar_signal_names = inner.scalar_signal_names
