@@ -138,11 +138,15 @@ def _names(
 
 
 class TimedController(Controller):
-    """Wraps a controller and measures the wall time of each ``step`` [s]."""
+    """Wraps a controller and measures the wall time of each ``step`` [s]; its optional hooks
+    (``prepare``, ``applied``) are the inner controller's own."""
 
     def __init__(self, inner: Controller) -> None:
         super().__init__()
         self.inner = inner
+        self.prepare = inner.prepare
+        if hasattr(inner, "applied"):  # the loop looks for it and reads its signature
+            self.applied = inner.applied
         self.nv = inner.nv
         self.signal_names = inner.signal_names
         self.scalar_signal_names = inner.scalar_signal_names
@@ -224,6 +228,8 @@ def run_one(sc: Scenario) -> dict:
         "rms_V": float(np.sqrt(np.mean(res["voltage"] ** 2, axis=0)).max()),
         "peak_V": float(np.abs(res["voltage"]).max()),
         "step_us": 1e6 * ctl.total / max(1, ctl.calls),
+        "clipped_s": max(res.metrics.get("saturated_time_s", [math.nan])),
+        "peak_cmd_V": float(np.abs(res["v_cmd"]).max()) if "v_cmd" in res else math.nan,
         "wall_s": wall,
         "message": res.message,
     }
@@ -244,6 +250,11 @@ COLUMNS = (
     ("peak_V", "peak V [V]"),
     ("step_us", "step [us]"),
 )
+
+
+DRIVE_COLUMNS = ("clipped_s", "peak_cmd_V")
+"""compare.csv only: the time [s] the drive clipped the command (worst joint; nan without a
+supply) and the peak |v_cmd| [V] (nan when the loop logs no command)."""
 
 
 def _fmt(key: str, x: float) -> str:
@@ -345,7 +356,8 @@ def compare(
 
 
 def _write_tables(rows: list[dict], out: Path, setup: RobotSetup) -> None:
-    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], "wall_s", "message"]
+    keys = ["scenario", "controller", "status", *[k for k, _ in COLUMNS], *DRIVE_COLUMNS]
+    keys += ["wall_s", "message"]
     lines = [",".join(keys)]
     for r in rows:
         cells = [csv_cell(r[k]) if isinstance(r[k], float) else str(r[k]) for k in keys[:-1]]
