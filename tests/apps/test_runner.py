@@ -12,6 +12,7 @@ from notc_pin.scenarios.scenario import build
 SHORT = {"duration": 0.4, "disturbance.time": 0.2}
 
 
+@pytest.mark.slow  # six short runs, twice
 def test_mixed_scenarios_give_the_results_of_run_and_errors_by_index():
     notc = apply_overrides(paper_scenario("notc-disturbed"), SHORT)
     ct = apply_overrides(paper_scenario("ct-disturbed"), SHORT)

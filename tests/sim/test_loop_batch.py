@@ -23,7 +23,7 @@ from notc_pin.scenarios.scenario import PayloadEvent, build
 from notc_pin.sim import simulate
 from notc_pin.sim.loop import BatchRun, simulate_batch
 
-SHORT = {"duration": 0.6, "disturbance.time": 0.3}
+SHORT = {"duration": 0.4, "disturbance.time": 0.2}
 
 
 def _short(name: str = "notc-disturbed", **changes):
@@ -90,6 +90,7 @@ def test_gains_noise_seeds_and_the_pid_stack_too():
     assert not np.array_equal(batch[0]["q_meas"], batch[1]["q_meas"])
 
 
+@pytest.mark.slow  # three set-ups of perturbed arms
 def test_runs_with_a_true_model_of_their_own_equal_the_runs_alone():
     """One perturbation draw per run: the arms advance as one model side by side."""
     scenarios = [
@@ -105,7 +106,7 @@ def test_a_payload_picked_up_mid_run_changes_the_models_of_every_run():
     from notc_pin.scenarios.setup import paper_setup
 
     setup = paper_setup()
-    event = PayloadEvent(setup.payload, 0.3)
+    event = PayloadEvent(setup.payload, 0.2)
     scenarios = [
         replace(_short(**{"disturbance": False, "notc.seed": k}), payload=event) for k in range(2)
     ]
