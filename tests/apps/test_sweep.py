@@ -294,3 +294,15 @@ def _write(tmp_path, text):
     p = tmp_path / "spec.toml"
     p.write_text(text)
     return p
+
+
+def test_grid_labels_name_grid_parameters_not_drawn_ones():
+    from notc_pin.apps.sweep import grid_labels
+
+    rows = [  # completion order: grid 1's first row is another draw than grid 0's
+        {"grid": 1, "draw": 3, "controller_label": "ct", "param.notc": False, "param.m": 1.31},
+        {"grid": 0, "draw": 0, "controller_label": "ct+notc", "param.notc": True, "param.m": 1.07},
+        {"grid": 0, "draw": 3, "controller_label": "ct+notc", "param.notc": True, "param.m": 1.31},
+        {"grid": 1, "draw": 0, "controller_label": "ct", "param.notc": False, "param.m": 1.07},
+    ]
+    assert grid_labels(rows) == {0: "ct+notc, notc=true", 1: "ct, notc=false"}

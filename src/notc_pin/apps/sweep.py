@@ -462,10 +462,16 @@ def grid_labels(rows: list[dict]) -> dict[int, str]:
     """grid index -> a short label: the controller and the grid parameters that vary (the NOTC
     ones only for runs with NOTC)."""
     by_grid: dict[int, dict] = {}
+    values: dict[tuple[int, str], set] = {}
     for r in rows:
         by_grid.setdefault(r["grid"], r)
+        for k in r:
+            if k.startswith("param."):
+                values.setdefault((r["grid"], k), set()).add(_fmt(r.get(k)))
     params = sorted({k for r in by_grid.values() for k in r if k.startswith("param.")})
-    varying = [k for k in params if len({_fmt(r.get(k)) for r in by_grid.values()}) > 1]
+    # a grid parameter is one value per grid point (a drawn one varies within a grid point)
+    fixed = [k for k in params if all(len(values.get((g, k), {""})) == 1 for g in by_grid)]
+    varying = [k for k in fixed if len({_fmt(r.get(k)) for r in by_grid.values()}) > 1]
     out = {}
     for g, r in sorted(by_grid.items()):
         label = str(r.get("controller_label") or r.get("scenario"))
