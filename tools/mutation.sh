@@ -3,7 +3,14 @@
 #
 #   tools/mutation.sh              # every core module of [tool.mutmut] in pyproject.toml
 #   tools/mutation.sh models/gears # one module (a path below src/notc_pin, without .py)
+#   tools/mutation.sh sim/plant sim/friction   # several modules
 #
+# With module arguments only those files are mutated: `only_mutate` of [tool.mutmut] is set to
+# them in pyproject.toml for the run (restored on exit, also on failure or Ctrl-C), so mutmut does
+# not first write the mutants of every core module. Each mutant runs only the tests of the
+# selection that call the mutated function (mutmut maps them in its first, stats, run). A run cut
+# short goes on where it stopped when started again with the same modules (verdicts are kept in
+# mutants/; a different set of modules starts afresh). LOG=file keeps mutmut's own output.
 # Runs `mutmut run` in a copy of the tree (mutmut's mutants/ folder), then prints the score per
 # module: killed / checked, where checked counts every mutant that was run or had no test to run
 # (a mutant no test covers counts as surviving; skipped and unchecked ones are left out), and
@@ -13,11 +20,31 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 py=${PYTHON:-.venv/bin/python}
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}  # small matrices: threads only cost time
-args=()
+for m in "$@"; do
+  [ -f "src/notc_pin/$m.py" ] || { echo "no module src/notc_pin/$m.py" >&2; exit 2; }
+done
+# mutmut keeps its test map and verdicts in mutants/; made for another set of modules they would
+# leave the new modules' mutants without tests, so a different set starts afresh
+modules="${*:-all}"
+if [ -d mutants ] && [ "$(cat mutants/.modules 2>/dev/null || echo all)" != "$modules" ]; then rm -rf mutants; fi
 if [ $# -gt 0 ]; then
-  for m in "$@"; do args+=("notc_pin.${m//\//.}.*"); done
+  saved=$(mktemp)
+  cp pyproject.toml "$saved"
+  trap 'cp "$saved" pyproject.toml; rm -f "$saved"' EXIT
+  trap 'exit 130' INT TERM
+  "$py" - "$@" <<'EOF'
+import re, sys
+path = "pyproject.toml"
+text = open(path, encoding="utf-8").read()
+files = "".join(f'\n    "src/notc_pin/{m}.py",' for m in sys.argv[1:])
+new, n = re.subn(r"(?ms)^only_mutate = \[.*?^\]", f"only_mutate = [{files}\n]", text, count=1)
+if n != 1:
+    sys.exit("pyproject.toml: no only_mutate list in [tool.mutmut]")
+open(path, "w", encoding="utf-8").write(new)
+EOF
 fi
-"$py" -m mutmut run --max-children "${JOBS:-2}" "${args[@]}" >/dev/null 2>&1 || true
+mkdir -p mutants && echo "$modules" >mutants/.modules
+"$py" -m mutmut run --max-children "${JOBS:-2}" >"${LOG:-/dev/null}" 2>&1 || true
 "$py" -m mutmut results --all true 2>/dev/null | "$py" -c '
 import collections, re, sys
 score = collections.defaultdict(collections.Counter)
