@@ -9,6 +9,7 @@ from closed_form import NOMINAL, TRUE, Arm, coriolis, gravity, kinetic_energy, m
 from closed_form import potential_energy as closed_potential
 from mech_helpers import LINKS, arm, link_inertia, motors
 
+from notc_pin.errors import ConfigError
 from notc_pin.models import (
     LinkPerturbation,
     Perturbation,
@@ -22,7 +23,9 @@ from notc_pin.sim import (
     JointElasticity,
     JointFriction,
     LuGreFriction,
+    ManifoldStepper,
     Plant,
+    RK4Stepper,
     SineTorque,
     StepTorque,
     SumTorque,
@@ -556,3 +559,147 @@ def test_elastic_link_follows_a_model_change():
         np.testing.assert_allclose(
             p.derivative(t, x, np.zeros(1))[1], k * 0.01 / inertia, rtol=1e-10
         )
+
+
+@pytest.mark.parametrize("width", [0.0, 0.02])
+def test_initial_state_of_elastic_joints_by_hand(width):
+    """Vertical link, elastic joint (with backlash): x0 = (q, 0, V / R, q + delta, 0), the spring
+    holding gravity: k dz(delta) = g(q) = -m g_0 c cos q, so delta = g / k + sign(g) b / 2."""
+    k = 300.0
+    p = Plant(
+        arm(1, vertical_plane=True),
+        motors(1),
+        elasticity=JointElasticity((k,), (0.1,)),
+        backlash=Backlash((width,)),
+    )
+    mass, c = LINKS[0][:2]
+    q, V = 0.3, 1.5
+    g = -mass * 9.81 * c * np.cos(q)
+    delta = g / k + np.sign(g) * width / 2
+    # state layout (q, v, i, q_m, w_m); the test motors have R = 2 ohm
+    want = np.array([q, 0.0, V / 2.0, q + delta, 0.0])
+    np.testing.assert_allclose(p.initial_state([q], [V]), want, rtol=1e-12, atol=1e-15)
+    with pytest.raises(ConfigError, match=r"^initial q must have 1 entries, got shape \(2,\)$"):
+        p.initial_state(np.zeros(2), np.zeros(1))
+
+
+def test_linear_part_refuses_each_nonlinear_mechanism_alone():
+    """A continuous joint (nq != nv), LuGre friction and backlash each make the dynamics
+    nonlinear in x: linear_part refuses each one on its own, with one message."""
+    link = arm(1, vertical_plane=False)
+    el = JointElasticity((300.0,), (0.1,))
+    plants = (
+        Plant(_wheel(), motors(1)),
+        Plant(link, motors(1), friction_model=_lugre_1()),
+        Plant(link, motors(1), elasticity=el, backlash=Backlash((0.01,))),
+    )
+    msg = r"^linear_part needs nq == nv, no LuGre friction and no backlash$"
+    for p in plants:
+        with pytest.raises(ConfigError, match=msg):
+            p.linear_part()
+    assert Plant(link, motors(1), elasticity=el).linear_part()[0].shape == (5, 5)
+
+
+def test_model_at_counts_every_change_passed():
+    """Two model changes (at 0.1 and 0.2 s): the model in force is the k-th after k switches."""
+    base = arm(1, vertical_plane=False)
+    p = Plant(
+        base,
+        motors(1),
+        model_changes=((0.1, _heavier(base, 0.02)), (0.2, _heavier(base, 0.05))),
+    )
+    assert len(p.models) == 3
+    for t, k, extra in ((0.05, 0, 0.0), (0.15, 1, 0.02), (0.3, 2, 0.05)):
+        model, data = p.model_at(t)
+        assert model is p.models[k] and data is p.datas[k]
+        np.testing.assert_allclose(
+            model.inertias[1].inertia[2, 2] - base.inertias[1].inertia[2, 2], extra, atol=1e-15
+        )
+
+
+def test_make_state_refuses_a_wrong_q_size():
+    p = Plant(arm(2, vertical_plane=False), motors(2))
+    with pytest.raises(ConfigError, match=r"^initial q must have 2 entries, got shape \(3,\)$"):
+        p.make_state(np.zeros(3))
+
+
+def test_stepper_is_the_linear_map_one_folding_the_period_or_the_general_one():
+    """Rigid 2-joint arm: RK4Stepper with the whole period folded (block_for(2, m) = m, 1 by
+    default); LuGre friction or backlash: ManifoldStepper."""
+    link2 = arm(2, vertical_plane=True)
+    p = Plant(link2, motors(2))
+    default, five = p.stepper(2e-4), p.stepper(2e-4, 5)
+    assert isinstance(default, RK4Stepper) and isinstance(five, RK4Stepper)
+    assert (default.block, five.block, five.h) == (1, 5, 2e-4)
+    link = arm(1, vertical_plane=False)
+    el = JointElasticity((300.0,), (0.1,))
+    for other in (
+        Plant(link, motors(1), friction_model=_lugre_1()),
+        Plant(link, motors(1), elasticity=el, backlash=Backlash((0.01,))),
+    ):
+        assert isinstance(other.stepper(2e-4, 5), ManifoldStepper)
+
+
+def _wheel() -> pin.Model:
+    """One continuous joint (q = (cos th, sin th): nq = 2, nv = 1)."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    model.appendBodyToJoint(1, pin.Inertia.FromCylinder(1.0, 0.1, 0.05), pin.SE3.Identity())
+    return model
+
+
+def test_plant_refuses_motors_and_model_changes_of_another_size():
+    link = arm(1, vertical_plane=False)
+    msg = r"^MotorBank has 2 motors but the true model has 1 joints \(nv\); give one DCMotor"
+    with pytest.raises(ConfigError, match=msg):
+        Plant(link, motors(2))
+    # the same nv but another nq is another joint layout too
+    with pytest.raises(ConfigError, match=r"^model change at t=0.1 s has a different joint count$"):
+        Plant(link, motors(1), model_changes=((0.1, _wheel()),))
+
+
+def test_plant_refuses_model_change_times_that_do_not_increase_and_misfit_friction():
+    link = arm(1, vertical_plane=False)
+    m = _heavier(link, 0.01)
+    for times in ((0.1, 0.1), (0.1, 0.2, 0.3, 0.25)):
+        with pytest.raises(ConfigError, match=r"^model change times must increase$"):
+            Plant(link, motors(1), model_changes=tuple((t, m) for t in times))
+    ok = Plant(link, motors(1), model_changes=((0.1, m), (0.2, m), (0.3, m)))
+    assert ok.change_times == [0.1, 0.2, 0.3]
+    fric = JointFriction((0.1, 0.1), (0.2, 0.2))
+    with pytest.raises(ConfigError, match=r"^JointFriction has 2 joints, the model has 1$"):
+        Plant(link, motors(1), friction=fric)
+
+
+def test_plant_refusals_of_the_mechanics_name_the_culprit():
+    """Each refusal of a mechanism that does not fit, word for word."""
+    link, mb = arm(1, vertical_plane=False), motors(1)
+    el1, el2 = JointElasticity((300.0,), (0.1,)), JointElasticity((300.0,) * 2, (0.1,) * 2)
+    cases = (
+        (
+            dict(friction=JointFriction((0.1,), (0.1,)), friction_model=_lugre_1()),
+            "give either friction or friction_model to the Plant, not both",
+        ),
+        (
+            dict(friction_model=JointFriction((0.1,), (0.1,))),
+            "friction_model must be a StribeckFriction or LuGreFriction, got JointFriction",
+        ),
+        (
+            dict(backlash=Backlash((0.01,))),
+            "backlash needs elasticity: a gap in a rigid gear transmits no defined torque, give "
+            "a JointElasticity (a stiff spring if the gear is stiff)",
+        ),
+        (
+            dict(friction_model=LuGreFriction(**{k: (v, v) for k, v in LUGRE_1.items()})),
+            "friction_model has 2 joints, the model has 1",
+        ),
+        (dict(elasticity=el2), "elasticity has 2 joints, the model has 1"),
+        (
+            dict(elasticity=el1, backlash=Backlash((0.01, 0.01))),
+            "backlash has 2 joints, the model has 1",
+        ),
+    )
+    for kwargs, msg in cases:
+        with pytest.raises(ConfigError) as err:
+            Plant(link, mb, **kwargs)
+        assert str(err.value) == msg
