@@ -11,6 +11,9 @@
 # selection that call the mutated function (mutmut maps them in its first, stats, run). A run cut
 # short goes on where it stopped when started again with the same modules (verdicts are kept in
 # mutants/; a different set of modules starts afresh). LOG=file keeps mutmut's own output.
+# TESTS="tests/sim/test_plant.py ..." runs the mutants against those test files only (their fast
+# tests) instead of the selection of [tool.mutmut]: a lower bound of the score, much quicker for
+# a module that slow set-ups (e.g. the stability check) call from many test files.
 # Runs `mutmut run` in a copy of the tree (mutmut's mutants/ folder), then prints the score per
 # module: killed / checked, where checked counts every mutant that was run or had no test to run
 # (a mutant no test covers counts as surviving; skipped and unchecked ones are left out), and
@@ -23,27 +26,41 @@ export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}  # small matrices: thread
 for m in "$@"; do
   [ -f "src/notc_pin/$m.py" ] || { echo "no module src/notc_pin/$m.py" >&2; exit 2; }
 done
-# mutmut keeps its test map and verdicts in mutants/; made for another set of modules they would
-# leave the new modules' mutants without tests, so a different set starts afresh
+# mutmut keeps its test map and verdicts in mutants/; made for another set of modules or tests
+# they would leave the new modules' mutants without tests, so a different set starts afresh
 modules="${*:-all}"
-if [ -d mutants ] && [ "$(cat mutants/.modules 2>/dev/null || echo all)" != "$modules" ]; then rm -rf mutants; fi
-if [ $# -gt 0 ]; then
+tests=${TESTS:-}
+marker="$modules${tests:+ | $tests}"
+if [ -d mutants ] && [ "$(cat mutants/.modules 2>/dev/null || echo all)" != "$marker" ]; then rm -rf mutants; fi
+if [ $# -gt 0 ] || [ -n "$tests" ]; then
   saved=$(mktemp)
   cp pyproject.toml "$saved"
   trap 'cp "$saved" pyproject.toml; rm -f "$saved"' EXIT
   trap 'exit 130' INT TERM
-  "$py" - "$@" <<'EOF'
-import re, sys
+  TESTS="$tests" "$py" - "$@" <<'EOF'
+import os, re, sys
 path = "pyproject.toml"
 text = open(path, encoding="utf-8").read()
-files = "".join(f'\n    "src/notc_pin/{m}.py",' for m in sys.argv[1:])
-new, n = re.subn(r"(?ms)^only_mutate = \[.*?^\]", f"only_mutate = [{files}\n]", text, count=1)
-if n != 1:
-    sys.exit("pyproject.toml: no only_mutate list in [tool.mutmut]")
-open(path, "w", encoding="utf-8").write(new)
+
+
+def narrow(text, key, items):
+    lines = "".join(f'\n    "{x}",' for x in items)
+    new, n = re.subn(rf"(?ms)^{key} = \[.*?^\]", f"{key} = [{lines}\n]", text, count=1)
+    if n != 1:
+        sys.exit(f"pyproject.toml: no {key} list in [tool.mutmut]")
+    return new
+
+
+if sys.argv[1:]:
+    text = narrow(text, "only_mutate", [f"src/notc_pin/{m}.py" for m in sys.argv[1:]])
+if os.environ["TESTS"]:
+    text = narrow(
+        text, "pytest_add_cli_args_test_selection", [*os.environ["TESTS"].split(), "-m", "not slow"]
+    )
+open(path, "w", encoding="utf-8").write(text)
 EOF
 fi
-mkdir -p mutants && echo "$modules" >mutants/.modules
+mkdir -p mutants && echo "$marker" >mutants/.modules
 "$py" -m mutmut run --max-children "${JOBS:-2}" >"${LOG:-/dev/null}" 2>&1 || true
 "$py" -m mutmut results --all true 2>/dev/null | "$py" -c '
 import collections, re, sys
