@@ -517,3 +517,94 @@ def test_stability_check_sees_the_compensator_of_the_notc_entry():
     (_, r_ct), (_, r_notc) = chk.nominal
     assert r_ct < 1.0 < r_notc
     assert [k for k, _ in chk.radius] == ["ct", "notc"]
+
+
+def test_event_time_is_the_step_else_a_later_payload():
+    from notc_pin.models import Payload
+    from notc_pin.scenarios.scenario import PayloadEvent, StepDisturbance
+
+    step = StepDisturbance(time=3.0)
+    late, carried = PayloadEvent(Payload("tool", 0.5), 2.0), PayloadEvent(Payload("tool", 0.5))
+    assert setup_mod.event_time(step, late) == 3.0  # the step wins
+    assert setup_mod.event_time(None, late) == 2.0
+    assert setup_mod.event_time(None, carried) is None  # carried from the start: no event
+    assert setup_mod.event_time(None, None) is None
+
+
+def test_friction_rule_is_two_and_one_percent_of_the_effort_limit():
+    """Coulomb 0.02 and viscous 0.01 (per rad/s) times the effort limit; a joint without a
+    finite limit > 0 is named."""
+    from mech_helpers import arm
+
+    model = arm(2, vertical_plane=True)
+    model.effortLimit = np.array([50.0, 20.0])
+    f = setup_mod.friction_rule(model)
+    assert f.coulomb == pytest.approx((1.0, 0.4), rel=1e-15)
+    assert f.viscous == pytest.approx((0.5, 0.2), rel=1e-15)
+    for bad, names in (([0.0, 20.0], [0]), ([50.0, np.inf], [1]), ([-1.0, np.nan], [0, 1])):
+        model.effortLimit = np.array(bad)
+        with pytest.raises(ConfigError) as err:
+            setup_mod.friction_rule(model)
+        assert (
+            str(err.value)
+            == f"joints {names} have no effort limit > 0; the friction rule needs one"
+        )
+
+
+def test_holding_current_of_the_paper_arm_by_hand():
+    """Paper arm, true links (closed form) with the 0.5 kg payload at the tool tip (a point mass:
+    m_p g (a1 cos q1 + a2 cos q12, a2 cos q12)) and the -2 N m step: the largest of |g| and
+    |g - tau_step| over the check configurations, divided by n K_m of the true motors."""
+    from closed_form import TRUE
+
+    s = paper_setup(check=False)
+    ref = paper_reference()
+    worst = np.zeros(2)
+    for q in ref.sample_grid(np.array([0.0, 10.0 / 3.0, 20.0 / 3.0]))[0]:
+        c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+        g = gravity(TRUE, q) + 0.5 * 9.81 * np.array([TRUE.a1 * c1 + TRUE.a2 * c12, TRUE.a2 * c12])
+        worst = np.maximum(worst, np.maximum(np.abs(g), np.abs(g + 2.0)))
+    gain = np.array([n * paper_motor(True, n).K_m for n in (88.0, 210.0)])
+    np.testing.assert_allclose(setup_mod.holding_current(s), worst / gain, rtol=1e-9)
+
+
+def test_setup_of_a_scenario_takes_its_robot_gains_timing_events_and_record(monkeypatch):
+    """The set-up rebuilt from a scenario (the inputs of the redesign under a preset): the
+    scenario's own values, given here by hand (the joint table, tested above, is stubbed to
+    record its inputs)."""
+    from notc_pin.models import Payload
+    from notc_pin.scenarios.scenario import NOTCConfig, PayloadEvent, StepDisturbance
+
+    s = paper_setup(check=False)
+    calls = []
+    monkeypatch.setattr(setup_mod, "_joints", lambda *args: calls.append(args) or s.joints)
+    notc = NOTCConfig(hidden=5)
+    sc = s.scenario(
+        "x",
+        kp=(6.0, 8.0),
+        kd=(4.0, 0.3),
+        Ts=2e-3,
+        h=5e-4,
+        duration=12.0,
+        notc=notc,
+        disturbance=StepDisturbance(3.0, (-1.0, 0.5)),
+        payload=PayloadEvent(Payload("tool", 0.3), 4.0),
+    )
+    r = setup_mod._setup_of(sc)
+    robot, true_m, model_m, kp, kd, ref, Ts, duration = calls[-1]
+    assert robot.nv == 2 and (true_m, model_m) == (s.true_motors, s.model_motors)
+    assert (kp, kd, Ts, duration) == ((6.0, 8.0), (4.0, 0.3), 2e-3, 12.0)
+    assert ref.sample(0.0)[0].shape == (2,)
+    assert (r.name, r.urdf, r.joints, r.perturbation) == ("paper", s.urdf, s.joints, s.perturbation)
+    assert (r.Ts, r.h, r.duration, r.notc) == (2e-3, 5e-4, 12.0, notc)
+    assert (r.step_torque, r.step_time) == ((-1.0, 0.5), 3.0)
+    assert (r.payload.mass, r.payload_time) == (0.3, 4.0)
+    assert r.q0 == (0.0, 0.0) and r.windows == sc.windows and r.friction == sc.friction
+    assert r.design == {"rule": "paper values (given)"} and r.reference is sc.reference
+    # no events; the record's compensator when the scenario has none; a Reference is fixed
+    ref = paper_reference()
+    bare = s.scenario("y", reference=ref)
+    bare = bare.with_(notc=None, setup=dict(bare.setup, name="mine"))
+    r = setup_mod._setup_of(bare)
+    assert (r.step_torque, r.step_time, r.payload, r.payload_time) == ((0.0, 0.0), 0.0, None, 0.0)
+    assert r.name == "mine" and r.notc == setup_mod.PAPER_NOTC and r.reference() is ref
