@@ -315,3 +315,23 @@ def test_lugre_bristle_rate_and_torque_by_hand():
     np.testing.assert_allclose(f.bristle_rate(v, z), rate, rtol=1e-14)
     zr = np.array([0.5, -0.7])
     np.testing.assert_allclose(f.torque(v, z, zr), -(SIGMA0 * z + SIGMA1 * zr + FV * v), rtol=1e-15)
+
+
+def test_joint_and_stribeck_friction_refusals_word_for_word():
+    for args, msg in (
+        (
+            (("a",), (0.1,)),
+            "JointFriction.viscous [N m s/rad] must be a vector of numbers, got ('a',)",
+        ),
+        (((0.1,), ("a",)), "JointFriction.coulomb [N m] must be a vector of numbers, got ('a',)"),
+        (((0.1, 0.1), (0.1,)), "JointFriction.viscous and .coulomb must have the same size"),
+        (((0.1,), (0.1,), 0.0), "JointFriction.smoothing [rad/s] must be > 0, got 0.0"),
+    ):
+        with pytest.raises(ConfigError) as err:
+            JointFriction(*args)
+        assert str(err.value) == msg
+    # v_s must be > 0 (it divides v), unlike the levels, which may be 0
+    with pytest.raises(ConfigError) as err:
+        StribeckFriction((0.1,), (0.2,), (0.0,), (0.0,))
+    assert str(err.value) == "StribeckFriction.stribeck_velocity[0] [rad/s] must be > 0, got 0.0"
+    assert StribeckFriction((0.0,), (0.0,), (0.01,), (0.0,)).nv == 1
