@@ -198,3 +198,43 @@ def test_clip_tolerance_is_the_half_quantum_the_rounding_never_exceeds(supply, b
     assert not clipped_joints(applied, cmd, spec.clip_tolerance).any()
     over = drive.apply(lim * 1.01, np.zeros(2), None)
     assert clipped_joints(over, lim * 1.01, spec.clip_tolerance).all()
+
+
+def test_drive_apply_by_hand_on_one_motor():
+    """Test motor R = 2 ohm, K_b n = 2.5 V s/rad, i_max = 1 A, joint speed 0.4 rad/s: back-EMF
+    1 V, R i_max = 2 V. Reduced model: V in [1 - 2, 1 + 2]; full model: a current at the limit
+    pushed further gets V = R i_max sign(i) + K_b n v; integer commands are taken as floats."""
+    from mech_helpers import motors
+
+    v = np.array([0.4])
+    limited = DriveSpec(current_limit=1.0).build(motors(1))
+    for cmd, want in ((5.0, 3.0), (-5.0, -1.0), (0.5, 0.5)):
+        np.testing.assert_allclose(limited.apply([cmd], v, None), [want], rtol=1e-15)
+    for i, cmd, want in (
+        (1.2, 10.0, 3.0),
+        (1.0, 10.0, 3.0),  # at the limit exactly
+        (0.5, 10.0, 10.0),
+        (-1.5, 10.0, 10.0),
+        (-1.5, -10.0, -1.0),
+        (1.5, 3.5, 3.5),  # R i + K_b n v = 4 V: below it the current falls, no push
+        (1.5, 4.5, 3.0),  # 0.5 V above it
+    ):
+        np.testing.assert_allclose(limited.apply([cmd], v, np.array([i])), [want], rtol=1e-15)
+    # exactly at R i + K_b n v (= 3 + 1.25 V at 0.5 rad/s) the current holds: no push
+    assert limited.apply([4.25], np.array([0.5]), np.array([1.5])).tolist() == [4.25]
+    # back-EMF +-5 V (2 rad/s) beyond a 2.5 V supply: the limiter's voltage is clipped again
+    both = DriveSpec(supply_voltage=2.5, current_limit=1.0).build(motors(1))
+    for speed, i, want in ((2.0, None, 2.5), (-2.0, None, -2.5), (2.0, np.array([-1.2]), 2.5)):
+        assert both.apply([0.0], np.array([speed]), i).tolist() == [want]
+    spec2 = DriveSpec(supply_voltage=12.0)
+    supply = spec2.build(motors(2))
+    assert supply.spec is spec2 and supply.nv == 2
+    with pytest.raises(ConfigError) as err:
+        DriveSpec(supply_voltage=(12.0, 12.0, 12.0)).build(motors(2))
+    assert str(err.value) == (
+        "DriveSpec.supply_voltage [V] must have 2 entries, got 3: (12.0, 12.0, 12.0)"
+    )
+    out = supply.apply([3, -20], np.zeros(2), None)
+    assert out.dtype == float and out.tolist() == [3.0, -12.0]
+    spec = DriveSpec(supply_voltage=12.0, current_limit=2.0, bits=8)
+    assert spec.describe() == {"supply_voltage_V": 12.0, "current_limit_A": 2.0, "bits": 8}
