@@ -238,3 +238,21 @@ def test_drive_apply_by_hand_on_one_motor():
     assert out.dtype == float and out.tolist() == [3.0, -12.0]
     spec = DriveSpec(supply_voltage=12.0, current_limit=2.0, bits=8)
     assert spec.describe() == {"supply_voltage_V": 12.0, "current_limit_A": 2.0, "bits": 8}
+
+
+def test_drive_refusals_word_for_word():
+    from mech_helpers import motors
+
+    for kwargs, msg in (
+        ({"supply_voltage": 0.0}, "DriveSpec.supply_voltage [V] must be > 0"),
+        ({"current_limit": -2.0}, "DriveSpec.current_limit [A] must be > 0"),
+    ):
+        with pytest.raises(ConfigError) as err:
+            DriveSpec(**kwargs)
+        value = next(iter(kwargs.values()))
+        assert str(err.value) == f"{msg} (one number or one per motor), got {value!r}"
+    with pytest.raises(ConfigError) as err:
+        DriveSpec(current_limit=(1.0, 1.0, 1.0)).build(motors(2))
+    assert (
+        str(err.value) == "DriveSpec.current_limit [A] must have 2 entries, got 3: (1.0, 1.0, 1.0)"
+    )
