@@ -251,6 +251,13 @@ def test_drive_refusals_word_for_word():
             DriveSpec(**kwargs)
         value = next(iter(kwargs.values()))
         assert str(err.value) == f"{msg} (one number or one per motor), got {value!r}"
+    # a boolean among per-motor values is refused, not read as 1
+    with pytest.raises(ConfigError) as err:
+        DriveSpec(supply_voltage=(12.0, True))
+    assert (
+        str(err.value)
+        == "DriveSpec.supply_voltage [V] must be a vector of numbers, got (12.0, True)"
+    )
     with pytest.raises(ConfigError) as err:
         DriveSpec(current_limit=(1.0, 1.0, 1.0)).build(motors(2))
     assert (
