@@ -263,3 +263,8 @@ def test_drive_refusals_word_for_word():
     assert (
         str(err.value) == "DriveSpec.current_limit [A] must have 2 entries, got 3: (1.0, 1.0, 1.0)"
     )
+
+
+def test_one_bit_is_a_valid_resolution():
+    """b = 1: quantum 2 V_s / 2 = V_s, clip tolerance V_s / 2."""
+    assert DriveSpec(supply_voltage=12.0, bits=1).clip_tolerance == 6.0
