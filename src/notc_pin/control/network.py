@@ -164,9 +164,15 @@ class TwoLayerPerceptron:
         else:
             np.subtract(x, self.input_offset, self._x)
             self._x *= self.input_scale
-        np.matmul(self._L1, self._xcol, out=self._n1col)  # W1 x + b1
-        expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
-        np.matmul(self._L2, self._a1col, out=self._ycol)  # W2 a1 + b2
+        # one network: ``dot`` (the cheapest call); a batch: the same matrix-vector products,
+        # one per network (``matmul`` over the first axis), so each row equals its network alone
+        if self.batch is None:
+            self._L1.dot(self._xa, self._n1)  # W1 x + b1
+            expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
+            return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
+        np.matmul(self._L1, self._xcol, out=self._n1col)
+        expit(self._n1, self._a1)
+        np.matmul(self._L2, self._a1col, out=self._ycol)
         return self._y
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
