@@ -337,3 +337,55 @@ def test_forward_reuses_its_output_array():
     assert y1 is y2
     expect = manual_output(np.array([-0.5, 0.9]), net.W1, net.b1, net.W2, net.b2)
     np.testing.assert_allclose(y1, expect, rtol=1e-13)
+
+
+def test_stacked_networks_train_side_by_side_each_as_alone():
+    """stack: B networks with their own seeds and learning rates; every row of the batch's
+    forward pass, update, weight norm and parameters equals that network alone, to the bit."""
+    alone = [
+        TwoLayerPerceptron(3, 5, 2, lr, seed=s, init_range=0.4, input_scale=[1.0, 2.0, 0.5])
+        for s, lr in ((0, 0.045), (7, 0.01), (3, 0.2))
+    ]
+    batch = TwoLayerPerceptron.stack(
+        [
+            TwoLayerPerceptron(3, 5, 2, n.learning_rate, seed=n.seed, init_range=0.4,
+                               input_scale=[1.0, 2.0, 0.5])
+            for n in alone
+        ]
+    )  # fmt: skip
+    assert batch.batch == 3 and batch.seed == (0, 7, 3)
+    assert batch.learning_rate.shape == (3, 1)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        x, e = rng.uniform(-1, 1, (3, 3)), rng.uniform(-1, 1, (3, 2))
+        y = batch.forward(x).copy()
+        batch.train(e)
+        for k, n in enumerate(alone):
+            np.testing.assert_array_equal(y[k], n.forward(x[k]))
+            n.train(e[k])
+            np.testing.assert_array_equal(batch.parameters()[k], n.parameters())
+            assert batch.weight_norm()[k] == n.weight_norm()
+    assert batch.parameters().shape == (3, alone[0].parameters().size)
+    batch.reset()  # each network back to its own seed's draw
+    for k, n in enumerate(alone):
+        n.reset()
+        np.testing.assert_array_equal(batch.parameters()[k], n.parameters())
+
+
+@pytest.mark.parametrize(
+    ("other", "what"),
+    [
+        ({"n_hidden": 4}, "the network sizes"),
+        ({"init_range": 0.3}, "the network init_range"),
+        ({"input_offset": [0.1, 0.0]}, "the network input_offset"),
+        ({"input_scale": [2.0, 1.0]}, "the network input_scale"),
+    ],
+)
+def test_stacking_refuses_networks_of_another_shape(other, what):
+    base = {"n_in": 2, "n_hidden": 3, "n_out": 2, "learning_rate": 0.1}
+    a = TwoLayerPerceptron(**base)
+    b = TwoLayerPerceptron(**{**base, **other})
+    with pytest.raises(ConfigError, match=f"share {what}"):
+        TwoLayerPerceptron.stack([a, b])
+    with pytest.raises(ConfigError, match="takes single networks"):
+        TwoLayerPerceptron.stack([TwoLayerPerceptron.stack([a, a]), a])
