@@ -387,5 +387,5 @@ def test_stacking_refuses_networks_of_another_shape(other, what):
     b = TwoLayerPerceptron(**{**base, **other})
     with pytest.raises(ConfigError, match=f"share {what}"):
         TwoLayerPerceptron.stack([a, b])
-    with pytest.raises(ConfigError, match="takes single networks"):
+    with pytest.raises(ConfigError, match=r"^TwoLayerPerceptron\.stack takes single networks$"):
         TwoLayerPerceptron.stack([TwoLayerPerceptron.stack([a, a]), a])
