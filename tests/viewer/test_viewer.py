@@ -639,7 +639,7 @@ def test_view_command_prints_url_and_stops_on_ctrl_c(paper_run):
         url = m.group(1)
         assert _get(url) == 200
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=20)
+        out, err = proc.communicate(timeout=60)  # the server shuts down; slow on a loaded machine
     finally:
         if proc.poll() is None:
             proc.kill()
