@@ -259,15 +259,20 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
     if isinstance(B, bool) or not isinstance(B, int) or B < 1:
         raise ConfigError(f"--batch must be an integer >= 1, got {B!r}")
     spread = np.linspace(0.5, 1.5, B) if B > 1 else np.ones(1)
-    if name == "paper":
-        base = paper_scenario("notc-disturbed")
-        if duration != base.duration:
-            base = apply_overrides(base, {"duration": duration})
+
+    def seeds_and_rates(base):
+        """B copies of ``base``: network seeds 0..B-1, learning rates spread x base's."""
         lr = base.notc.learning_rate
         return [
             replace(base, notc=replace(base.notc, seed=b, learning_rate=float(lr * spread[b])))
             for b in range(B)
         ]
+
+    if name == "paper":
+        base = paper_scenario("notc-disturbed")
+        if duration != base.duration:
+            base = apply_overrides(base, {"duration": duration})
+        return seeds_and_rates(base)
     if name == "ur5":
         setup = setup_for("ur5")
         base = setup.scenario(
@@ -279,11 +284,7 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
             duration=duration,
             windows=_bench_windows(duration),
         )
-        lr = base.notc.learning_rate
-        return [
-            replace(base, notc=replace(base.notc, seed=b, learning_rate=float(lr * spread[b])))
-            for b in range(B)
-        ]
+        return seeds_and_rates(base)
     if name == "perturbation":
         base = paper_scenario("notc-disturbed")
         ranges = {
