@@ -306,3 +306,17 @@ def test_grid_labels_name_grid_parameters_not_drawn_ones():
         {"grid": 1, "draw": 0, "controller_label": "ct", "param.notc": False, "param.m": 1.07},
     ]
     assert grid_labels(rows) == {0: "ct+notc, notc=true", 1: "ct, notc=false"}
+
+
+@pytest.mark.slow
+def test_batch_bench_smoke():
+    from notc_pin.apps.bench import batch_bench
+
+    lines = []
+    rows = batch_bench(("paper", "perturbation"), B=3, serial=2, duration=0.05, log=lines.append)
+    assert [r["case"] for r in rows] == ["paper", "perturbation"]
+    assert all(r["largest_difference"] == 0.0 and r["diverged"] == 0 for r in rows)
+    assert all(r["ratio"] > 0 for r in rows)
+    assert lines[-1].startswith("perturbation: batched / serial throughput = ")
+    with pytest.raises(ConfigError, match="--batch must be an integer >= 1"):
+        batch_bench(("paper",), B=0)

@@ -268,11 +268,11 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
             for b in range(B)
         ]
 
+    paper = paper_scenario("notc-disturbed")
+    if duration != paper.duration:  # as paper_case: the bench's windows (the step may lie beyond)
+        paper = paper.with_(duration=duration, windows=_bench_windows(duration))
     if name == "paper":
-        base = paper_scenario("notc-disturbed")
-        if duration != base.duration:
-            base = apply_overrides(base, {"duration": duration})
-        return seeds_and_rates(base)
+        return seeds_and_rates(paper)
     if name == "ur5":
         setup = setup_for("ur5")
         base = setup.scenario(
@@ -286,7 +286,6 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
         )
         return seeds_and_rates(base)
     if name == "perturbation":
-        base = paper_scenario("notc-disturbed")
         ranges = {
             "perturbation.link1.mass_scale": (1.0, 1.4),
             "perturbation.link2.mass_scale": (1.1, 1.5),
@@ -297,7 +296,7 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
         out = []
         for b in range(B):
             draw = {k: float(rng.uniform(*r)) for k, r in ranges.items()}
-            out.append(apply_overrides(base, {**draw, "notc.seed": b, "duration": duration}))
+            out.append(apply_overrides(paper, {**draw, "notc.seed": b}))
         return out
     raise ConfigError(f"unknown batch case {name!r}; choose from {list(BATCH_CASES)}")
 
