@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time as _time
 
 from notc_pin.errors import check_positive
@@ -30,6 +32,10 @@ def view_command(
         size = out.stat().st_size / 1e6
         print(f"wrote {out} ({size:.1f} MB): open it in a browser, no network needed")
         return 0
+    # Ctrl-C stops the viewer even when started with SIGINT ignored (a background job of a
+    # non-interactive shell inherits it ignored, so the wait below would never end)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     url = serve(result_path, speed=speed, fps=fps, robot=robot)
     print(f"meshcat viewer: open {url} in a browser (Ctrl-C to stop)", flush=True)
     try:
