@@ -19,7 +19,11 @@ from notc_pin.sim.steppers import batch_refusal
 
 def run(scenario: Scenario, progress: Callable[[float], None] | None = None) -> Result:
     """Build and simulate a scenario; the result carries its configuration and metrics."""
-    b = build(scenario)
+    return _run_built(scenario, build(scenario), progress)
+
+
+def _run_built(scenario: Scenario, b: Built, progress=None) -> Result:
+    """Simulate a built scenario alone; the result with its configuration and metrics."""
     result = simulate(
         b.plant,
         b.controller,
@@ -94,15 +98,7 @@ def run_batch(
 def _run_alone(items) -> Iterator[tuple[int, Result | Exception]]:
     for i, sc, b in items:
         try:
-            result = simulate(
-                b.plant,
-                b.controller,
-                b.reference,
-                b.settings,
-                config=_run_config(sc, b),
-                **b.loop_options,
-            )
-            result.metrics = scenario_metrics(sc, result)
+            result = _run_built(sc, b)
         except Exception as exc:
             yield i, exc
             continue
