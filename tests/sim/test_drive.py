@@ -218,8 +218,16 @@ def test_a_stacked_drive_applies_each_runs_own_limits():
     for k, d in enumerate(drives):
         np.testing.assert_array_equal(out[k], d.apply(V[k], v[k], i[k]))
     assert np.all(np.abs(out[1]) <= [6.0, 12.0])
-    with pytest.raises(ConfigError, match="same drive parts"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^runs of a batch must use the same drive parts \(supply, current limit, bits\)$",
+    ):
         Drive.stack([drives[0], DriveSpec(supply_voltage=24.0).build(bank)])
+    # a batch of one run is that run's drive with rows (1, nv)
+    one = Drive.stack(drives[1:])
+    np.testing.assert_array_equal(
+        one.apply(V[1:], v[1:], i[1:])[0], drives[1].apply(V[1], v[1], i[1])
+    )
 
 
 def test_drive_apply_by_hand_on_one_motor():
