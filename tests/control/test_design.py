@@ -321,3 +321,129 @@ def test_baseline_gains_cases_reach_every_branch():
     for key in ("ctc_kd", "sl_kd"):
         assert np.all(a[key][0] > a[key][1]) and np.all(b[key][0] < b[key][1])
     assert (a["omega_i"][0] < a["omega_i"][1]) and (b["omega_i"][0] > b["omega_i"][1])
+
+
+# --- the sampled loop with the sensing chain, against the runtime parts stepped by hand ---------
+
+
+def _scipy_zoh(inertia, m, scale, Ts):
+    A = np.array(
+        [
+            [0, 1, 0],
+            [0, -(m.n**2) * m.B_m / inertia, m.n * scale * m.K_m / inertia],
+            [0, -m.K_b * m.n / m.L, -m.R / m.L],
+        ]
+    )
+    B = np.array([[0], [0], [1 / m.L]])
+    Phi, Gam, *_ = cont2discrete((A, B, np.eye(3), np.zeros((3, 1))), Ts, method="zoh")
+    return Phi, Gam[:, 0]
+
+
+def _loop_by_hand(inertia, m, kp, kd, Ts, scale, sensors):
+    """The one-period map of the sampled loop, column by column: each unit state goes through
+    the plant's ZOH (scipy), the runtime velocity estimate (its update) and the runtime command
+    delay (its push), exactly as the control loop calls them."""
+    from notc_pin.sim.sensors import CommandDelay
+
+    Phi, Gam = _scipy_zoh(inertia, m, scale, Ts)
+    ns = 0 if sensors is None or sensors.estimator(Ts, 1) is None else 2
+    d = 0 if sensors is None else sensors.delay_periods
+    n = 3 + ns + d
+    A = np.zeros((n, n))
+    for c in range(n):
+        X = np.eye(n)[c]
+        q, qd = X[0], X[1]
+        est = None if ns == 0 else sensors.estimator(Ts, 1)
+        if est is None:
+            speed = qd
+        else:
+            est.set_state(X[3 : 3 + ns])
+            speed = float(est.update(np.array([q]))[0])
+        V = -(kp * m.n * q + kd * m.n * speed)  # V = -(Kp n e + Kd n e'), motor side
+        if d:
+            delay = CommandDelay(d, np.zeros(1))
+            delay.buf[:, 0] = X[3 + ns :]  # oldest first, as the loop's first call reads it
+            u = float(delay.push(np.array([V]))[0])
+            held = [delay.buf[(1 + k) % d, 0] for k in range(d)]
+        else:
+            u, held = V, []
+        s = [] if est is None else est.get_state(np.array([q]))
+        A[:, c] = np.concatenate([Phi @ X[:3] + Gam * u, s, held])
+    return A
+
+
+CHAINS = [
+    None,
+    dict(delay_periods=1),
+    dict(velocity_cutoff_hz=40.0),
+    dict(velocity_cutoff_hz=40.0, delay_periods=3),
+    dict(velocity_observer_bandwidth=300.0),
+    dict(velocity_observer_bandwidth=300.0, delay_periods=2),
+]
+
+
+@pytest.mark.parametrize("chain", CHAINS)
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+def test_sampled_loop_with_sensing_chain_matches_runtime_parts(chain, scale):
+    from notc_pin.control.design import sampled_joint_loop
+    from notc_pin.sim.sensors import SensorSpec
+
+    sensors = None if chain is None else SensorSpec(**chain)
+    m = paper_motor(False, 88.0)
+    inertia, kp, kd, Ts = 0.1 + m.n**2 * m.J_m, 7.45, 3.0, 1e-3
+    A = sampled_joint_loop(inertia, m, kp, kd, Ts, scale, sensors)
+    want = _loop_by_hand(inertia, m, kp, kd, Ts, scale, sensors)
+    # two exact ZOH discretisations (expm of the augmented matrix): round-off apart
+    np.testing.assert_allclose(A, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+    r = sampled_joint_radius(inertia, m, kp, kd, Ts, scale, sensors)
+    assert r == pytest.approx(np.max(np.abs(np.linalg.eigvals(want))), rel=1e-9)
+
+
+def test_sensing_chain_changes_the_radius_check_and_design():
+    """A delay of 2 periods and a 40 Hz filter destabilise a loop that is stable with the true
+    speed: sampled_check sees it, and the design derates that joint further than without the
+    chain, to the first bandwidth whose hand-built loop is stable at K x 0.5, 1, 2."""
+    from notc_pin.sim.sensors import SensorSpec
+
+    chain = SensorSpec(velocity_cutoff_hz=40.0, delay_periods=2)
+    m = paper_motor(False, 88.0)
+    bank = MotorBank([m])
+    inertias = np.array([[0.05 + m.n**2 * m.J_m], [0.3 + m.n**2 * m.J_m]])
+    Ts = 1e-3
+
+    def worst(kp, kd, sensors):
+        return max(
+            np.max(np.abs(np.linalg.eigvals(_loop_by_hand(I, m, kp, kd, Ts, s, sensors))))
+            for I in inertias[:, 0]
+            for s in GAIN_MARGIN_SCALES
+        )
+
+    kp, kd = gains_for_inertia(inertias.max(axis=0), bank, 150.0, 1.0)
+    assert worst(kp[0], kd[0], None) < 1.0 <= worst(kp[0], kd[0], chain)
+    r = sampled_check(inertias, bank, kp, kd, Ts, sensors=chain)
+    assert r[0] == pytest.approx(worst(kp[0], kd[0], chain), rel=1e-9)
+    _, _, w_ideal, _ = design_joint_gains(inertias, bank, 150.0, 1.0, Ts)
+    kp2, kd2, w, radius = design_joint_gains(inertias, bank, 150.0, 1.0, Ts, sensors=chain)
+    assert w_ideal[0] == 150.0 and w[0] < 150.0
+    assert radius[0] == pytest.approx(worst(kp2[0], kd2[0], chain), rel=1e-9) and radius[0] < 1
+    kp3, kd3 = gains_for_inertia(inertias.max(axis=0), bank, w[0] / 0.8, 1.0)
+    assert worst(kp3[0], kd3[0], chain) >= 1.0
+
+
+def test_no_stiffness_and_no_damping_give_infinite_zeta_not_nan():
+    """Kp = 0 and a damping term c = n^2 (K (Kd + K_b) / R + B) of exactly 0 (B = 0,
+    Kd = -K_b): zeta is inf like any loop without stiffness, not 0 / 0."""
+    from notc_pin.models import DCMotor
+
+    m = DCMotor(R=2.0, L=1e-3, K_b=0.05, K_m=0.05, J_m=1e-5, B_m=0.0, n=50.0)
+    wn, zeta = analyse_gains([0.1], MotorBank([m]), [0.0], [-0.05])
+    assert wn[0] == 0.0 and zeta[0] == np.inf
+
+
+def test_design_default_minimum_bandwidth_is_half_a_radian_per_second():
+    """A radius limit no loop meets (0): the design derates by 0.8 until below the default
+    minimum, 0.5 rad/s, and names it."""
+    m = paper_motor(False, 88.0)
+    inertia = np.array([[0.1 + m.n**2 * m.J_m]])
+    with pytest.raises(ConfigError, match=r"^joint 0: no PD bandwidth >= 0\.5 rad/s gives"):
+        design_joint_gains(inertia, MotorBank([m]), 150.0, 1.0, 1e-3, radius_limit=0.0)

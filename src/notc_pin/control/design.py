@@ -82,7 +82,8 @@ def pd_bandwidth(
     """Natural frequency omega_n [rad/s] per joint of the motor-side PD loop, controller's view:
     omega_n^2 = n^2 K_m^ Kp / (R^ D^_jj), D^ = M^(q0) + diag(n^2 J^)."""
     kp = np.array(check_vector("kp [V/rad]", kp, model_hat.nv))
-    return analyse_gains(joint_inertia(model_hat, motors_hat, q0), motors_hat, kp, kp)[0]
+    inertia = joint_inertia(model_hat, motors_hat, q0)
+    return analyse_gains(inertia, motors_hat, kp, np.zeros_like(kp))[0]  # omega_n: Kd plays no part
 
 
 # ---------------------------------------------------------------------------------------------
