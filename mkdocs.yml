@@ -78,6 +78,7 @@ nav:
   - Developing:
     - Architecture: architecture.md
     - Extending: extending.md
+    - Tests and mutation testing: testing.md
     - Adding a plant backend: extending-plant.md
   # api-pages: begin (docs/api_pages.py)
   - API reference:

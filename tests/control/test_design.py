@@ -383,7 +383,7 @@ CHAINS = [
 
 
 @pytest.mark.parametrize("chain", CHAINS)
-@pytest.mark.parametrize("scale", [0.5, 2.0])
+@pytest.mark.parametrize("scale", [0.5, 1.0, 2.0])
 def test_sampled_loop_with_sensing_chain_matches_runtime_parts(chain, scale):
     from notc_pin.control.design import sampled_joint_loop
     from notc_pin.sim.sensors import SensorSpec
@@ -391,7 +391,10 @@ def test_sampled_loop_with_sensing_chain_matches_runtime_parts(chain, scale):
     sensors = None if chain is None else SensorSpec(**chain)
     m = paper_motor(False, 88.0)
     inertia, kp, kd, Ts = 0.1 + m.n**2 * m.J_m, 7.45, 3.0, 1e-3
-    A = sampled_joint_loop(inertia, m, kp, kd, Ts, scale, sensors)
+    if scale == 1.0:  # the nominal torque constant by default
+        A = sampled_joint_loop(inertia, m, kp, kd, Ts, sensors=sensors)
+    else:
+        A = sampled_joint_loop(inertia, m, kp, kd, Ts, scale, sensors)
     want = _loop_by_hand(inertia, m, kp, kd, Ts, scale, sensors)
     # two exact ZOH discretisations (expm of the augmented matrix): round-off apart
     np.testing.assert_allclose(A, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
