@@ -101,3 +101,19 @@ def test_timed_controller_passes_the_drive_hooks_to_the_controller():
     assert inner.calls == [("prepare", 3), ("applied", 24.0, 30.0)]
     assert "command" in inspect.signature(timed.applied).parameters
     assert getattr(TimedController(_Plain()), "applied", None) is None
+
+
+@pytest.mark.parametrize("robot", ["paper", str(DATA / "arm3.urdf")])
+def test_compare_scenarios_take_gears_and_gains_from_the_setup(robot):
+    """compare has no gear or gain rule of its own: every scenario it runs carries the set-up's
+    gear ratios (true and controller's motors) and PD gains."""
+    from notc_pin.apps.compare import scenario_set
+    from notc_pin.scenarios.setup import setup_for
+
+    s = setup_for(robot, check=False)
+    scenarios = scenario_set(s)
+    assert set(scenarios) == {"paper", "payload", "friction", "fast", "noise"}
+    for sc in scenarios.values():
+        assert tuple(m.n for m in sc.true_motors) == s.gears
+        assert tuple(m.n for m in sc.model_motors) == s.gears
+        assert (sc.kp, sc.kd) == (s.kp, s.kd)
