@@ -848,3 +848,38 @@ def test_ramp_dwell_many_moves_against_the_closed_form(in_order):
         each = ref._sample_each_move(t)
         assert all(a.tobytes() == b.tobytes() for a, b in zip(fast, each, strict=True))
         assert all(a.tobytes() == b.tobytes() for a, b in zip(got, each, strict=True))
+
+
+def test_ramp_dwell_with_only_its_last_two_moves_overlapping_against_the_closed_form():
+    """Moves 0 and 1 follow one another, moves 1 and 2 overlap (their terms add): the values
+    are the closed-form sums at every sample, inside the overlap too."""
+    moves = [
+        Move(0.0, 1.0, (0.4, -0.2), 0.1),
+        Move(2.0, 1.0, (-0.3, 0.5), 0.2),
+        Move(2.5, 1.5, (0.2, 0.1), 0.25),
+    ]
+    q0 = (0.1, -0.2)
+    ref = RampDwellReference(q0, moves)
+    t = np.random.default_rng(5).uniform(-0.5, 5.0, 400)
+    # |q| <= 1 rad, |q'| <= 1 rad/s, |q''| <= 6 x 0.5 / 0.2 x 2, |q'''| <= 6 x 0.5 / 0.04 x 2
+    scale = (1.0, 1.0, 30.0, 150.0)
+    for k, (a, b) in enumerate(zip(ref.sample(t), _ramp_by_hand(q0, moves, t), strict=True)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=100 * EPS * scale[k], err_msg=str(k))
+    inside = (t > 2.5) & (t < 3.0)
+    assert inside.sum() > 10  # samples where both moves are under way
+
+
+def test_ramp_dwell_at_infinite_and_nan_times():
+    """t = -inf: at q0 at rest; t = +inf: every move done, q0 + sum V (D - tb) at rest; t = nan
+    gives nan; a finite time beside them is its value alone."""
+    ref = RampDwellReference((0.1, -0.2), MOVES)
+    q, qd, qdd, qddd = ref.sample(np.array([-np.inf, 1.1, np.nan, np.inf]))
+    done = np.array([0.1, -0.2]) + sum(np.array(m.velocity) * (m.duration - m.blend) for m in MOVES)
+    np.testing.assert_array_equal(q[0], [0.1, -0.2])
+    np.testing.assert_allclose(q[3], done, rtol=0, atol=1e-14)
+    for a in (qd, qdd, qddd):
+        np.testing.assert_array_equal(a[[0, 3]], 0.0)
+    assert all(np.isnan(a[2]).all() for a in (q, qd, qdd, qddd))
+    alone = ref.sample(1.1)
+    for a, b in zip((q, qd, qdd, qddd), alone, strict=True):
+        np.testing.assert_array_equal(a[1], b)
