@@ -608,3 +608,126 @@ def test_setup_of_a_scenario_takes_its_robot_gains_timing_events_and_record(monk
     r = setup_mod._setup_of(bare)
     assert (r.step_torque, r.step_time, r.payload, r.payload_time) == ((0.0, 0.0), 0.0, None, 0.0)
     assert r.name == "mine" and r.notc == setup_mod.PAPER_NOTC and r.reference() is ref
+
+
+def _good_check(monkeypatch):
+    """stability_check scripted to pass (the check itself is tested above): the preset's own
+    rules are what remains."""
+    good = _check([0.9] * 5, [0.95] * 5)
+    seen = []
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: (seen.append(s), good)[1])
+    return good, seen
+
+
+def test_apply_preset_sets_the_documented_drive_sensing_and_friction(monkeypatch):
+    """The 'realistic' preset on a paper scenario with its own friction: 24 V, i_max = min(4 A,
+    24 V / R) = 4 A for the 3.5 ohm true motors, 2000 counts/rev on the motor, 50 Hz filter, one
+    period of delay; Stribeck with the scenario's F_c and F_v, F_s = 1.5 F_c, v_s = 0.05 rad/s,
+    eps = 0.005 rad/s; the scenario's friction field emptied (the Stribeck model replaces it)."""
+    from notc_pin.scenarios.scenario import FrictionSpec
+    from notc_pin.sim import StribeckFriction
+
+    good, seen = _good_check(monkeypatch)
+    own = FrictionSpec(viscous=(0.3, 0.05), coulomb=(0.6, 0.1))  # not the effort-limit rule's
+    sc = paper_setup(check=False).scenario("x", friction=own)
+    out = setup_mod.apply_preset(sc, "realistic")
+    r = out.realism
+    assert r.drive.supply_voltage == 24.0 and r.drive.current_limit == (4.0, 4.0)
+    assert r.drive.bits is None
+    s = r.sensors
+    assert (s.counts_per_rev, s.encoder_side, s.velocity_cutoff_hz, s.delay_periods) == (
+        2000,
+        "motor",
+        50.0,
+        1,
+    )
+    assert isinstance(r.friction, StribeckFriction)
+    assert r.friction.coulomb == (0.6, 0.1) and r.friction.viscous == (0.3, 0.05)
+    assert r.friction.static == pytest.approx((0.9, 0.15), rel=1e-15)
+    assert r.friction.stribeck_velocity == (0.05, 0.05) and r.friction.smoothing == 0.005
+    assert r.elasticity is None and r.backlash is None
+    assert out.friction is None
+    # the check ran once, on the scenario's set-up with the chain
+    assert len(seen) == 1 and seen[0].realism.sensors == s
+    # everything else is the scenario's
+    assert (out.name, out.duration, out.Ts, out.h, out.urdf) == (
+        sc.name,
+        sc.duration,
+        sc.Ts,
+        sc.h,
+        sc.urdf,
+    )
+    assert out.true_motors == sc.true_motors and out.disturbance == sc.disturbance
+    # explicit keys win; a scenario without friction takes the effort-limit rule (2 %, 1 %)
+    lim = setup_mod.apply_preset(sc.with_(friction=None), "realistic", {"drive.current_limit": 3.8})
+    assert lim.realism.drive.current_limit == 3.8
+    assert lim.realism.friction.coulomb == pytest.approx((0.4, 0.2), rel=1e-12)
+    assert lim.realism.friction.viscous == pytest.approx((0.2, 0.1), rel=1e-12)
+
+
+def test_apply_preset_keeps_the_scenarios_mechanics(monkeypatch):
+    """A friction model, elastic joints and backlash of the scenario's realism stay; its drive
+    and sensors are the preset's."""
+    from notc_pin.scenarios.realism import Realism
+    from notc_pin.sim import Backlash, DriveSpec, JointElasticity, LuGreFriction
+
+    _good_check(monkeypatch)
+    lugre = LuGreFriction(
+        sigma0=(1e3, 1e3),
+        sigma1=(1.0, 1.0),
+        coulomb=(0.1, 0.1),
+        static=(0.2, 0.2),
+        stribeck_velocity=(0.01, 0.01),
+        viscous=(0.0, 0.0),
+    )
+    el, bl = JointElasticity((1e5, 2e5), (2.0, 3.0)), Backlash((1e-4, 2e-4))
+    mine = Realism(drive=DriveSpec(supply_voltage=12.0), friction=lugre, elasticity=el, backlash=bl)
+    sc = paper_setup(check=False).scenario("x", realism=mine)
+    r = setup_mod.apply_preset(sc, "realistic").realism
+    assert (r.friction, r.elasticity, r.backlash) == (lugre, el, bl)
+    assert r.drive.supply_voltage == 24.0 and r.sensors.counts_per_rev == 2000
+    # elasticity and backlash without a friction model: the preset's Stribeck friction
+    sc = paper_setup(check=False).scenario("y", realism=Realism(elasticity=el, backlash=bl))
+    r = setup_mod.apply_preset(sc, "realistic").realism
+    assert r.friction.static == pytest.approx((0.6, 0.3), rel=1e-12)  # 1.5 x the rule's F_c
+    assert (r.elasticity, r.backlash) == (el, bl)
+
+
+def test_apply_preset_redesigns_the_gains_and_records_design_and_check(monkeypatch):
+    """The paper shoulder (Kd 5 V s/rad) is unstable with the chain: redesigned by the closed-form
+    rule at its own natural frequency w_own = sqrt(n^2 K Kp / (R I_max)) (given gains, largest
+    inertia) with zeta 2 (stable with the chain at once, so not derated); the elbow keeps 9.40,
+    0.20 and its w_own. The set-up record takes the new joints, design, check and realism, and
+    keeps its other entries."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    good, _ = _good_check(monkeypatch)
+    base = paper_setup(check=False)
+    sc = base.scenario("x")
+    out = setup_mod.apply_preset(sc, "realistic")
+    assert (out.kp[1], out.kd[1]) == (9.40, 0.20)
+    w_own = [
+        np.sqrt(j.model_motor.n**2 * j.model_motor.K_m * kp / (j.model_motor.R * j.inertia[1]))
+        for j, kp in zip(base.joints, (7.45, 9.40), strict=True)
+    ]
+    w = out.setup["design"]["sampled_bandwidth_rad_per_s"]
+    assert w == pytest.approx(w_own, rel=1e-12)
+    js = base.joints[0]
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w_own[0], 2.0), rel=1e-12)
+    chain = out.realism.sensors
+    rows = np.array([js.inertia]).T
+    bank = MotorBank([js.model_motor])
+    assert sampled_check(rows, bank, [7.45], [5.0], 1e-3, sensors=chain).max() > 1.0
+    assert sampled_check(rows, bank, [out.kp[0]], [out.kd[0]], 1e-3, sensors=chain).max() < 1.0
+    rec = out.setup
+    assert rec["design"]["preset"] == "realistic" and rec["design"]["requested_damping"] == 2.0
+    assert rec["design"]["rule"] == "paper values (given)"
+    assert "shoulder Kp 7.45 -> " in rec["design"]["preset_note"]
+    assert rec["check"] == replace(good, notes="").to_dict()
+    assert [j["kp_V_per_rad"] for j in rec["joints"]] == list(out.kp)
+    assert [j["kd_Vs_per_rad"] for j in rec["joints"]] == list(out.kd)
+    assert rec["realism"]["sensors"]["counts_per_rev"] == 2000
+    for key in ("name", "urdf", "Ts_s", "h_s", "notc"):
+        assert rec[key] == sc.setup[key]
+    assert sc.setup.get("realism") is None and sc.setup["check"] is None  # the input untouched
