@@ -250,3 +250,36 @@ def test_sweep_drive_option_sets_the_preset_key_of_every_point(tmp_path):
     assert scenario_for(point).realism.sensors.delay_periods == 1
     with pytest.raises(ConfigError, match="valid presets"):
         SweepSpec.load(path, drive="ideal")
+
+
+def test_preset_note_names_the_chain_and_each_redesigned_joint():
+    """The set-up's note, built by hand from the preset's numbers and the closed-form gains of
+    the redesigned shoulder (w_own = sqrt(n^2 K Kp / (R I_max)) of its given gains, zeta 2); the
+    other velocity estimates; a set-up already stable with the chain keeps its gains."""
+    from notc_pin.scenarios.setup import paper_setup, with_preset
+
+    base = paper_setup(check=False)
+    js = base.joints[0]
+    m, inertia = js.model_motor, js.inertia[1]
+    per = m.n**2 * m.K_m / m.R
+    w = np.sqrt(per * 7.45 / inertia)
+    kp, kd = w**2 * inertia / per, 2 * 2.0 * w * inertia / per - m.K_b - m.R * m.B_m / m.K_m
+    ps = _paper_preset()
+    assert ps.design["preset_note"] == (
+        "supply 24.0 V, current limit 4/4 A, encoder 2000 counts/rev (motor), velocity filter "
+        "50 Hz, delay 1 period(s), Stribeck friction; gains redesigned for the sensing chain: "
+        f"shoulder Kp 7.45 -> {kp:.4g} V/rad, Kd 5 -> {kd:.4g} V s/rad"
+    )
+    obs = _paper_preset(
+        {"sensors.velocity_cutoff_hz": None, "sensors.velocity_observer_bandwidth": 300.0}
+    ).design["preset_note"]
+    assert "velocity observer 300 rad/s, delay" in obs
+    true = _paper_preset({"sensors.velocity_cutoff_hz": None, "drive.current_limit": (3.9, 4.1)})
+    assert "current limit 3.9/4.1 A, encoder" in true.design["preset_note"]
+    assert "velocity true, delay" in true.design["preset_note"]
+    again = with_preset(ps, "realistic", check=False)
+    assert (again.kp, again.kd) == (ps.kp, ps.kd)
+    assert again.design["preset_note"].endswith(
+        "Stribeck friction; the set-up's gains kept (stable with the sensing chain)"
+    )
+    assert base.design.get("preset") is None and again.design["preset"] == "realistic"

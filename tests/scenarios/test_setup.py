@@ -731,3 +731,35 @@ def test_apply_preset_redesigns_the_gains_and_records_design_and_check(monkeypat
     for key in ("name", "urdf", "Ts_s", "h_s", "notc"):
         assert rec[key] == sc.setup[key]
     assert sc.setup.get("realism") is None and sc.setup["check"] is None  # the input untouched
+
+
+def test_checked_not_strict_keeps_gains_a_pd_bandwidth_cannot_fix(monkeypatch):
+    """Not strict: only ctc / slotine-li failing keeps the gains (named in the notes); a PD-law
+    failure is derated as in the strict mode; never passing returns the first set-up and check
+    with the failing controllers named."""
+    base = setup_mod.paper_setup(check=False)
+    only_ctc = _check([0.9, 0.9, 0.9, 1.1, 0.9], [0.9, 0.9, 0.9, 1.1, 0.9])
+    fail_ct = _check([1.3, 0.9, 0.9, 0.9, 0.9], [1.3, 0.9, 0.9, 0.9, 0.9])
+    script = [fail_ct, only_ctc]
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: script.pop(0))
+    monkeypatch.setattr(setup_mod, "_derated", lambda s, f: replace(s, name=f"x{f:g}"))
+    out = setup_mod._checked(base, strict=False)
+    assert out.name == "x0.8" and out.check.radius == only_ctc.radius
+    assert out.check.notes == "bandwidth x 0.8 (ct unstable); ctc unstable with these gains"
+    script[:] = [fail_ct] * 3
+    out = setup_mod._checked(base, max_rounds=3, strict=False)
+    assert out.name == "paper" and out.kp == base.kp and out.check.radius == fail_ct.radius
+    assert out.check.notes == "ct unstable; no stable gains in 3 derating rounds"
+    assert script == []
+
+
+def test_with_preset_checks_by_default_only_a_checked_setup(monkeypatch):
+    """check=None: the linearised check runs (with the chain) when the set-up had one."""
+    good, seen = _good_check(monkeypatch)
+    base = setup_mod.paper_setup(check=False)
+    assert setup_mod.with_preset(base, "realistic").check is None and seen == []
+    checked = setup_mod.with_preset(replace(base, check=good), "realistic")
+    assert checked.check == replace(good, notes="") and len(seen) == 1
+    assert seen[0].realism.sensors.delay_periods == 1
+    assert setup_mod.with_preset(base, "realistic", check=True).check == checked.check
+    assert setup_mod.with_preset(replace(base, check=good), "realistic", check=False).check is None
