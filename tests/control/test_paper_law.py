@@ -368,3 +368,118 @@ def test_registered_factories_pass_the_scenario_options(electrical, inductance):
     )
     np.testing.assert_array_equal(pd.kp, sc.kp)
     np.testing.assert_array_equal(pd.kd, sc.kd)
+
+
+# ---------------------------------------------------------------------------------------------
+# batches: one controller advancing several runs with their own gains
+
+
+def _paper_ct(kp=KP, kd=KD, ref=None, model=None, motors=None, **options):
+    model = model if model is not None else load_robot(PAPER_URDF, with_visuals=False).model
+    motors = motors if motors is not None else paper_motors(False)
+    ref = ref if ref is not None else paper_reference()
+    return IndependentJointCT(model, motors, kp, kd, ref, **options)
+
+
+@pytest.mark.parametrize("t", [GRID[1520], 1.5234567])  # on the prepared grid and off it
+def test_stack_steps_each_run_with_its_own_gains(t):
+    """Row i of the batch is the law with run i's Kp, Kd (by hand), the feedforward shared;
+    the signals get shape (B, nv); the runs stacked stay single."""
+    ref = paper_reference()
+    gains = [(KP, KD), (np.array([3.0, 12.0]), np.array([1.0, 0.7])), (KP * 0.5, KD * 2.0)]
+    runs = [_paper_ct(kp, kd, ref) for kp, kd in gains]
+    batch = IndependentJointCT.stack(runs)
+    assert batch.batch == 3 and batch.batch_shape == (3,)
+    assert runs[0].batch is None and runs[0].signals["v_pd"].shape == (2,)
+    np.testing.assert_array_equal(batch.kp, [g[0] for g in gains])
+    np.testing.assert_array_equal(batch.kd, [g[1] for g in gains])
+    batch.prepare(GRID)
+    batch.reset()
+    q = np.array([STATES[0][0], STATES[1][0], STATES[0][0] + 0.1])
+    v = np.array([STATES[0][1], STATES[1][1], -STATES[0][1]])
+    out = np.array(batch.step(t, q, v))
+    assert out.shape == (3, 2)
+    for name in batch.signal_names:
+        assert batch.signals[name].shape == (3, 2), name
+    n = paper_motors(False).n
+    qd, vd = ref.sample(t)[:2]
+    for i, (kp, kd) in enumerate(gains):
+        _, v_ffc, v_ct = hand_law(ref, q[i], v[i], t)
+        v_pd = kp * n * (qd - q[i]) + kd * n * (vd - v[i])
+        tol = dict(rtol=1e-12, atol=1e-12 * max(1.0, np.abs(v_ffc + v_ct).max()))
+        np.testing.assert_allclose(batch.signals["v_pd"][i], v_pd, **tol)
+        np.testing.assert_allclose(batch.signals["v_ffc"][i], v_ffc, **tol)
+        np.testing.assert_allclose(batch.signals["v_ct"][i], v_ct, **tol)
+        np.testing.assert_allclose(batch.signals["em"][i], n * (qd - q[i]), rtol=1e-12)
+        np.testing.assert_allclose(out[i], v_pd + v_ffc + v_ct, **tol)
+    batch.reset()
+    for name in batch.signal_names:
+        np.testing.assert_array_equal(batch.signals[name], np.zeros((3, 2)))
+
+
+def test_stack_refuses_runs_that_differ_in_what_they_share():
+    """Type, model, motors, reference (by its table: equal tables are one reference; without a
+    table, the same object) and each option; a batch or continuous joints are refused."""
+    from notc_pin.control.base import Controller
+    from notc_pin.models import ConfigurationReference
+
+    class Other(Controller):
+        nv = 2
+
+        def reset(self):
+            pass
+
+        def step(self, t, q, v):
+            return np.zeros(2)
+
+    a = _paper_ct()
+    heavier = pin.Model(load_robot(PAPER_URDF, with_visuals=False).model)
+    heavier.inertias[2].mass = heavier.inertias[2].mass * 1.1
+    ramp = paper_reference()
+    other_ramp = RampDwellReference((0.0, 0.1), ramp.moves)
+    for other, what in (
+        (Other(), "the controller type"),
+        (_paper_ct(model=heavier), "the controller's model"),
+        (_paper_ct(motors=paper_motors(True)), "the controller's motors"),
+        (_paper_ct(ref=other_ramp), "the reference"),
+        (_paper_ct(inductance_feedforward=False), "IndependentJointCT.inductance_feedforward"),
+        (_paper_ct(computed_torque=False), "IndependentJointCT.computed_torque"),
+        (_paper_ct(ct_inductance=True), "IndependentJointCT.ct_inductance"),
+    ):
+        with pytest.raises(ConfigError, match=f"^runs of a batch must share {what}; run 1") as e:
+            IndependentJointCT.stack([a, other])
+        assert "\n" not in str(e.value)
+    # an equal table is the same reference; a reference without one must be the same object
+    same_table = RampDwellReference(tuple(ramp.q0), ramp.moves)
+    assert IndependentJointCT.stack([a, _paper_ct(ref=same_table)]).batch == 2
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    mapped = ConfigurationReference(model, ramp)
+    b = IndependentJointCT.stack([_paper_ct(ref=mapped), _paper_ct(ref=mapped)])
+    assert b.batch == 2
+    with pytest.raises(ConfigError, match="share the reference"):
+        IndependentJointCT.stack(
+            [_paper_ct(ref=mapped), _paper_ct(ref=ConfigurationReference(model, ramp))]
+        )
+    with pytest.raises(ConfigError, match="^IndependentJointCT.stack takes single controllers"):
+        IndependentJointCT.stack([b, b])
+    wheel = continuous_pendulum()
+    angles = RampDwellReference((3.0,), ())
+    from notc_pin.models import paper_motor
+
+    one = IndependentJointCT(
+        wheel, MotorBank([paper_motor(False, 50.0)]), (7.0,), (0.5,),
+        ConfigurationReference(wheel, angles),
+    )  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^continuous joints \(nq != nv\) do not run in a batch"):
+        IndependentJointCT.stack([one, one])
+
+
+def test_reference_key_is_the_table_else_the_object():
+    from notc_pin.control.paper_law import reference_key
+    from notc_pin.models import ConfigurationReference
+
+    ramp = paper_reference()
+    assert reference_key(ramp) == ("RampDwellReference", ramp.to_dict())
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    mapped = ConfigurationReference(model, ramp)
+    assert reference_key(mapped) is mapped
