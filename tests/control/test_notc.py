@@ -437,3 +437,84 @@ def test_aliases_wrap_the_paper_law():
     assert resolve("notc") == ("ct", {})
     assert resolve("notc-qv") == ("ct", {"inputs": "q,dq"})
     assert resolve("notc-noct") == ("pd-ffc", {})
+
+
+# ---------------------------------------------------------------------------------------------
+# batches: the runs alone are the reference (the same arithmetic row by row, so equal to the bit)
+
+
+def _paper_notc(seed, lr, inputs="q", **options):
+    from notc_pin.control import IndependentJointCT
+    from notc_pin.models import PAPER_URDF, load_robot, paper_motors, paper_reference
+
+    reference = paper_reference()
+    base = IndependentJointCT(
+        load_robot(PAPER_URDF, with_visuals=False).model,
+        paper_motors(False),
+        (7.45, 9.40),
+        (5.0, 0.20),
+        reference,
+    )
+    n_in = input_size(parse_inputs(inputs), 2, 2)
+    net = TwoLayerPerceptron(n_in, 3, 2, lr, seed=seed, init_range=0.5)
+    return NOTC(base, net, inputs=inputs, **options)
+
+
+@pytest.mark.parametrize("inputs", ["q", "q,dq_des,dq"])
+def test_stacked_notc_steps_and_freezes_each_run_as_alone(inputs):
+    """Three runs (own seeds, learning rates): every row of the output, signals and weights
+    equals that run alone, including under the drive: run 0 with both joints clipped keeps its
+    weights, run 1 with one joint clipped learns from the other, run 2 unclipped learns fully."""
+    setups = ((0, 0.045), (5, 0.02), (9, 0.1))
+    alone = [_paper_notc(s, lr, inputs) for s, lr in setups]
+    batch = NOTC.stack([_paper_notc(s, lr, inputs) for s, lr in setups])
+    assert batch.batch == 3 and batch.base.batch == 3 and batch.network.batch == 3
+    grid = np.arange(0, 50) * 1e-3
+    for c in (*alone, batch):
+        c.prepare(grid)
+        c.reset()
+    assert batch.signals["nn_weight_norm"].shape == (3, 1)
+    assert batch.signals["v_nn"].shape == (3, 2) and batch.saturated.shape == (3, 2)
+    rng = np.random.default_rng(11)
+    clip = np.array([[True, True], [False, True], [False, False]])
+    for k in range(6):
+        t = grid[10 * k % 50]
+        q, v = rng.uniform(-0.3, 0.3, (3, 2)), rng.uniform(-1, 1, (3, 2))
+        before = batch.network.parameters().copy()
+        V = np.array(batch.step(t, q, v))
+        applied = np.where(clip, V - 0.5, V) if k % 2 else V  # every other period clipped
+        batch.applied(applied)
+        for i, c in enumerate(alone):
+            np.testing.assert_array_equal(V[i], c.step(t, q[i], v[i]))
+            c.applied(applied[i])
+            np.testing.assert_array_equal(batch.network.parameters()[i], c.network.parameters())
+            for name in ("v_nn", "v_pd", "nn_weight_norm"):
+                np.testing.assert_array_equal(batch.signals[name][i], c.signals[name])
+            np.testing.assert_array_equal(batch.saturated[i], c.saturated)
+        after = batch.network.parameters()
+        assert np.array_equal(after[0], before[0]) == bool(k % 2)  # frozen when fully clipped
+        assert not np.array_equal(after[1], before[1]) and not np.array_equal(after[2], before[2])
+    assert not np.array_equal(batch.signals["v_nn"][0], batch.signals["v_nn"][2])
+
+
+@pytest.mark.parametrize(
+    ("option", "what"),
+    [
+        ({"teaching": "em"}, "NOTC.teaching"),
+        ({"inputs": "q,dq"}, "NOTC.input_names"),
+        ({"leakage": 0.1}, "NOTC.leakage"),
+        ({"dead_zone": 0.01}, "NOTC.dead_zone"),
+        ({"output_limit": 5.0}, "NOTC.output_limit"),
+        ({"freeze_when_saturated": False}, "NOTC.freeze_when_saturated"),
+        ({"clip_tolerance": 1e-6}, "NOTC.clip_tolerance"),
+    ],
+)
+def test_stack_refuses_notcs_that_differ_in_an_option(option, what):
+    a = _paper_notc(0, 0.045)
+    kw = dict(option)
+    inputs = kw.pop("inputs", "q")
+    b = _paper_notc(1, 0.045, inputs, **kw)
+    with pytest.raises(ConfigError, match=rf"^runs of a batch must share {what}; run 1"):
+        NOTC.stack([a, b])
+    with pytest.raises(ConfigError, match="share the controller type"):
+        NOTC.stack([a, a.base])
