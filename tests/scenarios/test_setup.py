@@ -763,3 +763,23 @@ def test_with_preset_checks_by_default_only_a_checked_setup(monkeypatch):
     assert seen[0].realism.sensors.delay_periods == 1
     assert setup_mod.with_preset(base, "realistic", check=True).check == checked.check
     assert setup_mod.with_preset(replace(base, check=good), "realistic", check=False).check is None
+
+
+def test_stability_check_runs_with_the_sensing_chain_of_the_setup():
+    """The paper gains: stable without a chain; with the preset's filter and delay the shoulder's
+    own sampled loop is unstable (radius > 1, :func:`notc_pin.control.sampled_check`), and so is
+    the linearised loop of ct."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    base = setup_mod.paper_setup(check=False)
+    chain = setup_mod.with_preset(base, "realistic", check=False).realism
+    js = base.joints[0]
+    rows = np.array([js.inertia]).T
+    r_joint = sampled_check(
+        rows, MotorBank([js.model_motor]), [7.45], [5.0], 1e-3, sensors=chain.sensors
+    )
+    assert r_joint.max() > 1.0
+    plain = stability_check(base, controllers=("ct",), scales=(1.0,))
+    chained = stability_check(replace(base, realism=chain), controllers=("ct",), scales=(1.0,))
+    assert plain.nominal[0][1] < 1.0 < chained.nominal[0][1]
