@@ -783,3 +783,24 @@ def test_stability_check_runs_with_the_sensing_chain_of_the_setup():
     plain = stability_check(base, controllers=("ct",), scales=(1.0,))
     chained = stability_check(replace(base, realism=chain), controllers=("ct",), scales=(1.0,))
     assert plain.nominal[0][1] < 1.0 < chained.nominal[0][1]
+
+
+def test_windows_for_sines_at_the_edges():
+    """Sines: the ramp window [split - 1.5, split - 1] (from 0) needs split >= 1.1 s (0.1 s of
+    window); a given window is kept while it lies on its side of the split (to 1e-9 s)."""
+    sines = SumOfSines((0.0,), [(0.2, 0.1)], (0.5, 1.0), ramp=1.0)
+    at = setup_mod._windows_for(sines, 1.1, 4.0)
+    assert at.dwell_before == pytest.approx((0.6, 1.1), abs=1e-15)
+    assert at.ramp == pytest.approx((0.0, 0.1), abs=1e-15) and at.dwell_after == (3.5, 4.0)
+    assert setup_mod._windows_for(sines, 1.09, 4.0).ramp is None
+    assert setup_mod._windows_for(sines, 0.3, 4.0).dwell_before == (0.0, 0.3)
+    given = Windows(
+        dwell_before=(1.0, 2.0 + 5e-10), ramp=(0.2, 0.4), dwell_after=(2.0 - 5e-10, 2.5)
+    )
+    assert setup_mod._windows_for(sines, 2.0, 4.0, given) == given  # within 1e-9 s of the split
+    late = Windows(dwell_before=(1.0, 2.0 + 2e-9), ramp=(1.9, 2.1), dwell_after=(1.0, 3.0))
+    assert setup_mod._windows_for(sines, 2.0, 4.0, late) == Windows(
+        dwell_before=(1.5, 2.0), ramp=(0.5, 1.0), dwell_after=(3.5, 4.0)
+    )
+    assert setup_mod._windows_for(sines, None, 4.0, None) == setup_mod._windows_for(sines, 2.0, 4.0)
+    assert setup_mod.reference_segments(sines) is None
