@@ -804,3 +804,111 @@ def test_windows_for_sines_at_the_edges():
     )
     assert setup_mod._windows_for(sines, None, 4.0, None) == setup_mod._windows_for(sines, 2.0, 4.0)
     assert setup_mod.reference_segments(sines) is None
+
+
+def test_reference_peak_torque_samples_every_10_ms_from_0_to_the_end():
+    """The default grid t = 0, 0.01, ..., duration (end included): the largest |tau| of the
+    closed-form inverse dynamics over exactly those samples of a quintic that keeps moving after
+    the window (a grid starting later, coarser, or running past the end gives another peak)."""
+    model = _paper_model()
+    ref = QuinticPointToPoint([(1.2, 0.3), (-0.4, 1.0)], move_time=1.0, dwell=0.0)
+    by_hand = np.zeros(2)
+    for k in range(61):  # 0 .. 0.6 s
+        q, v, a, _ = ref.sample(0.01 * k)
+        by_hand = np.maximum(by_hand, np.abs(inverse_dynamics(NOMINAL, q, v, a)))
+    np.testing.assert_allclose(reference_peak_torque(model, ref, 0.6), by_hand, rtol=1e-9)
+    # the start is in the grid: at rest, the largest torque of this move is |g| at t = 0
+    down = QuinticPointToPoint([(0.0, 0.0), (1.5, 0.0)], move_time=1.0, dwell=1.0)
+    np.testing.assert_allclose(
+        reference_peak_torque(model, down, 0.5), np.abs(gravity(NOMINAL, (0.0, 0.0))), rtol=1e-12
+    )
+
+
+def test_event_time_takes_a_payload_attached_before_1_s():
+    from notc_pin.models import Payload
+    from notc_pin.scenarios.scenario import PayloadEvent
+
+    assert setup_mod.event_time(None, PayloadEvent(Payload("tool", 0.5), 0.4)) == 0.4
+
+
+def test_lines_print_the_preset_line_only_for_a_preset_setup():
+    """The line after the header: "  drive preset '<name>': <note>" when the set-up has a
+    realism and a preset in its design; an empty note when the design has none."""
+    ps = setup_mod.with_preset(paper_setup(check=False), "realistic", check=False)
+    note = ps.design["preset_note"]
+    assert ps.lines()[1] == f"  drive preset 'realistic': {note}"
+    bare = replace(ps, design={k: v for k, v in ps.design.items() if k != "preset_note"})
+    assert bare.lines()[1] == "  drive preset 'realistic': "
+    no_realism = replace(ps, realism=None)
+    no_preset = replace(ps, design={"rule": "r"})
+    for s in (no_realism, no_preset):
+        assert len(s.lines()) == 3 and not s.lines()[1].startswith("  drive preset")
+
+
+def test_derated_joint_table_uses_the_sensing_chain():
+    """The derated joints' sampled radius is that of the loop with the set-up's chain over the
+    41 inertias M_jj + n^2 J of the reference (closed form), not that of the loop without it."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    ps = setup_mod.with_preset(paper_setup(check=False), "realistic", check=False)
+    d = setup_mod._derated(ps, 0.8)
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    for j, js in enumerate(d.joints):
+        m = js.model_motor
+        inertias = np.array([mass_matrix(NOMINAL, qk)[j, j] for qk in q])[:, None] + m.n**2 * m.J_m
+        bank = MotorBank([m])
+        plain = sampled_check(inertias, bank, [js.kp], [js.kd], 1e-3)[0]
+        chained = sampled_check(inertias, bank, [js.kp], [js.kd], 1e-3, sensors=ps.realism.sensors)
+        assert js.sampled_radius == pytest.approx(chained[0], rel=1e-12)
+        assert abs(plain - chained[0]) > 1e-5  # the chain matters here
+
+
+def test_setup_for_passes_the_check_flag_and_takes_any_urdf_suffix(monkeypatch):
+    """setup_for checks by default; a path ending in .urdf (any case) is loaded even if it does
+    not exist (the loader names the missing file), anything else is refused."""
+    from notc_pin.errors import RobotModelError
+
+    calls = []
+    monkeypatch.setattr(setup_mod, "paper_setup", lambda check: calls.append(("paper", check)))
+    monkeypatch.setattr(setup_mod, "urdf_setup", lambda r, check: calls.append((r, check)))
+    path = str(DATA / "arm3.urdf")
+    setup_for("paper")
+    setup_for(path)
+    setup_for("paper", check=False)
+    setup_for(path, check=False)
+    assert calls == [("paper", True), (path, True), ("paper", False), (path, False)]
+    for missing in ("/nonexistent/arm.URDF", "/nonexistent/arm.urdf"):
+        with pytest.raises(RobotModelError, match="URDF file not found"):
+            setup_for(missing)
+
+
+def test_setup_of_a_scenario_with_a_reference_spec_and_a_bare_record():
+    """A scenario of a reference spec: the spec built on the robot; a record without a name or
+    compensator: the robot's name and the paper's network; a recorded compensator table is
+    taken when the scenario has none; q0 is the reference at t = 0."""
+    from dataclasses import asdict
+
+    from notc_pin.models import ReferenceSpec, load_robot
+    from notc_pin.scenarios.scenario import NOTCConfig
+
+    path = str(DATA / "arm3.urdf")
+    s = urdf_setup(path, check=False)
+    sc = s.scenario("spec", notc=None)
+    assert sc.reference_spec == ReferenceSpec()
+    r = setup_mod._setup_of(sc)
+    want = ReferenceSpec().build(load_robot(path, with_visuals=False).model)
+    t = np.array([0.0, 1.3, 4.7])
+    for a, b in zip(r.reference().sample_grid(t), want.sample_grid(t), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert r.fast is r.reference and r.q0 == tuple(want.sample(0.0)[0])
+    assert r.notc == NOTCConfig(**sc.setup["notc"]) == setup_mod.NDOF_NOTC
+    p = paper_setup(check=False)
+    start = QuinticPointToPoint([(0.3, -0.2), (0.0, 0.0)], move_time=2.0, dwell=0.0)
+    w = Windows(dwell_before=(2.0, 2.5), ramp=(0.5, 1.0), dwell_after=(3.0, 3.5))
+    bare = p.scenario("b", reference=start, windows=w).with_(notc=None, setup={})
+    r = setup_mod._setup_of(bare)
+    assert r.name == load_robot(p.urdf, with_visuals=False).name and r.notc == setup_mod.PAPER_NOTC
+    assert r.q0 == (0.3, -0.2) and r.windows == w
+    mine = bare.with_(setup={"notc": asdict(NOTCConfig(hidden=7))})
+    assert setup_mod._setup_of(mine).notc == NOTCConfig(hidden=7)
