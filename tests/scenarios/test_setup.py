@@ -912,3 +912,39 @@ def test_setup_of_a_scenario_with_a_reference_spec_and_a_bare_record():
     assert r.q0 == (0.3, -0.2) and r.windows == w
     mine = bare.with_(setup={"notc": asdict(NOTCConfig(hidden=7))})
     assert setup_mod._setup_of(mine).notc == NOTCConfig(hidden=7)
+
+
+def test_reference_segments_by_hand():
+    """A quintic of two 2 s moves with 1 s dwells: dwell [0, 1], move [1, 3] (steady middle half
+    [1.5, 2.5]), dwell [3, 4], move [4, 6] ([4.5, 5.5]), then the open dwell from 6 s; the same
+    through a ConfigurationReference. Ramps (moves given out of order, one starting at 0 with no
+    dwell before it): the cruise between the blends."""
+    from notc_pin.models import ConfigurationReference
+
+    inf = float("inf")
+    quintic = QuinticPointToPoint([(0.0, 0.0), (0.4, 0.2), (0.0, 0.1)], move_time=2.0, dwell=1.0)
+    want = [
+        ("dwell", 0.0, 1.0, 0.0, 1.0),
+        ("move", 1.0, 3.0, 1.5, 2.5),
+        ("dwell", 3.0, 4.0, 3.0, 4.0),
+        ("move", 4.0, 6.0, 4.5, 5.5),
+        ("dwell", 6.0, inf, 6.0, inf),
+    ]
+    assert setup_mod.reference_segments(quintic) == want
+    mapped = ConfigurationReference(_paper_model(), quintic)
+    assert setup_mod.reference_segments(mapped) == want
+    from notc_pin.models import Move
+
+    ramps = RampDwellReference(
+        (0.0, 0.0), (Move(3.0, 1.0, (0.1, 0.0), 0.2), Move(0.0, 2.0, (0.1, 0.1), 0.25))
+    )
+    assert setup_mod.reference_segments(ramps) == (
+        [
+            ("move", 0.0, 2.0, 0.25, 1.75),
+            ("dwell", 2.0, 3.0, 2.0, 3.0),
+            ("move", 3.0, 4.0, 3.2, 3.8),
+            ("dwell", 4.0, inf, 4.0, inf),
+        ]
+    )
+    with pytest.raises(ConfigError, match="outside the run"):
+        setup_mod._windows_for(quintic, 10.0, 10.0)  # at the end: outside
