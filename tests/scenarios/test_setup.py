@@ -948,3 +948,34 @@ def test_reference_segments_by_hand():
     )
     with pytest.raises(ConfigError, match="outside the run"):
         setup_mod._windows_for(quintic, 10.0, 10.0)  # at the end: outside
+
+
+def test_windows_for_keeps_given_windows_up_to_the_edges_of_their_segment():
+    """Quintic dwells [0, 1], [2, 3] before an event at 3.5 s: a given dwell_before kept from its
+    segment's start to its end (1e-9 s beyond either edge allowed), one that starts before the
+    segment is moved to the last 0.5 s; a stretch of 0.1 s (to 1e-9 s) still offers a window."""
+    ref = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3), (0.0, 0.0)], move_time=1.0, dwell=1.0)
+    eps = 1e-9
+    for w in ((2.0, 2.4), (2.0 - eps, 2.4), (2.5, 3.0 + eps), (0.0, 1.0)):
+        given = Windows(dwell_before=w)
+        assert setup_mod._windows_for(ref, 3.5, 6.0, given).dwell_before == w
+    moved = setup_mod._windows_for(ref, 3.5, 6.0, Windows(dwell_before=(1.5, 2.4)))
+    assert moved.dwell_before == (2.5, 3.0)
+    assert setup_mod._windows_for(ref, 0.1, 6.0).dwell_before == (0.0, 0.1)
+    short = setup_mod._windows_for(ref, 0.1 - eps, 6.0).dwell_before
+    assert short == (0.0, 0.1 - eps)
+    # sines: a given window may end 1e-9 s past the split, or start 1e-9 s before it
+    sines = SumOfSines((0.0,), [(0.2, 0.1)], (0.5, 1.0), ramp=1.0)
+    kept = Windows(dwell_before=(1.0, 2.0 + eps), ramp=(0.5, 1.0), dwell_after=(2.0 - eps, 2.5))
+    assert setup_mod._windows_for(sines, 2.0, 4.0, kept) == kept
+    # a run shorter than 1.5 s: dwell_after is its last 0.5 s, from 0 for a run under 0.5 s
+    assert setup_mod._windows_for(sines, None, 1.2).dwell_after == pytest.approx((0.7, 1.2))
+    assert setup_mod._windows_for(sines, None, 0.4).dwell_after == (0.0, 0.4)
+
+
+def test_urdf_setup_checks_by_default(monkeypatch):
+    keys = []
+    monkeypatch.setattr(setup_mod, "_urdf_setup_cached", keys.append)
+    urdf_setup("x.urdf")
+    urdf_setup("x.urdf", check=False)
+    assert [k[-1] for k in keys] == [True, False] and keys[0][0] == "x.urdf"
