@@ -979,3 +979,56 @@ def test_urdf_setup_checks_by_default(monkeypatch):
     urdf_setup("x.urdf")
     urdf_setup("x.urdf", check=False)
     assert [k[-1] for k in keys] == [True, False] and keys[0][0] == "x.urdf"
+
+
+def test_stability_check_plants_controllers_and_radii_scripted(monkeypatch):
+    """What the check hands the linearisation, with its radii scripted: per configuration the
+    designer's plants (link model, model motors with K_m x each scale) then the true arm (true
+    motors), the controller of each entry (notc: ct with the set-up's network) built for the
+    check's duration on the probe and the run's reference, the loop started at t0 = Ts with the
+    set-up's sensing chain; worst radius over all plants (a non-finite one counts as inf),
+    nominal over the unscaled estimates and the true arm."""
+    import notc_pin.scenarios.scenario as scenario_mod
+    import notc_pin.sim as sim_mod
+
+    s = paper_setup(check=False)
+    s = replace(s, windows=setup_mod._windows_for(paper_reference(), 2.0, 4.0))
+    built, calls = [], []
+
+    def fake_build(sc, robot, bank, probe, ref):
+        built.append((sc.controller, sc.notc, sc.duration, type(probe).__name__, ref))
+        return object()
+
+    radii = iter([0.7, 0.8, float("nan"), 0.85] + [0.6, 0.8, 0.9, 0.95] * 20)
+
+    class Lin:
+        def __init__(self, r):
+            self.r = r
+
+        def radius(self):
+            return self.r
+
+    def fake_linearise(plants, ctl, q, Ts, h, t0=0.0, sensors="unset"):
+        calls.append((plants, q, Ts, h, t0, sensors))
+        return [Lin(next(radii)) for _ in plants]
+
+    monkeypatch.setattr(scenario_mod, "build_controller", fake_build)
+    monkeypatch.setattr(sim_mod, "linearise", fake_linearise)
+    chk = stability_check(s, 4.0, controllers=("notc", "pid"), scales=(0.5, 1.0, 2.0))
+    assert chk.radius == (("notc", float("inf")), ("pid", 0.95))
+    assert chk.nominal == (("notc", 0.95), ("pid", 0.95))  # the true arm's 0.95, not 0.8
+    assert [b[0] for b in built] == ["ct"] * 3 + ["pid"] * 3
+    assert all(b[1] == s.notc for b in built[:3]) and all(b[2] == 4.0 for b in built)
+    assert all(b[3] == "_Probe" and isinstance(b[4], RampDwellReference) for b in built)
+    plants, q, Ts, h, t0, sensors = calls[0]
+    np.testing.assert_array_equal(q, paper_reference().sample(0.0)[0])
+    assert (Ts, h, t0, sensors) == (1e-3, 2e-4, 1e-3, None)
+    for p, scale in zip(plants[:3], (0.5, 1.0, 2.0), strict=True):
+        assert [m.K_m for m in p.motors.motors] == [m.K_m * scale for m in s.model_motors]
+    assert tuple(plants[3].motors.motors) == s.true_motors
+    np.testing.assert_array_equal(
+        calls[1][1], paper_reference().sample_grid(np.array([4.0 / 3]))[0][0]
+    )
+    chained = setup_mod.with_preset(s, "realistic", check=False)
+    stability_check(chained, 4.0, controllers=("ct",), scales=(1.0,))
+    assert calls[-1][5] == chained.realism.sensors
