@@ -751,6 +751,15 @@ def test_checked_not_strict_keeps_gains_a_pd_bandwidth_cannot_fix(monkeypatch):
     assert out.name == "paper" and out.kp == base.kp and out.check.radius == fail_ct.radius
     assert out.check.notes == "ct unstable; no stable gains in 3 derating rounds"
     assert script == []
+    two = _check([1.3, 0.9, 1.2, 1.1, 1.1], [1.3, 0.9, 1.2, 1.1, 1.1])  # ct, pid; ctc, slotine
+    script[:] = [two]
+    out = setup_mod._checked(base, max_rounds=1, strict=False)
+    assert (
+        out.check.notes == "ct, pid, ctc, slotine-li unstable; no stable gains in 1 derating rounds"
+    )
+    script[:] = [_check([0.9, 0.9, 0.9, 1.1, 1.1], [0.9] * 5)]
+    out = setup_mod._checked(base, strict=False)
+    assert out.check.notes == "ctc, slotine-li unstable with these gains"
 
 
 def test_with_preset_checks_by_default_only_a_checked_setup(monkeypatch):
@@ -1032,3 +1041,53 @@ def test_stability_check_plants_controllers_and_radii_scripted(monkeypatch):
     chained = setup_mod.with_preset(s, "realistic", check=False)
     stability_check(chained, 4.0, controllers=("ct",), scales=(1.0,))
     assert calls[-1][5] == chained.realism.sensors
+
+
+def test_with_preset_redesigns_a_joint_only_the_chain_destabilises():
+    """Shoulder Kd 1 V s/rad: its sampled loop is stable without the chain at every inertia and
+    torque-constant scale, unstable with it; so it is redesigned (closed-form rule at its own
+    w_own, zeta 2), the elbow kept; the joint table's radius is the loop's with the chain."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    p = paper_setup(check=False)
+    s = setup_mod._setup_of(p.scenario("kd1", kd=(1.0, 0.2)))
+    chain = setup_mod.with_preset(p, "realistic", check=False).realism.sensors
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    inertia = [
+        np.array([mass_matrix(NOMINAL, qk)[j, j] for qk in q])[:, None] + m.n**2 * m.J_m
+        for j, m in enumerate(s.model_motors)
+    ]
+    bank0 = MotorBank([s.model_motors[0]])
+    assert sampled_check(inertia[0], bank0, [7.45], [1.0], 1e-3)[0] < 1.0
+    assert sampled_check(inertia[0], bank0, [7.45], [1.0], 1e-3, sensors=chain)[0] > 1.0
+    out = setup_mod.with_preset(s, "realistic", check=False)
+    js = s.joints[0]
+    m = js.model_motor
+    w_own = np.sqrt(m.n**2 * m.K_m * 7.45 / (m.R * js.inertia[1]))
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w_own, 2.0), rel=1e-12)
+    assert (out.kp[1], out.kd[1]) == (9.40, 0.20)
+    for j, oj in enumerate(out.joints):
+        bank = MotorBank([oj.model_motor])
+        r = sampled_check(inertia[j], bank, [oj.kp], [oj.kd], 1e-3, sensors=chain)[0]
+        assert oj.sampled_radius == pytest.approx(r, rel=1e-12) and r < 1.0
+
+
+def test_with_preset_refusals(tmp_path):
+    """Without friction and without effort limits: the Stribeck friction has no numbers; a current
+    limit equal to the holding current cannot hold the arm."""
+    text = (DATA / "arm3.urdf").read_text().replace('effort="80.0"', 'effort="0"')
+    bad = tmp_path / "noeffort.urdf"
+    bad.write_text(text)
+    s = urdf_setup(str(bad), friction=None, check=False)
+    with pytest.raises(ConfigError) as e:
+        setup_mod.with_preset(s, "realistic", check=False)
+    msg = str(e.value)
+    assert msg.startswith("drive preset 'realistic' on robot 'arm3': its Stribeck friction")
+    assert "joints [1] have no effort limit > 0" in msg and msg.endswith("; give [friction]")
+    p = paper_setup(check=False)
+    need = setup_mod.holding_current(p)
+    with pytest.raises(ConfigError, match=r"cannot hold joints \['shoulder', 'elbow'\]"):
+        setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need)}, check=False)
+    ok = setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need * (1 + 1e-9))})
+    assert ok.realism.drive.current_limit == tuple(need * (1 + 1e-9))
