@@ -1091,3 +1091,42 @@ def test_with_preset_refusals(tmp_path):
         setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need)}, check=False)
     ok = setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need * (1 + 1e-9))})
     assert ok.realism.drive.current_limit == tuple(need * (1 + 1e-9))
+
+
+def test_with_preset_derates_a_redesign_the_chain_destabilises():
+    """Shoulder Kp 30 V/rad, Kd 1: w_own = sqrt(n^2 K Kp / (R I_max)) ~ 133 rad/s, whose
+    zeta-2 gains the chain destabilises: the bandwidth is w_own 0.8^k, the first k >= 1 whose
+    sampled loop with the chain (41 closed-form inertias, K x 0.5 / 1 / 2) is stable."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    p = paper_setup(check=False)
+    s = setup_mod._setup_of(p.scenario("stiff", kp=(30.0, 9.4), kd=(1.0, 0.2)))
+    out = setup_mod.with_preset(s, "realistic", check=False)
+    chain = out.realism.sensors
+    js = s.joints[0]
+    m = js.model_motor
+    w_own = np.sqrt(m.n**2 * m.K_m * 30.0 / (m.R * js.inertia[1]))
+    w = out.design["sampled_bandwidth_rad_per_s"][0]
+    k = np.log(w / w_own) / np.log(0.8)
+    assert k == pytest.approx(round(k), abs=1e-9) and round(k) >= 1
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    inertia = np.array([mass_matrix(NOMINAL, qk)[0, 0] for qk in q])[:, None] + m.n**2 * m.J_m
+
+    def radius(wj):
+        kp, kd = _gains_by_hand(js, wj, 2.0)
+        return sampled_check(inertia, MotorBank([m]), [kp], [kd], 1e-3, sensors=chain)[0]
+
+    assert radius(w) < 1.0 <= radius(w / 0.8)
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w, 2.0), rel=1e-12)
+
+
+def test_with_preset_keeps_the_requested_damping_and_checks_not_strictly(monkeypatch):
+    """The design records the set-up's requested damping (arm3 designed at zeta 1); the check
+    under the preset is not strict: a ctc-only failure keeps the gains and is noted."""
+    a = urdf_setup(str(DATA / "arm3.urdf"), damping=1.0, check=False)
+    assert setup_mod.with_preset(a, "realistic", check=False).design["requested_damping"] == 1.0
+    only_ctc = _check([0.9, 0.9, 0.9, 1.1, 0.9], [0.9, 0.9, 0.9, 1.1, 0.9])
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: only_ctc)
+    out = setup_mod.with_preset(paper_setup(check=False), "realistic", check=True)
+    assert out.check.notes == "ctc unstable with these gains"
