@@ -325,6 +325,11 @@ def test_check_configurations_are_at_0_a_third_and_two_thirds():
     ref = paper_reference()
     q = setup_mod._check_configurations(ref, 9.0)
     np.testing.assert_array_equal(q, ref.sample_grid(np.array([0.0, 3.0, 6.0]))[0])
+    moving = QuinticPointToPoint([(0.0, 0.0), (0.6, -0.3), (0.2, 0.4)], move_time=4.5, dwell=0.0)
+    np.testing.assert_array_equal(
+        setup_mod._check_configurations(moving, 9.0),
+        [moving.sample(t)[0] for t in (0.0, 3.0, 6.0)],
+    )
 
 
 def test_stability_check_rules_on_the_paper_arm():
@@ -376,6 +381,7 @@ def test_paper_setup_fields_scenario_and_record():
     assert s.q0 == (0.0, 0.0) and s.duration == 10.0 and s.notc == setup_mod.PAPER_NOTC
     lo, hi = s.fast.lower, s.fast.upper
     assert s.fast.kind == "sines" and s.fast.q0 == (0.0, 0.0) and len(lo) == len(hi) == 2
+    assert s.scenario("x").description == ""
     sc = s.scenario("x", "about x", duration=12.0)
     assert (sc.name, sc.description, sc.duration) == ("x", "about x", 12.0)
     assert sc.kp == s.kp and sc.kd == s.kd and (sc.Ts, sc.h) == (1e-3, 2e-4)
