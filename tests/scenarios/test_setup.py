@@ -214,7 +214,7 @@ def test_windows_for_other_references():
 
 
 def test_reference_factory_kinds():
-    t = np.array([0.0, 0.7, 1.6, 3.1, 7.2])
+    t = np.array([0.0, 0.7, 1.6, 3.1, 7.2, 8.5, 9.5])  # the second ramp ends at 8 s
     for a, b in zip(
         ReferenceFactory("paper")().sample_grid(t), paper_reference().sample_grid(t), strict=True
     ):
@@ -234,6 +234,10 @@ def test_reference_factory_kinds():
     )
     with pytest.raises(ConfigError, match="ReferenceFactory.kind must be paper/spec/sines/ramp"):
         ReferenceFactory("nope")()
+    # the limits reach the sines: 0.3 rad of swing does not fit 0.2 rad below the start
+    for low, high in (((-0.1, -2.0), hi), (lo, (1.0, 0.0))):
+        with pytest.raises(ConfigError):
+            ReferenceFactory("sines", (0.1, -0.2), low, high)()
 
 
 def _check(nominal, radius):
@@ -543,10 +547,10 @@ def test_friction_rule_is_two_and_one_percent_of_the_effort_limit():
     from mech_helpers import arm
 
     model = arm(2, vertical_plane=True)
-    model.effortLimit = np.array([50.0, 20.0])
+    model.effortLimit = np.array([50.0, 0.5])  # any limit > 0, below 1 N m too
     f = setup_mod.friction_rule(model)
-    assert f.coulomb == pytest.approx((1.0, 0.4), rel=1e-15)
-    assert f.viscous == pytest.approx((0.5, 0.2), rel=1e-15)
+    assert f.coulomb == pytest.approx((1.0, 0.01), rel=1e-15)
+    assert f.viscous == pytest.approx((0.5, 0.005), rel=1e-15)
     for bad, names in (([0.0, 20.0], [0]), ([50.0, np.inf], [1]), ([-1.0, np.nan], [0, 1])):
         model.effortLimit = np.array(bad)
         with pytest.raises(ConfigError) as err:
@@ -1136,3 +1140,18 @@ def test_with_preset_keeps_the_requested_damping_and_checks_not_strictly(monkeyp
     monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: only_ctc)
     out = setup_mod.with_preset(paper_setup(check=False), "realistic", check=True)
     assert out.check.notes == "ctc unstable with these gains"
+
+
+def test_inertias_are_the_model_inertia_at_41_instants_from_0_to_the_end():
+    """M_jj + n^2 J (closed form) at t = k duration / 40, k = 0 .. 40, on a quintic that moves
+    the elbow through the whole run (so another grid gives other rows)."""
+    from notc_pin.models import paper_motors
+
+    bank = paper_motors(False)
+    ref = QuinticPointToPoint([(0.0, 0.0), (0.5, 2.0), (0.2, -1.0)], move_time=3.0, dwell=0.0)
+    rows = setup_mod._inertias(_paper_model(), bank, ref, 6.0)
+    assert rows.shape == (41, 2)
+    for k in range(41):
+        q = ref.sample(6.0 * k / 40)[0]
+        want = np.diag(mass_matrix(NOMINAL, q)) + bank.n**2 * bank.J_m
+        np.testing.assert_allclose(rows[k], want, rtol=1e-12)
