@@ -460,14 +460,16 @@ def _paper_notc(seed, lr, inputs="q", **options):
     return NOTC(base, net, inputs=inputs, **options)
 
 
-@pytest.mark.parametrize("inputs", ["q", "q,dq_des,dq"])
-def test_stacked_notc_steps_and_freezes_each_run_as_alone(inputs):
+@pytest.mark.parametrize(("inputs", "options"), [("q", {}), ("q,dq_des,dq", {"leakage": 0.1})])
+def test_stacked_notc_steps_and_freezes_each_run_as_alone(inputs, options):
     """Three runs (own seeds, learning rates): every row of the output, signals and weights
     equals that run alone, including under the drive: run 0 with both joints clipped keeps its
-    weights, run 1 with one joint clipped learns from the other, run 2 unclipped learns fully."""
+    weights (with leakage too), run 1 with one joint clipped learns from the other, run 2
+    unclipped learns fully."""
     setups = ((0, 0.045), (5, 0.02), (9, 0.1))
-    alone = [_paper_notc(s, lr, inputs) for s, lr in setups]
-    batch = NOTC.stack([_paper_notc(s, lr, inputs) for s, lr in setups])
+    alone = [_paper_notc(s, lr, inputs, **options) for s, lr in setups]
+    batch = NOTC.stack([_paper_notc(s, lr, inputs, **options) for s, lr in setups])
+    assert NOTC.stack([_paper_notc(0, 0.045, inputs, **options)]).batch == 1  # a batch of one
     assert batch.batch == 3 and batch.base.batch == 3 and batch.network.batch == 3
     grid = np.arange(0, 50) * 1e-3
     for c in (*alone, batch):
