@@ -390,6 +390,7 @@ def test_stack_steps_each_run_with_its_own_gains(t):
     runs = [_paper_ct(kp, kd, ref) for kp, kd in gains]
     batch = IndependentJointCT.stack(runs)
     assert batch.batch == 3 and batch.batch_shape == (3,)
+    assert IndependentJointCT.stack([_paper_ct(ref=ref)]).batch == 1  # a batch of one
     assert runs[0].batch is None and runs[0].signals["v_pd"].shape == (2,)
     np.testing.assert_array_equal(batch.kp, [g[0] for g in gains])
     np.testing.assert_array_equal(batch.kd, [g[1] for g in gains])
