@@ -484,3 +484,21 @@ def test_reference_key_is_the_table_else_the_object():
     model = load_robot(PAPER_URDF, with_visuals=False).model
     mapped = ConfigurationReference(model, ramp)
     assert reference_key(mapped) is mapped
+
+
+def test_stack_of_a_law_with_an_optional_parameter():
+    """A per-run parameter that is None in one run (MotorPID's v_max: no output limit) must be
+    the same in every run (refused naming it); None in every run is kept as None."""
+    from notc_pin.control import MotorPID
+
+    model = load_robot(PAPER_URDF, with_visuals=False).model
+    ref = paper_reference()
+
+    def pid(v_max):
+        return MotorPID(model, paper_motors(False), KP, KD, ref, v_max=v_max)
+
+    with pytest.raises(ConfigError, match=r"^runs of a batch must share MotorPID\.v_max; run 1"):
+        MotorPID.stack([pid(None), pid(24.0)])
+    both = MotorPID.stack([pid(None), pid(None)])
+    assert both.v_max is None
+    np.testing.assert_array_equal(both.vi_max, [[12.0], [12.0]])
