@@ -502,3 +502,26 @@ def test_stack_of_a_law_with_an_optional_parameter():
     both = MotorPID.stack([pid(None), pid(None)])
     assert both.v_max is None
     np.testing.assert_array_equal(both.vi_max, [[12.0], [12.0]])
+
+
+def test_steps_on_the_prepared_grid_do_not_sample_the_reference_again():
+    """prepare() samples the reference once for the grid; a step at a grid instant reads the
+    prepared rows (no sample call), a step off the grid samples that instant."""
+    ref = paper_reference()
+    calls = []
+
+    class Counting(RampDwellReference):
+        def sample(self, t):
+            calls.append(t)
+            return super().sample(t)
+
+    counting = Counting(tuple(ref.q0), ref.moves)
+    ctl = _paper_ct(ref=counting)
+    ctl.prepare(GRID)
+    ctl.reset()
+    calls.clear()
+    for k in (0, 1520, 2980):
+        ctl.step(GRID[k], *STATES[0])
+    assert calls == []
+    ctl.step(1.5234567, *STATES[0])
+    assert calls == [1.5234567]
