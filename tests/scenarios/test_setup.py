@@ -214,7 +214,7 @@ def test_windows_for_other_references():
 
 
 def test_reference_factory_kinds():
-    t = np.array([0.0, 0.7, 1.6, 3.1, 7.2])
+    t = np.array([0.0, 0.7, 1.6, 3.1, 7.2, 8.5, 9.5])  # the second ramp ends at 8 s
     for a, b in zip(
         ReferenceFactory("paper")().sample_grid(t), paper_reference().sample_grid(t), strict=True
     ):
@@ -234,6 +234,10 @@ def test_reference_factory_kinds():
     )
     with pytest.raises(ConfigError, match="ReferenceFactory.kind must be paper/spec/sines/ramp"):
         ReferenceFactory("nope")()
+    # the limits reach the sines: 0.3 rad of swing does not fit 0.2 rad below the start
+    for low, high in (((-0.1, -2.0), hi), (lo, (1.0, 0.0))):
+        with pytest.raises(ConfigError):
+            ReferenceFactory("sines", (0.1, -0.2), low, high)()
 
 
 def _check(nominal, radius):
@@ -325,6 +329,11 @@ def test_check_configurations_are_at_0_a_third_and_two_thirds():
     ref = paper_reference()
     q = setup_mod._check_configurations(ref, 9.0)
     np.testing.assert_array_equal(q, ref.sample_grid(np.array([0.0, 3.0, 6.0]))[0])
+    moving = QuinticPointToPoint([(0.0, 0.0), (0.6, -0.3), (0.2, 0.4)], move_time=4.5, dwell=0.0)
+    np.testing.assert_array_equal(
+        setup_mod._check_configurations(moving, 9.0),
+        [moving.sample(t)[0] for t in (0.0, 3.0, 6.0)],
+    )
 
 
 def test_stability_check_rules_on_the_paper_arm():
@@ -376,6 +385,7 @@ def test_paper_setup_fields_scenario_and_record():
     assert s.q0 == (0.0, 0.0) and s.duration == 10.0 and s.notc == setup_mod.PAPER_NOTC
     lo, hi = s.fast.lower, s.fast.upper
     assert s.fast.kind == "sines" and s.fast.q0 == (0.0, 0.0) and len(lo) == len(hi) == 2
+    assert s.scenario("x").description == ""
     sc = s.scenario("x", "about x", duration=12.0)
     assert (sc.name, sc.description, sc.duration) == ("x", "about x", 12.0)
     assert sc.kp == s.kp and sc.kd == s.kd and (sc.Ts, sc.h) == (1e-3, 2e-4)
@@ -537,10 +547,10 @@ def test_friction_rule_is_two_and_one_percent_of_the_effort_limit():
     from mech_helpers import arm
 
     model = arm(2, vertical_plane=True)
-    model.effortLimit = np.array([50.0, 20.0])
+    model.effortLimit = np.array([50.0, 0.5])  # any limit > 0, below 1 N m too
     f = setup_mod.friction_rule(model)
-    assert f.coulomb == pytest.approx((1.0, 0.4), rel=1e-15)
-    assert f.viscous == pytest.approx((0.5, 0.2), rel=1e-15)
+    assert f.coulomb == pytest.approx((1.0, 0.01), rel=1e-15)
+    assert f.viscous == pytest.approx((0.5, 0.005), rel=1e-15)
     for bad, names in (([0.0, 20.0], [0]), ([50.0, np.inf], [1]), ([-1.0, np.nan], [0, 1])):
         model.effortLimit = np.array(bad)
         with pytest.raises(ConfigError) as err:
@@ -608,3 +618,540 @@ def test_setup_of_a_scenario_takes_its_robot_gains_timing_events_and_record(monk
     r = setup_mod._setup_of(bare)
     assert (r.step_torque, r.step_time, r.payload, r.payload_time) == ((0.0, 0.0), 0.0, None, 0.0)
     assert r.name == "mine" and r.notc == setup_mod.PAPER_NOTC and r.reference() is ref
+
+
+def _good_check(monkeypatch):
+    """stability_check scripted to pass (the check itself is tested above): the preset's own
+    rules are what remains."""
+    good = _check([0.9] * 5, [0.95] * 5)
+    seen = []
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: (seen.append(s), good)[1])
+    return good, seen
+
+
+def test_apply_preset_sets_the_documented_drive_sensing_and_friction(monkeypatch):
+    """The 'realistic' preset on a paper scenario with its own friction: 24 V, i_max = min(4 A,
+    24 V / R) = 4 A for the 3.5 ohm true motors, 2000 counts/rev on the motor, 50 Hz filter, one
+    period of delay; Stribeck with the scenario's F_c and F_v, F_s = 1.5 F_c, v_s = 0.05 rad/s,
+    eps = 0.005 rad/s; the scenario's friction field emptied (the Stribeck model replaces it)."""
+    from notc_pin.scenarios.scenario import FrictionSpec
+    from notc_pin.sim import StribeckFriction
+
+    good, seen = _good_check(monkeypatch)
+    own = FrictionSpec(viscous=(0.3, 0.05), coulomb=(0.6, 0.1))  # not the effort-limit rule's
+    sc = paper_setup(check=False).scenario("x", friction=own)
+    out = setup_mod.apply_preset(sc, "realistic")
+    r = out.realism
+    assert r.drive.supply_voltage == 24.0 and r.drive.current_limit == (4.0, 4.0)
+    assert r.drive.bits is None
+    s = r.sensors
+    assert (s.counts_per_rev, s.encoder_side, s.velocity_cutoff_hz, s.delay_periods) == (
+        2000,
+        "motor",
+        50.0,
+        1,
+    )
+    assert isinstance(r.friction, StribeckFriction)
+    assert r.friction.coulomb == (0.6, 0.1) and r.friction.viscous == (0.3, 0.05)
+    assert r.friction.static == pytest.approx((0.9, 0.15), rel=1e-15)
+    assert r.friction.stribeck_velocity == (0.05, 0.05) and r.friction.smoothing == 0.005
+    assert r.elasticity is None and r.backlash is None
+    assert out.friction is None
+    # the check ran once, on the scenario's set-up with the chain
+    assert len(seen) == 1 and seen[0].realism.sensors == s
+    # everything else is the scenario's
+    assert (out.name, out.duration, out.Ts, out.h, out.urdf) == (
+        sc.name,
+        sc.duration,
+        sc.Ts,
+        sc.h,
+        sc.urdf,
+    )
+    assert out.true_motors == sc.true_motors and out.disturbance == sc.disturbance
+    # explicit keys win; a scenario without friction takes the effort-limit rule (2 %, 1 %)
+    lim = setup_mod.apply_preset(sc.with_(friction=None), "realistic", {"drive.current_limit": 3.8})
+    assert lim.realism.drive.current_limit == 3.8
+    assert lim.realism.friction.coulomb == pytest.approx((0.4, 0.2), rel=1e-12)
+    assert lim.realism.friction.viscous == pytest.approx((0.2, 0.1), rel=1e-12)
+
+
+def test_apply_preset_keeps_the_scenarios_mechanics(monkeypatch):
+    """A friction model, elastic joints and backlash of the scenario's realism stay; its drive
+    and sensors are the preset's."""
+    from notc_pin.scenarios.realism import Realism
+    from notc_pin.sim import Backlash, DriveSpec, JointElasticity, LuGreFriction
+
+    _good_check(monkeypatch)
+    lugre = LuGreFriction(
+        sigma0=(1e3, 1e3),
+        sigma1=(1.0, 1.0),
+        coulomb=(0.1, 0.1),
+        static=(0.2, 0.2),
+        stribeck_velocity=(0.01, 0.01),
+        viscous=(0.0, 0.0),
+    )
+    el, bl = JointElasticity((1e5, 2e5), (2.0, 3.0)), Backlash((1e-4, 2e-4))
+    mine = Realism(drive=DriveSpec(supply_voltage=12.0), friction=lugre, elasticity=el, backlash=bl)
+    sc = paper_setup(check=False).scenario("x", realism=mine)
+    r = setup_mod.apply_preset(sc, "realistic").realism
+    assert (r.friction, r.elasticity, r.backlash) == (lugre, el, bl)
+    assert r.drive.supply_voltage == 24.0 and r.sensors.counts_per_rev == 2000
+    # elasticity and backlash without a friction model: the preset's Stribeck friction
+    sc = paper_setup(check=False).scenario("y", realism=Realism(elasticity=el, backlash=bl))
+    r = setup_mod.apply_preset(sc, "realistic").realism
+    assert r.friction.static == pytest.approx((0.6, 0.3), rel=1e-12)  # 1.5 x the rule's F_c
+    assert (r.elasticity, r.backlash) == (el, bl)
+
+
+def test_apply_preset_redesigns_the_gains_and_records_design_and_check(monkeypatch):
+    """The paper shoulder (Kd 5 V s/rad) is unstable with the chain: redesigned by the closed-form
+    rule at its own natural frequency w_own = sqrt(n^2 K Kp / (R I_max)) (given gains, largest
+    inertia) with zeta 2 (stable with the chain at once, so not derated); the elbow keeps 9.40,
+    0.20 and its w_own. The set-up record takes the new joints, design, check and realism, and
+    keeps its other entries."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    good, _ = _good_check(monkeypatch)
+    base = paper_setup(check=False)
+    sc = base.scenario("x")
+    out = setup_mod.apply_preset(sc, "realistic")
+    assert (out.kp[1], out.kd[1]) == (9.40, 0.20)
+    w_own = [
+        np.sqrt(j.model_motor.n**2 * j.model_motor.K_m * kp / (j.model_motor.R * j.inertia[1]))
+        for j, kp in zip(base.joints, (7.45, 9.40), strict=True)
+    ]
+    w = out.setup["design"]["sampled_bandwidth_rad_per_s"]
+    assert w == pytest.approx(w_own, rel=1e-12)
+    js = base.joints[0]
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w_own[0], 2.0), rel=1e-12)
+    chain = out.realism.sensors
+    rows = np.array([js.inertia]).T
+    bank = MotorBank([js.model_motor])
+    assert sampled_check(rows, bank, [7.45], [5.0], 1e-3, sensors=chain).max() > 1.0
+    assert sampled_check(rows, bank, [out.kp[0]], [out.kd[0]], 1e-3, sensors=chain).max() < 1.0
+    rec = out.setup
+    assert rec["design"]["preset"] == "realistic" and rec["design"]["requested_damping"] == 2.0
+    assert rec["design"]["rule"] == "paper values (given)"
+    assert "shoulder Kp 7.45 -> " in rec["design"]["preset_note"]
+    assert rec["check"] == replace(good, notes="").to_dict()
+    assert [j["kp_V_per_rad"] for j in rec["joints"]] == list(out.kp)
+    assert [j["kd_Vs_per_rad"] for j in rec["joints"]] == list(out.kd)
+    assert rec["realism"]["sensors"]["counts_per_rev"] == 2000
+    for key in ("name", "urdf", "Ts_s", "h_s", "notc"):
+        assert rec[key] == sc.setup[key]
+    assert sc.setup.get("realism") is None and sc.setup["check"] is None  # the input untouched
+
+
+def test_checked_not_strict_keeps_gains_a_pd_bandwidth_cannot_fix(monkeypatch):
+    """Not strict: only ctc / slotine-li failing keeps the gains (named in the notes); a PD-law
+    failure is derated as in the strict mode; never passing returns the first set-up and check
+    with the failing controllers named."""
+    base = setup_mod.paper_setup(check=False)
+    only_ctc = _check([0.9, 0.9, 0.9, 1.1, 0.9], [0.9, 0.9, 0.9, 1.1, 0.9])
+    fail_ct = _check([1.3, 0.9, 0.9, 0.9, 0.9], [1.3, 0.9, 0.9, 0.9, 0.9])
+    script = [fail_ct, only_ctc]
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: script.pop(0))
+    monkeypatch.setattr(setup_mod, "_derated", lambda s, f: replace(s, name=f"x{f:g}"))
+    out = setup_mod._checked(base, strict=False)
+    assert out.name == "x0.8" and out.check.radius == only_ctc.radius
+    assert out.check.notes == "bandwidth x 0.8 (ct unstable); ctc unstable with these gains"
+    script[:] = [fail_ct] * 3
+    out = setup_mod._checked(base, max_rounds=3, strict=False)
+    assert out.name == "paper" and out.kp == base.kp and out.check.radius == fail_ct.radius
+    assert out.check.notes == "ct unstable; no stable gains in 3 derating rounds"
+    assert script == []
+    two = _check([1.3, 0.9, 1.2, 1.1, 1.1], [1.3, 0.9, 1.2, 1.1, 1.1])  # ct, pid; ctc, slotine
+    script[:] = [two]
+    out = setup_mod._checked(base, max_rounds=1, strict=False)
+    assert (
+        out.check.notes == "ct, pid, ctc, slotine-li unstable; no stable gains in 1 derating rounds"
+    )
+    script[:] = [_check([0.9, 0.9, 0.9, 1.1, 1.1], [0.9] * 5)]
+    out = setup_mod._checked(base, strict=False)
+    assert out.check.notes == "ctc, slotine-li unstable with these gains"
+
+
+def test_with_preset_checks_by_default_only_a_checked_setup(monkeypatch):
+    """check=None: the linearised check runs (with the chain) when the set-up had one."""
+    good, seen = _good_check(monkeypatch)
+    base = setup_mod.paper_setup(check=False)
+    assert setup_mod.with_preset(base, "realistic").check is None and seen == []
+    checked = setup_mod.with_preset(replace(base, check=good), "realistic")
+    assert checked.check == replace(good, notes="") and len(seen) == 1
+    assert seen[0].realism.sensors.delay_periods == 1
+    assert setup_mod.with_preset(base, "realistic", check=True).check == checked.check
+    assert setup_mod.with_preset(replace(base, check=good), "realistic", check=False).check is None
+
+
+def test_stability_check_runs_with_the_sensing_chain_of_the_setup():
+    """The paper gains: stable without a chain; with the preset's filter and delay the shoulder's
+    own sampled loop is unstable (radius > 1, :func:`notc_pin.control.sampled_check`), and so is
+    the linearised loop of ct."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    base = setup_mod.paper_setup(check=False)
+    chain = setup_mod.with_preset(base, "realistic", check=False).realism
+    js = base.joints[0]
+    rows = np.array([js.inertia]).T
+    r_joint = sampled_check(
+        rows, MotorBank([js.model_motor]), [7.45], [5.0], 1e-3, sensors=chain.sensors
+    )
+    assert r_joint.max() > 1.0
+    plain = stability_check(base, controllers=("ct",), scales=(1.0,))
+    chained = stability_check(replace(base, realism=chain), controllers=("ct",), scales=(1.0,))
+    assert plain.nominal[0][1] < 1.0 < chained.nominal[0][1]
+
+
+def test_windows_for_sines_at_the_edges():
+    """Sines: the ramp window [split - 1.5, split - 1] (from 0) needs split >= 1.1 s (0.1 s of
+    window); a given window is kept while it lies on its side of the split (to 1e-9 s)."""
+    sines = SumOfSines((0.0,), [(0.2, 0.1)], (0.5, 1.0), ramp=1.0)
+    at = setup_mod._windows_for(sines, 1.1, 4.0)
+    assert at.dwell_before == pytest.approx((0.6, 1.1), abs=1e-15)
+    assert at.ramp == pytest.approx((0.0, 0.1), abs=1e-15) and at.dwell_after == (3.5, 4.0)
+    assert setup_mod._windows_for(sines, 1.09, 4.0).ramp is None
+    assert setup_mod._windows_for(sines, 0.3, 4.0).dwell_before == (0.0, 0.3)
+    given = Windows(
+        dwell_before=(1.0, 2.0 + 5e-10), ramp=(0.2, 0.4), dwell_after=(2.0 - 5e-10, 2.5)
+    )
+    assert setup_mod._windows_for(sines, 2.0, 4.0, given) == given  # within 1e-9 s of the split
+    late = Windows(dwell_before=(1.0, 2.0 + 2e-9), ramp=(1.9, 2.1), dwell_after=(1.0, 3.0))
+    assert setup_mod._windows_for(sines, 2.0, 4.0, late) == Windows(
+        dwell_before=(1.5, 2.0), ramp=(0.5, 1.0), dwell_after=(3.5, 4.0)
+    )
+    assert setup_mod._windows_for(sines, None, 4.0, None) == setup_mod._windows_for(sines, 2.0, 4.0)
+    assert setup_mod.reference_segments(sines) is None
+
+
+def test_reference_peak_torque_samples_every_10_ms_from_0_to_the_end():
+    """The default grid t = 0, 0.01, ..., duration (end included): the largest |tau| of the
+    closed-form inverse dynamics over exactly those samples of a quintic that keeps moving after
+    the window (a grid starting later, coarser, or running past the end gives another peak)."""
+    model = _paper_model()
+    ref = QuinticPointToPoint([(1.2, 0.3), (-0.4, 1.0)], move_time=1.0, dwell=0.0)
+    by_hand = np.zeros(2)
+    for k in range(61):  # 0 .. 0.6 s
+        q, v, a, _ = ref.sample(0.01 * k)
+        by_hand = np.maximum(by_hand, np.abs(inverse_dynamics(NOMINAL, q, v, a)))
+    np.testing.assert_allclose(reference_peak_torque(model, ref, 0.6), by_hand, rtol=1e-9)
+    # the start is in the grid: at rest, the largest torque of this move is |g| at t = 0
+    down = QuinticPointToPoint([(0.0, 0.0), (1.5, 0.0)], move_time=1.0, dwell=1.0)
+    np.testing.assert_allclose(
+        reference_peak_torque(model, down, 0.5), np.abs(gravity(NOMINAL, (0.0, 0.0))), rtol=1e-12
+    )
+
+
+def test_event_time_takes_a_payload_attached_before_1_s():
+    from notc_pin.models import Payload
+    from notc_pin.scenarios.scenario import PayloadEvent
+
+    assert setup_mod.event_time(None, PayloadEvent(Payload("tool", 0.5), 0.4)) == 0.4
+
+
+def test_lines_print_the_preset_line_only_for_a_preset_setup():
+    """The line after the header: "  drive preset '<name>': <note>" when the set-up has a
+    realism and a preset in its design; an empty note when the design has none."""
+    ps = setup_mod.with_preset(paper_setup(check=False), "realistic", check=False)
+    note = ps.design["preset_note"]
+    assert ps.lines()[1] == f"  drive preset 'realistic': {note}"
+    bare = replace(ps, design={k: v for k, v in ps.design.items() if k != "preset_note"})
+    assert bare.lines()[1] == "  drive preset 'realistic': "
+    no_realism = replace(ps, realism=None)
+    no_preset = replace(ps, design={"rule": "r"})
+    for s in (no_realism, no_preset):
+        assert len(s.lines()) == 3 and not s.lines()[1].startswith("  drive preset")
+
+
+def test_derated_joint_table_uses_the_sensing_chain():
+    """The derated joints' sampled radius is that of the loop with the set-up's chain over the
+    41 inertias M_jj + n^2 J of the reference (closed form), not that of the loop without it."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    ps = setup_mod.with_preset(paper_setup(check=False), "realistic", check=False)
+    d = setup_mod._derated(ps, 0.8)
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    for j, js in enumerate(d.joints):
+        m = js.model_motor
+        inertias = np.array([mass_matrix(NOMINAL, qk)[j, j] for qk in q])[:, None] + m.n**2 * m.J_m
+        bank = MotorBank([m])
+        plain = sampled_check(inertias, bank, [js.kp], [js.kd], 1e-3)[0]
+        chained = sampled_check(inertias, bank, [js.kp], [js.kd], 1e-3, sensors=ps.realism.sensors)
+        assert js.sampled_radius == pytest.approx(chained[0], rel=1e-12)
+        assert abs(plain - chained[0]) > 1e-5  # the chain matters here
+
+
+def test_setup_for_passes_the_check_flag_and_takes_any_urdf_suffix(monkeypatch):
+    """setup_for checks by default; a path ending in .urdf (any case) is loaded even if it does
+    not exist (the loader names the missing file), anything else is refused."""
+    from notc_pin.errors import RobotModelError
+
+    calls = []
+    monkeypatch.setattr(setup_mod, "paper_setup", lambda check: calls.append(("paper", check)))
+    monkeypatch.setattr(setup_mod, "urdf_setup", lambda r, check: calls.append((r, check)))
+    path = str(DATA / "arm3.urdf")
+    setup_for("paper")
+    setup_for(path)
+    setup_for("paper", check=False)
+    setup_for(path, check=False)
+    assert calls == [("paper", True), (path, True), ("paper", False), (path, False)]
+    for missing in ("/nonexistent/arm.URDF", "/nonexistent/arm.urdf"):
+        with pytest.raises(RobotModelError, match="URDF file not found"):
+            setup_for(missing)
+
+
+def test_setup_of_a_scenario_with_a_reference_spec_and_a_bare_record():
+    """A scenario of a reference spec: the spec built on the robot; a record without a name or
+    compensator: the robot's name and the paper's network; a recorded compensator table is
+    taken when the scenario has none; q0 is the reference at t = 0."""
+    from dataclasses import asdict
+
+    from notc_pin.models import ReferenceSpec, load_robot
+    from notc_pin.scenarios.scenario import NOTCConfig
+
+    path = str(DATA / "arm3.urdf")
+    s = urdf_setup(path, check=False)
+    sc = s.scenario("spec", notc=None)
+    assert sc.reference_spec == ReferenceSpec()
+    r = setup_mod._setup_of(sc)
+    want = ReferenceSpec().build(load_robot(path, with_visuals=False).model)
+    t = np.array([0.0, 1.3, 4.7])
+    for a, b in zip(r.reference().sample_grid(t), want.sample_grid(t), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert r.fast is r.reference and r.q0 == tuple(want.sample(0.0)[0])
+    assert r.notc == NOTCConfig(**sc.setup["notc"]) == setup_mod.NDOF_NOTC
+    p = paper_setup(check=False)
+    start = QuinticPointToPoint([(0.3, -0.2), (0.0, 0.0)], move_time=2.0, dwell=0.0)
+    w = Windows(dwell_before=(2.0, 2.5), ramp=(0.5, 1.0), dwell_after=(3.0, 3.5))
+    bare = p.scenario("b", reference=start, windows=w).with_(notc=None, setup={})
+    r = setup_mod._setup_of(bare)
+    assert r.name == load_robot(p.urdf, with_visuals=False).name and r.notc == setup_mod.PAPER_NOTC
+    assert r.q0 == (0.3, -0.2) and r.windows == w
+    mine = bare.with_(setup={"notc": asdict(NOTCConfig(hidden=7))})
+    assert setup_mod._setup_of(mine).notc == NOTCConfig(hidden=7)
+
+
+def test_reference_segments_by_hand():
+    """A quintic of two 2 s moves with 1 s dwells: dwell [0, 1], move [1, 3] (steady middle half
+    [1.5, 2.5]), dwell [3, 4], move [4, 6] ([4.5, 5.5]), then the open dwell from 6 s; the same
+    through a ConfigurationReference. Ramps (moves given out of order, one starting at 0 with no
+    dwell before it): the cruise between the blends."""
+    from notc_pin.models import ConfigurationReference
+
+    inf = float("inf")
+    quintic = QuinticPointToPoint([(0.0, 0.0), (0.4, 0.2), (0.0, 0.1)], move_time=2.0, dwell=1.0)
+    want = [
+        ("dwell", 0.0, 1.0, 0.0, 1.0),
+        ("move", 1.0, 3.0, 1.5, 2.5),
+        ("dwell", 3.0, 4.0, 3.0, 4.0),
+        ("move", 4.0, 6.0, 4.5, 5.5),
+        ("dwell", 6.0, inf, 6.0, inf),
+    ]
+    assert setup_mod.reference_segments(quintic) == want
+    mapped = ConfigurationReference(_paper_model(), quintic)
+    assert setup_mod.reference_segments(mapped) == want
+    from notc_pin.models import Move
+
+    ramps = RampDwellReference(
+        (0.0, 0.0), (Move(3.0, 1.0, (0.1, 0.0), 0.2), Move(0.0, 2.0, (0.1, 0.1), 0.25))
+    )
+    assert setup_mod.reference_segments(ramps) == (
+        [
+            ("move", 0.0, 2.0, 0.25, 1.75),
+            ("dwell", 2.0, 3.0, 2.0, 3.0),
+            ("move", 3.0, 4.0, 3.2, 3.8),
+            ("dwell", 4.0, inf, 4.0, inf),
+        ]
+    )
+    with pytest.raises(ConfigError, match="outside the run"):
+        setup_mod._windows_for(quintic, 10.0, 10.0)  # at the end: outside
+
+
+def test_windows_for_keeps_given_windows_up_to_the_edges_of_their_segment():
+    """Quintic dwells [0, 1], [2, 3] before an event at 3.5 s: a given dwell_before kept from its
+    segment's start to its end (1e-9 s beyond either edge allowed), one that starts before the
+    segment is moved to the last 0.5 s; a stretch of 0.1 s (to 1e-9 s) still offers a window."""
+    ref = QuinticPointToPoint([(0.0, 0.0), (0.3, 0.3), (0.0, 0.0)], move_time=1.0, dwell=1.0)
+    eps = 1e-9
+    for w in ((2.0, 2.4), (2.0 - eps, 2.4), (2.5, 3.0 + eps), (0.0, 1.0)):
+        given = Windows(dwell_before=w)
+        assert setup_mod._windows_for(ref, 3.5, 6.0, given).dwell_before == w
+    moved = setup_mod._windows_for(ref, 3.5, 6.0, Windows(dwell_before=(1.5, 2.4)))
+    assert moved.dwell_before == (2.5, 3.0)
+    assert setup_mod._windows_for(ref, 0.1, 6.0).dwell_before == (0.0, 0.1)
+    short = setup_mod._windows_for(ref, 0.1 - eps, 6.0).dwell_before
+    assert short == (0.0, 0.1 - eps)
+    # sines: a given window may end 1e-9 s past the split, or start 1e-9 s before it
+    sines = SumOfSines((0.0,), [(0.2, 0.1)], (0.5, 1.0), ramp=1.0)
+    kept = Windows(dwell_before=(1.0, 2.0 + eps), ramp=(0.5, 1.0), dwell_after=(2.0 - eps, 2.5))
+    assert setup_mod._windows_for(sines, 2.0, 4.0, kept) == kept
+    # a run shorter than 1.5 s: dwell_after is its last 0.5 s, from 0 for a run under 0.5 s
+    assert setup_mod._windows_for(sines, None, 1.2).dwell_after == pytest.approx((0.7, 1.2))
+    assert setup_mod._windows_for(sines, None, 0.4).dwell_after == (0.0, 0.4)
+
+
+def test_urdf_setup_checks_by_default(monkeypatch):
+    keys = []
+    monkeypatch.setattr(setup_mod, "_urdf_setup_cached", keys.append)
+    urdf_setup("x.urdf")
+    urdf_setup("x.urdf", check=False)
+    assert [k[-1] for k in keys] == [True, False] and keys[0][0] == "x.urdf"
+
+
+def test_stability_check_plants_controllers_and_radii_scripted(monkeypatch):
+    """What the check hands the linearisation, with its radii scripted: per configuration the
+    designer's plants (link model, model motors with K_m x each scale) then the true arm (true
+    motors), the controller of each entry (notc: ct with the set-up's network) built for the
+    check's duration on the probe and the run's reference, the loop started at t0 = Ts with the
+    set-up's sensing chain; worst radius over all plants (a non-finite one counts as inf),
+    nominal over the unscaled estimates and the true arm."""
+    import notc_pin.scenarios.scenario as scenario_mod
+    import notc_pin.sim as sim_mod
+
+    s = paper_setup(check=False)
+    s = replace(s, windows=setup_mod._windows_for(paper_reference(), 2.0, 4.0))
+    built, calls = [], []
+
+    def fake_build(sc, robot, bank, probe, ref):
+        built.append((sc.controller, sc.notc, sc.duration, type(probe).__name__, ref))
+        return object()
+
+    radii = iter([0.7, 0.8, float("nan"), 0.85] + [0.6, 0.8, 0.9, 0.95] * 20)
+
+    class Lin:
+        def __init__(self, r):
+            self.r = r
+
+        def radius(self):
+            return self.r
+
+    def fake_linearise(plants, ctl, q, Ts, h, t0=0.0, sensors="unset"):
+        calls.append((plants, q, Ts, h, t0, sensors))
+        return [Lin(next(radii)) for _ in plants]
+
+    monkeypatch.setattr(scenario_mod, "build_controller", fake_build)
+    monkeypatch.setattr(sim_mod, "linearise", fake_linearise)
+    chk = stability_check(s, 4.0, controllers=("notc", "pid"), scales=(0.5, 1.0, 2.0))
+    assert chk.radius == (("notc", float("inf")), ("pid", 0.95))
+    assert chk.nominal == (("notc", 0.95), ("pid", 0.95))  # the true arm's 0.95, not 0.8
+    assert [b[0] for b in built] == ["ct"] * 3 + ["pid"] * 3
+    assert all(b[1] == s.notc for b in built[:3]) and all(b[2] == 4.0 for b in built)
+    assert all(b[3] == "_Probe" and isinstance(b[4], RampDwellReference) for b in built)
+    plants, q, Ts, h, t0, sensors = calls[0]
+    np.testing.assert_array_equal(q, paper_reference().sample(0.0)[0])
+    assert (Ts, h, t0, sensors) == (1e-3, 2e-4, 1e-3, None)
+    for p, scale in zip(plants[:3], (0.5, 1.0, 2.0), strict=True):
+        assert [m.K_m for m in p.motors.motors] == [m.K_m * scale for m in s.model_motors]
+    assert tuple(plants[3].motors.motors) == s.true_motors
+    np.testing.assert_array_equal(
+        calls[1][1], paper_reference().sample_grid(np.array([4.0 / 3]))[0][0]
+    )
+    chained = setup_mod.with_preset(s, "realistic", check=False)
+    stability_check(chained, 4.0, controllers=("ct",), scales=(1.0,))
+    assert calls[-1][5] == chained.realism.sensors
+
+
+def test_with_preset_redesigns_a_joint_only_the_chain_destabilises():
+    """Shoulder Kd 1 V s/rad: its sampled loop is stable without the chain at every inertia and
+    torque-constant scale, unstable with it; so it is redesigned (closed-form rule at its own
+    w_own, zeta 2), the elbow kept; the joint table's radius is the loop's with the chain."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    p = paper_setup(check=False)
+    s = setup_mod._setup_of(p.scenario("kd1", kd=(1.0, 0.2)))
+    chain = setup_mod.with_preset(p, "realistic", check=False).realism.sensors
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    inertia = [
+        np.array([mass_matrix(NOMINAL, qk)[j, j] for qk in q])[:, None] + m.n**2 * m.J_m
+        for j, m in enumerate(s.model_motors)
+    ]
+    bank0 = MotorBank([s.model_motors[0]])
+    assert sampled_check(inertia[0], bank0, [7.45], [1.0], 1e-3)[0] < 1.0
+    assert sampled_check(inertia[0], bank0, [7.45], [1.0], 1e-3, sensors=chain)[0] > 1.0
+    out = setup_mod.with_preset(s, "realistic", check=False)
+    js = s.joints[0]
+    m = js.model_motor
+    w_own = np.sqrt(m.n**2 * m.K_m * 7.45 / (m.R * js.inertia[1]))
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w_own, 2.0), rel=1e-12)
+    assert (out.kp[1], out.kd[1]) == (9.40, 0.20)
+    for j, oj in enumerate(out.joints):
+        bank = MotorBank([oj.model_motor])
+        r = sampled_check(inertia[j], bank, [oj.kp], [oj.kd], 1e-3, sensors=chain)[0]
+        assert oj.sampled_radius == pytest.approx(r, rel=1e-12) and r < 1.0
+
+
+def test_with_preset_refusals(tmp_path):
+    """Without friction and without effort limits: the Stribeck friction has no numbers; a current
+    limit equal to the holding current cannot hold the arm."""
+    text = (DATA / "arm3.urdf").read_text().replace('effort="80.0"', 'effort="0"')
+    bad = tmp_path / "noeffort.urdf"
+    bad.write_text(text)
+    s = urdf_setup(str(bad), friction=None, check=False)
+    with pytest.raises(ConfigError) as e:
+        setup_mod.with_preset(s, "realistic", check=False)
+    msg = str(e.value)
+    assert msg.startswith("drive preset 'realistic' on robot 'arm3': its Stribeck friction")
+    assert "joints [1] have no effort limit > 0" in msg and msg.endswith("; give [friction]")
+    p = paper_setup(check=False)
+    need = setup_mod.holding_current(p)
+    with pytest.raises(ConfigError, match=r"cannot hold joints \['shoulder', 'elbow'\]"):
+        setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need)}, check=False)
+    ok = setup_mod.with_preset(p, "realistic", {"drive.current_limit": tuple(need * (1 + 1e-9))})
+    assert ok.realism.drive.current_limit == tuple(need * (1 + 1e-9))
+
+
+def test_with_preset_derates_a_redesign_the_chain_destabilises():
+    """Shoulder Kp 30 V/rad, Kd 1: w_own = sqrt(n^2 K Kp / (R I_max)) ~ 133 rad/s, whose
+    zeta-2 gains the chain destabilises: the bandwidth is w_own 0.8^k, the first k >= 1 whose
+    sampled loop with the chain (41 closed-form inertias, K x 0.5 / 1 / 2) is stable."""
+    from notc_pin.control import sampled_check
+    from notc_pin.models import MotorBank
+
+    p = paper_setup(check=False)
+    s = setup_mod._setup_of(p.scenario("stiff", kp=(30.0, 9.4), kd=(1.0, 0.2)))
+    out = setup_mod.with_preset(s, "realistic", check=False)
+    chain = out.realism.sensors
+    js = s.joints[0]
+    m = js.model_motor
+    w_own = np.sqrt(m.n**2 * m.K_m * 30.0 / (m.R * js.inertia[1]))
+    w = out.design["sampled_bandwidth_rad_per_s"][0]
+    k = np.log(w / w_own) / np.log(0.8)
+    assert k == pytest.approx(round(k), abs=1e-9) and round(k) >= 1
+    q = paper_reference().sample_grid(np.linspace(0.0, 10.0, 41))[0]
+    inertia = np.array([mass_matrix(NOMINAL, qk)[0, 0] for qk in q])[:, None] + m.n**2 * m.J_m
+
+    def radius(wj):
+        kp, kd = _gains_by_hand(js, wj, 2.0)
+        return sampled_check(inertia, MotorBank([m]), [kp], [kd], 1e-3, sensors=chain)[0]
+
+    assert radius(w) < 1.0 <= radius(w / 0.8)
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w, 2.0), rel=1e-12)
+
+
+def test_with_preset_keeps_the_requested_damping_and_checks_not_strictly(monkeypatch):
+    """The design records the set-up's requested damping (arm3 designed at zeta 1); the check
+    under the preset is not strict: a ctc-only failure keeps the gains and is noted."""
+    a = urdf_setup(str(DATA / "arm3.urdf"), damping=1.0, check=False)
+    assert setup_mod.with_preset(a, "realistic", check=False).design["requested_damping"] == 1.0
+    only_ctc = _check([0.9, 0.9, 0.9, 1.1, 0.9], [0.9, 0.9, 0.9, 1.1, 0.9])
+    monkeypatch.setattr(setup_mod, "stability_check", lambda s, d: only_ctc)
+    out = setup_mod.with_preset(paper_setup(check=False), "realistic", check=True)
+    assert out.check.notes == "ctc unstable with these gains"
+
+
+def test_inertias_are_the_model_inertia_at_41_instants_from_0_to_the_end():
+    """M_jj + n^2 J (closed form) at t = k duration / 40, k = 0 .. 40, on a quintic that moves
+    the elbow through the whole run (so another grid gives other rows)."""
+    from notc_pin.models import paper_motors
+
+    bank = paper_motors(False)
+    ref = QuinticPointToPoint([(0.0, 0.0), (0.5, 2.0), (0.2, -1.0)], move_time=3.0, dwell=0.0)
+    rows = setup_mod._inertias(_paper_model(), bank, ref, 6.0)
+    assert rows.shape == (41, 2)
+    for k in range(41):
+        q = ref.sample(6.0 * k / 40)[0]
+        want = np.diag(mass_matrix(NOMINAL, q)) + bank.n**2 * bank.J_m
+        np.testing.assert_allclose(rows[k], want, rtol=1e-12)
