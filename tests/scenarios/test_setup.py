@@ -1155,3 +1155,17 @@ def test_inertias_are_the_model_inertia_at_41_instants_from_0_to_the_end():
         q = ref.sample(6.0 * k / 40)[0]
         want = np.diag(mass_matrix(NOMINAL, q)) + bank.n**2 * bank.J_m
         np.testing.assert_allclose(rows[k], want, rtol=1e-12)
+
+
+def test_with_preset_redesigns_at_the_setups_requested_damping():
+    """A set-up designed at zeta 1.5 (not the default 2): the joint the chain destabilises is
+    redesigned at 1.5, the damping later derating rounds use (the record's), by the closed form."""
+    p = paper_setup(check=False)
+    s = setup_mod._setup_of(p.scenario("kd1", kd=(1.0, 0.2)))
+    s = replace(s, design=dict(s.design, requested_damping=1.5))
+    out = setup_mod.with_preset(s, "realistic", check=False)
+    js = s.joints[0]
+    m = js.model_motor
+    w_own = np.sqrt(m.n**2 * m.K_m * 7.45 / (m.R * js.inertia[1]))
+    assert (out.kp[0], out.kd[0]) == pytest.approx(_gains_by_hand(js, w_own, 1.5), rel=1e-12)
+    assert out.design["requested_damping"] == 1.5

@@ -898,8 +898,8 @@ def with_preset(
     * gains: a joint whose sampled loop (:func:`notc_pin.control.sampled_check`, with the
       velocity estimate and the delay) is stable at every inertia and torque-constant scale
       keeps its gains; any other is redesigned (:func:`notc_pin.control.design_joint_gains`)
-      at its own natural frequency (at its largest inertia) with damping ratio
-      :data:`URDF_DAMPING`, derated until that loop is stable;
+      at its own natural frequency (at its largest inertia) with the set-up's requested
+      damping ratio (:data:`URDF_DAMPING` for given gains), derated until that loop is stable;
     * the linearised check of every controller then runs with the chain; where it fails, the
       PD bandwidth is derated (:func:`_checked`, not strict: a controller that stays unstable
       is named in the check, not refused).
@@ -937,16 +937,17 @@ def with_preset(
     w_own = analyse_gains(inertias.max(axis=0), bank, kp, kd)[0]
     redo = given >= 1.0
     w = w_own.copy()
+    damping = setup.design.get("requested_damping", URDF_DAMPING)
     if redo.any():
         kp2, kd2, w2, _ = design_joint_gains(
-            inertias, bank, w_own, URDF_DAMPING, setup.Ts, sensors=sensors
+            inertias, bank, w_own, damping, setup.Ts, sensors=sensors
         )
         kp[redo], kd[redo], w[redo] = kp2[redo], kd2[redo], w2[redo]
     design = dict(
         setup.design,
         preset=name,
         sampled_bandwidth_rad_per_s=[float(x) for x in w],
-        requested_damping=setup.design.get("requested_damping", URDF_DAMPING),
+        requested_damping=damping,
     )
     joints = _joints(
         robot, setup.true_motors, setup.model_motors, kp, kd, ref, setup.Ts, setup.duration, sensors
