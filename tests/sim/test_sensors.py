@@ -274,3 +274,78 @@ def test_a_delay_of_a_batch_shifts_every_run_by_d_rows():
         np.testing.assert_array_equal(out[k], initial)  # the initial command, per run
     for k in range(d, 8):
         np.testing.assert_array_equal(out[k], pushed[k - d])
+
+
+def test_spec_describes_itself_and_its_encoder_grid_by_hand():
+    spec = SensorSpec(
+        counts_per_rev=np.int64(1000), encoder_side="joint", velocity_cutoff_hz=50, delay_periods=2
+    )
+    d = spec.describe()
+    assert d == {
+        "counts_per_rev": 1000,
+        "encoder_side": "joint",
+        "velocity_cutoff_hz": 50.0,
+        "velocity_observer_bandwidth_rad_s": None,
+        "delay_periods": 2,
+    }
+    assert type(d["velocity_cutoff_hz"]) is float  # stored as a float, JSON-ready
+    gears = np.array([4.0, 8.0])
+    np.testing.assert_allclose(spec.joint_quantum(gears), [2 * math.pi / 1000] * 2, rtol=1e-15)
+    motor = SensorSpec(counts_per_rev=1000)
+    assert motor.encoder_side == "motor"  # the default side
+    np.testing.assert_allclose(motor.joint_quantum(gears), 2 * math.pi / (1000 * gears), rtol=1e-15)
+    assert SensorSpec().joint_quantum(gears) is None
+    obs = SensorSpec(velocity_observer_bandwidth=300)
+    assert type(obs.velocity_observer_bandwidth) is float and obs.velocity_observer_bandwidth == 300
+    assert obs.describe()["velocity_observer_bandwidth_rad_s"] == 300.0
+    # the smallest values allowed are accepted
+    low = SensorSpec(counts_per_rev=1, delay_periods=0)
+    assert (low.counts_per_rev, low.delay_periods) == (1, 0) and not low.has_chain
+
+
+def test_estimators_start_from_rest_and_restore_their_state():
+    """Before the first call the state is (y0, 0); a restored state continues the recursion
+    (filter: w = a w + (1 - a) (y - y_prev) / Ts; observer: the equations of its docstring)."""
+    fc, wo = 50.0, 300.0
+    a = math.exp(-2 * math.pi * fc * TS)
+    vf = VelocityFilter(fc, TS, 2)
+    np.testing.assert_array_equal(vf.get_state(np.array([0.1, 0.2])), [0.1, 0.2, 0.0, 0.0])
+    vf.set_state(np.array([0.1, 0.2, 3.0, -1.0]))
+    w = vf.update(np.array([0.1 + 1e-3, 0.2]))
+    np.testing.assert_allclose(w, [a * 3.0 + (1 - a) * 1.0, -a], rtol=1e-12)
+    np.testing.assert_allclose(vf.get_state(np.zeros(2)), [0.101, 0.2, *w], rtol=1e-12)
+    obs = TrackingObserver(wo, TS, 1)
+    r = math.exp(-wo * TS)
+    assert (obs.alpha, obs.beta) == pytest.approx((1 - r * r, (1 - r) ** 2), rel=1e-15)
+    np.testing.assert_array_equal(obs.get_state(np.array([0.5])), [0.5, 0.0])
+    obs.set_state(np.array([0.5, 2.0]))
+    y = 0.5 + 3e-3
+    e = y - (0.5 + TS * 2.0)  # 1e-3
+    v = obs.update(np.array([y]))
+    w_new = 2.0 + (obs.beta / TS) * e
+    np.testing.assert_allclose(v, [w_new + obs.alpha / TS * e], rtol=1e-12)
+    np.testing.assert_allclose(
+        obs.get_state(np.zeros(1)), [0.5 + TS * 2.0 + obs.alpha * e, w_new], rtol=1e-12
+    )
+    for make, field in (
+        (lambda: VelocityFilter(0.0, TS, 1), "velocity_cutoff_hz"),
+        (lambda: VelocityFilter(fc, 0.0, 1), "Ts"),
+        (lambda: TrackingObserver(0.0, TS, 1), "velocity_observer_bandwidth"),
+        (lambda: TrackingObserver(wo, -TS, 1), "Ts"),
+        (lambda: Encoder(0, np.ones(1)), "counts_per_rev"),
+    ):
+        with pytest.raises(ConfigError, match=field):
+            make()
+
+
+def test_no_delay_passes_a_copy_of_the_command():
+    from notc_pin.sim import CommandDelay
+
+    delay = CommandDelay(0, np.zeros(2))
+    c = np.array([1.0, 2.0])
+    out = delay.push(c)
+    np.testing.assert_array_equal(out, c)
+    c[0] = 5.0  # the caller reuses its buffer
+    assert out[0] == 1.0
+    with pytest.raises(ConfigError, match="delay_periods"):
+        CommandDelay(-1, np.zeros(2))

@@ -1,0 +1,323 @@
+"""The fixed-step loop (sim/loop.py) on one joint whose closed loop is derived by hand.
+
+One revolute joint about z without gravity, a Table I motor: x = (q, q', i) obeys the linear
+x' = A x + b V (I q'' = n K i - n^2 B q', L i' = V - R i - K_b n q', I = link + n^2 J_m), so RK4
+of step h is exactly x+ = T x + s V (T = sum_k (hA)^k / k!, k <= 4; s = h sum_k (hA)^k / (k+1)!
+b, k <= 3), and a control period of m sub-steps with V held is x+ = T^m x + (sum_j T^j) s V.
+The loop's log is checked row by row against that recursion, with the controller's law
+evaluated on the hand-propagated state.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from notc_pin.control import Controller
+from notc_pin.errors import ConfigError, SimulationDiverged
+from notc_pin.models import MotorBank, RampDwellReference, paper_motor
+from notc_pin.sim import MeasurementNoise, Plant, SensorSpec, SimulationSettings, simulate
+from notc_pin.sim.loop import _check_bounds, _first_bad_rows
+
+TS, H = 1e-3, 2e-4
+INERTIA = 0.3  # kg m^2, the link about its axis
+MOTOR = paper_motor(True, 88.0)
+Q_DES = 0.2  # rad, the reference (at rest)
+
+
+def _one_joint() -> pin.Model:
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
+    model.appendBodyToJoint(
+        j, pin.Inertia(2.0, np.zeros(3), np.diag([1.0, 1.0, INERTIA])), pin.SE3.Identity()
+    )
+    model.gravity.linear[:] = 0.0
+    return model
+
+
+def _plant(electrical=True) -> Plant:
+    return Plant(_one_joint(), MotorBank([MOTOR]), electrical=electrical)
+
+
+def _linear(electrical=True):
+    """(A, b) of x' = A x + b V, by hand."""
+    m = MOTOR
+    inertia = INERTIA + m.n**2 * m.J_m
+    if electrical:
+        A = np.array(
+            [
+                [0.0, 1.0, 0.0],
+                [0.0, -(m.n**2) * m.B_m / inertia, m.n * m.K_m / inertia],
+                [0.0, -m.K_b * m.n / m.L, -m.R / m.L],
+            ]
+        )
+        return A, np.array([0.0, 0.0, 1.0 / m.L])
+    # reduced: i = (V - K_b n q') / R
+    damp = (m.n**2 * m.B_m + m.n * m.K_m * m.K_b * m.n / m.R) / inertia
+    return np.array([[0.0, 1.0], [0.0, -damp]]), np.array([0.0, m.n * m.K_m / (m.R * inertia)])
+
+
+def _period(electrical=True, m=5):
+    """(Phi, gam): one control period of m RK4 sub-steps of h with V held."""
+    A, b = _linear(electrical)
+    n = A.shape[0]
+    hA, eye = H * A, np.eye(A.shape[0])
+    T = eye + hA + hA @ hA / 2 + hA @ hA @ hA / 6 + hA @ hA @ hA @ hA / 24
+    s = H * (eye + hA / 2 + hA @ hA / 6 + hA @ hA @ hA / 24) @ b
+    Phi, gam = np.eye(n), np.zeros(n)
+    for _ in range(m):
+        Phi, gam = T @ Phi, T @ gam + s
+    return Phi, gam
+
+
+class Law(Controller):
+    """V = c - kp n (q - q*) - kd n q' [V] (``law`` may replace it); records every call, logs
+    the voltage as ``u`` (its compensation signal) and the call count as ``calls``."""
+
+    signal_names = ("u",)
+    scalar_signal_names = ("calls",)
+    compensation_signals = ("u",)
+
+    def __init__(self, law=None, nv=1):
+        super().__init__(nv)
+        n = MOTOR.n
+        self.law = law or (lambda t, q, v: 0.3 - 2.0 * n * (q - 0.25) - 0.05 * n * v)
+        self.seen, self.resets, self.prepared = [], 0, None
+
+    def prepare(self, times):
+        self.prepared = np.array(times)
+
+    def reset(self):
+        self.resets += 1
+        for a in self.signals.values():
+            a[...] = 0.0
+
+    def step(self, t, q, v):
+        self.seen.append((t, np.array(q), np.array(v)))
+        V = np.asarray(self.law(t, q, v), dtype=float)
+        self.signals["u"][...] = V
+        self.signals["calls"][0] += 1.0
+        return V
+
+    def describe(self):
+        return {"type": "Law", "kp": 2.0}
+
+
+def _reference(q=Q_DES, nq=1):
+    return RampDwellReference((q,) * nq, ())
+
+
+def _settings(duration=0.1, **kw):
+    return SimulationSettings(duration=duration, Ts=TS, h=H, **kw)
+
+
+@pytest.mark.parametrize("electrical", [True, False])
+def test_the_log_is_the_zero_order_hold_of_the_law_over_rk4_sub_steps(electrical):
+    plant, ctl = _plant(electrical), Law()
+    res = simulate(plant, ctl, _reference(), _settings(), q0=np.array([0.1]))
+    N = 100
+    m = MOTOR
+    Phi, gam = _period(electrical)
+    A, b = _linear(electrical)
+    # start at rest at q0 with the current at V0 / R, V0 the law at t = 0 (from rest)
+    V0 = ctl.law(0.0, np.array([0.1]), np.zeros(1))[0]
+    x = np.array([0.1, 0.0, V0 / m.R]) if electrical else np.array([0.1, 0.0])
+    xs, Vs = [], []
+    for k in range(N + 1):
+        V = ctl.law(k * TS, x[:1], x[1:2])[0]
+        xs.append(x)
+        Vs.append(V)
+        x = Phi @ x + gam * V
+    xs, Vs = np.array(xs), np.array(Vs)
+    np.testing.assert_array_equal(res.time, np.arange(N + 1) * TS)
+    np.testing.assert_allclose(res["q"][:, 0], xs[:, 0], rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(res["dq"][:, 0], xs[:, 1], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(res["voltage"][:, 0], Vs, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(res["u"][:, 0], Vs, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(res["thm"][:, 0], m.n * xs[:, 0], rtol=1e-10)
+    current = xs[:, 2] if electrical else (Vs - m.K_b * m.n * xs[:, 1]) / m.R
+    np.testing.assert_allclose(res["current"][:, 0], current, rtol=1e-9, atol=1e-12)
+    # the load torque is the link's I q'' (no gravity, no external torque), q'' at every row
+    # (the last one too) from the hand model
+    acc = np.array([(A @ xk + b * Vk)[1] for xk, Vk in zip(xs, Vs, strict=True)])
+    np.testing.assert_allclose(res["tau_load"][:, 0], INERTIA * acc, rtol=1e-8, atol=1e-10)
+    dist = m.K_m / m.R * Vs - INERTIA * acc / m.n
+    np.testing.assert_allclose(res["dist_motor"][:, 0], dist, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(res["tau_ext"], np.zeros((N + 1, 1)))
+    # the reference: q_d, q_d' (and the motor side n q_d)
+    np.testing.assert_array_equal(res["q_des"], np.full((N + 1, 1), Q_DES))
+    np.testing.assert_array_equal(res["dq_des"], np.zeros((N + 1, 1)))
+    np.testing.assert_allclose(res["thm_des"], np.full((N + 1, 1), m.n * Q_DES), rtol=1e-15)
+    # the controller: prepared on the grid, reset after the initial command, called once per
+    # row with the logged state, its scalar signal logged
+    np.testing.assert_array_equal(ctl.prepared, res.time)
+    assert ctl.resets == 2 and len(ctl.seen) == N + 2
+    assert ctl.seen[0][0] == 0.0 and ctl.seen[0][1][0] == 0.1 and ctl.seen[0][2][0] == 0.0
+    np.testing.assert_array_equal([s[0] for s in ctl.seen[1:]], res.time)
+    np.testing.assert_array_equal(np.array([s[1] for s in ctl.seen[1:]]), res["q"])
+    np.testing.assert_array_equal(np.array([s[2] for s in ctl.seen[1:]]), res["dq"])
+    np.testing.assert_array_equal(res["calls"], np.arange(1, N + 2))
+    assert res.status == "ok" and res.message == "" and res.joint_names == ("j",)
+    assert "q_meas" not in res.signals and "v_cmd" not in res.signals
+
+
+def test_the_start_defaults_to_the_reference_and_the_config_is_complete():
+    plant, ctl = _plant(), Law()
+    res = simulate(plant, ctl, _reference(), _settings(0.02), config={"name": "x", "a": 1})
+    assert res["q"][0, 0] == Q_DES and res["dq"][0, 0] == 0.0
+    V0 = ctl.law(0.0, np.array([Q_DES]), np.zeros(1))[0]
+    assert res["current"][0, 0] == pytest.approx(V0 / MOTOR.R, rel=1e-14)
+    assert res.config == {
+        "settings": {"duration_s": 0.02, "Ts_s": TS, "h_s": H},
+        "controller": {"type": "Law", "kp": 2.0},
+        "electrical_model": True,
+        "measurement_noise": None,
+        "name": "x",
+        "a": 1,
+    }
+    # the caller's config is merged last (it may override a key)
+    res = simulate(plant, Law(), _reference(), _settings(0.02), config={"electrical_model": 0})
+    assert res.config["electrical_model"] == 0
+    res = simulate(
+        _plant(False),
+        Law(),
+        _reference(),
+        _settings(0.02),
+        noise=MeasurementNoise(0.0, 3),
+        sensors=SensorSpec(),
+    )
+    assert res.config["electrical_model"] is False
+    assert res.config["measurement_noise"] == {"q_std_rad": 0.0, "seed": 3}
+    assert res.config["sensors"] == SensorSpec().describe() and "drive" not in res.config
+    assert "q_meas" not in res.signals  # zero noise: nothing measured apart
+
+
+def test_noise_alone_gives_the_controller_q_plus_the_seeded_draw():
+    plant, ctl = _plant(), Law()
+    res = simulate(plant, ctl, _reference(), _settings(0.05), noise=MeasurementNoise(1e-3, 5))
+    draws = np.random.default_rng(5).normal(0.0, 1e-3, size=(51, 1))
+    np.testing.assert_array_equal(res["q_meas"], res["q"] + draws)
+    np.testing.assert_array_equal(np.array([s[1] for s in ctl.seen[1:]]), res["q_meas"])
+    np.testing.assert_array_equal(np.array([s[2] for s in ctl.seen[1:]]), res["dq"])
+    # the initial command is computed from the exact start
+    assert ctl.seen[0][1][0] == Q_DES
+    np.testing.assert_allclose(
+        res["voltage"][:, 0], [ctl.law(0, q, v)[0] for _, q, v in ctl.seen[1:]], rtol=1e-14
+    )
+    assert res.config["measurement_noise"] == {"q_std_rad": 1e-3, "seed": 5}
+
+
+def test_progress_is_reported_every_hundredth_and_at_the_end():
+    seen = []
+    simulate(_plant(), Law(), _reference(), _settings(0.25), progress=seen.append)
+    N = 250  # every N // 100 = 2 rows, then 1 at the end
+    assert seen == [k / N for k in range(0, N, 2)] + [1.0]
+    seen = []
+    simulate(_plant(), Law(), _reference(), _settings(0.05), progress=seen.append)
+    assert seen == [k / 50 for k in range(50)] + [1.0]  # fewer than 100 rows: every row
+
+
+def test_a_run_that_leaves_its_bounds_stops_at_the_first_bad_row():
+    """From row 73 the law asks for 2e4 V (bound 1e4 V): the log ends at row 73, the message
+    names the joint, the value, the bound and the time; the loop does not go on to the end."""
+    ctl = Law(lambda t, q, v: np.array([2e4 if t >= 0.073 - 1e-12 else 0.5]))
+    res = simulate(_plant(), ctl, _reference(), _settings(0.5))
+    assert res.status == "diverged" and res.time.size == 74
+    assert res.message == (
+        "motor of joint 'j' voltage 2e+04 V exceeds max_voltage=10000.0 V at t=0.0730 s"
+    )
+    assert np.all(np.abs(res["voltage"][:-1]) <= 1e4) and res["voltage"][-1, 0] == 2e4
+    assert len(ctl.seen) < 200  # stopped long before the 501 rows of the run
+    # a bound met exactly is no divergence
+    at = simulate(
+        _plant(), Law(lambda t, q, v: np.array([2.0])), _reference(), _settings(0.06, max_voltage=2)
+    )
+    assert at.status == "ok" and at.time.size == 61
+
+
+def test_mismatched_sizes_are_refused():
+    with pytest.raises(ConfigError, match="^controller has 2 joints, the plant has 1$"):
+        simulate(_plant(), Law(nv=2), _reference(), _settings())
+    with pytest.raises(ConfigError, match="^reference has 2 joints, the plant has 1$"):
+        simulate(_plant(), Law(), _reference(nq=2), _settings())
+
+
+def test_measurement_noise_and_settings_refuse_bad_values():
+    for q_std in (-1e-3, math.nan, math.inf):
+        with pytest.raises(ConfigError, match=r"^MeasurementNoise.q_std must be a finite number"):
+            MeasurementNoise(q_std=q_std)
+    with pytest.raises(ConfigError, match="^MeasurementNoise.seed must be an integer, got 1.5"):
+        MeasurementNoise(1e-3, 1.5)
+    assert MeasurementNoise() == MeasurementNoise(0.0, 0)
+    for field, unit in (("max_speed", "rad/s"), ("max_voltage", "V"), ("max_current", "A")):
+        with pytest.raises(ConfigError, match=rf"^{field} \({unit}\) must be > 0"):
+            SimulationSettings(**{field: 0.0})
+    s = SimulationSettings()  # the paper's timing: 10 s at Ts = 1 ms, five sub-steps of 0.2 ms
+    assert (s.duration, s.Ts, s.h, s.substeps, s.control_steps) == (10.0, 1e-3, 2e-4, 5, 10000)
+    assert (s.max_current, s.max_speed, s.max_voltage) == (1e3, 1e3, 1e4)
+    # a duration that is a multiple of Ts up to rounding is accepted (0.3 / 1e-3 = 299.99...)
+    assert SimulationSettings(duration=0.3).control_steps == 300
+
+
+def _bounds_plant(electrical=True):
+    return SimpleNamespace(nq=2, nv=2, electrical=electrical, joint_names=("a", "b"))
+
+
+def test_first_bad_rows_per_run_by_hand():
+    """States (N + 1, B, nx) with x = (q, v, i) of two joints; bounds 10 rad/s, 5 V, 2 A."""
+    s = SimulationSettings(duration=1.0, max_speed=10.0, max_voltage=5.0, max_current=2.0)
+    N, B = 8, 5
+    S, V = np.zeros((N + 1, B, 6)), np.zeros((N + 1, B, 2))
+    S[6, 0, 0] = np.nan  # run 0: non-finite q at row 6
+    S[3, 1, 3] = -10.5  # run 1: joint b speed at row 3; at the bound exactly at row 2 (fine)
+    S[2, 1, 2] = 10.0
+    V[4, 2, 1] = np.inf  # run 2: a non-finite voltage at row 4, too big from row 5
+    V[5:, 2, 0] = 6.0
+    S[7, 3, 5] = 2.5  # run 3: a current at row 7 (and a voltage at the bound at row 1)
+    V[1, 3, 0] = -5.0
+    # run 4: nothing
+    plant = _bounds_plant()
+    np.testing.assert_array_equal(_first_bad_rows(S, V, 0, N, plant, s), [6, 3, 4, 7, -1])
+    # a block from row k0 to k1 (both included): rows before k0 are not looked at
+    np.testing.assert_array_equal(_first_bad_rows(S, V, 4, 6, plant, s), [6, -1, 4, -1, -1])
+    np.testing.assert_array_equal(_first_bad_rows(S, V, 5, 7, plant, s), [6, -1, 5, 7, -1])
+    np.testing.assert_array_equal(_first_bad_rows(S, V, 0, 2, plant, s), [-1] * 5)
+    # the reduced model has no current in the state: column 5 is not a current then
+    reduced = _bounds_plant(electrical=False)
+    np.testing.assert_array_equal(_first_bad_rows(S, V, 0, N, reduced, s), [6, 3, 4, -1, -1])
+
+
+def test_check_bounds_messages_by_hand():
+    s = SimulationSettings(duration=1.0, max_speed=10.0, max_voltage=5.0, max_current=2.0)
+    plant = _bounds_plant()
+
+    def message(x, V, t=0.0125, p=plant):
+        with pytest.raises(SimulationDiverged) as info:
+            _check_bounds(t, np.array(x, dtype=float), np.array(V, dtype=float), p, s)
+        return str(info.value)
+
+    assert message([0, 0, 1, np.nan, 0, 0], [0, 0]) == (
+        "non-finite state or voltage at t=0.0125 s (joints ['b'])"
+    )
+    assert message([np.inf, 0, 0, 0, 0, 0], [0, 0]).endswith("(joints [])")
+    assert message([0, 0, 0, 0, 0, 0], [np.nan, 0]).startswith("non-finite state or voltage")
+    assert message([0, 0, 3, -12.5, 0, 0], [0, 0]) == (
+        "joint 'b' speed -12.5 rad/s exceeds max_speed=10.0 rad/s at t=0.0125 s"
+    )
+    assert message([0, 0, 11, 12, 0, 0], [0, 0]).startswith("joint 'a' speed 11 rad/s")
+    assert message([0, 0, 0, 0, 0, 0], [0, 7.25]) == (
+        "motor of joint 'b' voltage 7.25 V exceeds max_voltage=5.0 V at t=0.0125 s"
+    )
+    assert message([0, 0, 0, 0, -2.5, 0], [0, 0], t=1.0) == (
+        "motor of joint 'a' current -2.5 A exceeds max_current=2.0 A at t=1.0000 s"
+    )
+    # the speed is checked before the voltage, the voltage before the current
+    assert message([0, 0, 20, 0, 9, 0], [9, 0]).startswith("joint 'a' speed")
+    assert message([0, 0, 0, 0, 9, 0], [9, 0]).startswith("motor of joint 'a' voltage")
+    # values at their bounds pass; the reduced model has no current to check
+    _check_bounds(0.0, np.array([0, 0, 10, -10, 2, -2.0]), np.array([5.0, -5.0]), plant, s)
+    _check_bounds(0.0, np.array([0, 0, 0, 0, 9, 9.0]), np.zeros(2), _bounds_plant(False), s)
