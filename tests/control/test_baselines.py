@@ -842,3 +842,44 @@ def test_pid_applied_judges_the_increment_and_uses_its_own_tolerance():
     tol.applied(cmd - [0.005, 0.0])
     assert not tol.saturated.any()
     np.testing.assert_allclose(tol.get_state(), [0.2, -0.2], rtol=1e-12)
+
+
+def test_stacked_pids_step_and_clip_as_each_alone():
+    """Per-run kp, omega_i, vi_max, v_max and clip tolerance: the stacked PID's rows are the
+    single PIDs' outputs, integrals and clip flags, period by period (a drive clipping at
+    1.8 V, the rows given (B, nv) arrays)."""
+    from notc_pin.models import RampDwellReference
+
+    model, ref = _arm(), RampDwellReference((1.5, 1.5), ())
+    motors = MotorBank([paper_motor(False, n) for n in (4.0, 8.0)])
+    kws = (
+        {"kp": (0.5, 0.25), "omega_i": 50.0, "vi_max": 0.3, "v_max": 2.5, "clip_tolerance": 0.0},
+        {"kp": (0.25, 1.0), "omega_i": 100.0, "vi_max": 5.0, "v_max": 2.0, "clip_tolerance": 0.3},
+    )
+
+    def make(kw):
+        return MotorPID(model, motors, kd=(0.125, 0.0), reference=ref, computed_torque=False, **kw)
+
+    alone = [make(kw) for kw in kws]
+    both = MotorPID.stack([make(kw) for kw in kws])
+    assert both.batch == 2 and both.omega_i.shape == (2, 1)
+    for c in (*alone, both):
+        c.reset()
+    rng = np.random.default_rng(4)
+    flags = []
+    for t in (0.0, 0.001, 0.003, 0.004, 0.006):
+        q, v = rng.uniform(0.0, 3.0, (2, 2)), rng.normal(0.0, 1.0, (2, 2))
+        out = both.step(t, q, v).copy()
+        applied = np.clip(out, -1.8, 1.8)
+        both.applied(applied)
+        for b, c in enumerate(alone):
+            np.testing.assert_allclose(out[b], c.step(t, q[b], v[b]), rtol=1e-15, atol=0)
+            c.applied(applied[b])
+            np.testing.assert_allclose(both.get_state()[b], c.get_state(), rtol=1e-15, atol=0)
+            np.testing.assert_array_equal(both.saturated[b], c.saturated)
+            for name in MotorPID.signal_names:
+                np.testing.assert_allclose(both.signals[name][b], c.signals[name], rtol=1e-15)
+        flags.append(both.saturated.copy())
+    assert np.any(flags) and not np.all(flags)  # some periods clipped, some not
+    both.reset()
+    assert not both.saturated.any() and np.all(both.get_state() == 0.0)
