@@ -321,3 +321,112 @@ def test_check_bounds_messages_by_hand():
     # values at their bounds pass; the reduced model has no current to check
     _check_bounds(0.0, np.array([0, 0, 10, -10, 2, -2.0]), np.array([5.0, -5.0]), plant, s)
     _check_bounds(0.0, np.array([0, 0, 0, 0, 9, 9.0]), np.zeros(2), _bounds_plant(False), s)
+
+
+def test_a_current_limit_acts_at_every_sub_step_start():
+    """Reduced model (i = (V - K_b n q') / R), i_max 2 A: the drive clips the command to
+    K_b n q' +- R i_max at each sub-step start, so the hand recursion advances one sub-step
+    at a time with that clip; the log keeps the control instant's applied voltage and q''."""
+    from notc_pin.sim import DriveSpec
+
+    m, imax = MOTOR, 2.0
+    ctl = Law()
+    res = simulate(
+        _plant(False),
+        ctl,
+        _reference(),
+        _settings(0.05),
+        q0=np.array([0.1]),
+        drive=DriveSpec(current_limit=imax),
+    )
+    T, s = _period(False, m=1)
+    A, b = _linear(False)
+    kbn = m.K_b * m.n
+
+    def clip(V, x):
+        return float(np.clip(V, kbn * x[1] - m.R * imax, kbn * x[1] + m.R * imax))
+
+    x = np.array([0.1, 0.0])
+    rows, cmds, applied, acc = [], [], [], []
+    for k in range(51):
+        V = ctl.law(k * TS, x[:1], x[1:2])[0]
+        rows.append(x)
+        cmds.append(V)
+        applied.append(clip(V, x))
+        acc.append((A @ x + b * applied[-1])[1])
+        for _ in range(5):
+            x = T @ x + s * clip(V, x)
+    rows = np.array(rows)
+    assert max(cmds) > 2 * m.R * imax  # the limit acts (the command asks far more)
+    np.testing.assert_allclose(res["q"][:, 0], rows[:, 0], rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(res["dq"][:, 0], rows[:, 1], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(res["v_cmd"][:, 0], cmds, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(res["voltage"][:, 0], applied, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(res["tau_load"][:, 0], INERTIA * np.array(acc), rtol=1e-8)
+    assert np.all(np.abs(res["current"]) <= imax * (1 + 1e-12))
+    assert res.config["drive"] == DriveSpec(current_limit=imax).describe()
+
+
+class Hooked(Law):
+    """Records what the loop gives its ``applied`` hook (and changes it, to show it gets
+    copies)."""
+
+    def __init__(self, with_command):
+        super().__init__()
+        self.got = []
+        if with_command:
+            self.applied = self._applied_with_command
+        else:
+            self.applied = self._applied
+
+    def _applied(self, voltage):
+        self.got.append((voltage.copy(), None))
+        voltage[...] = 99.0
+
+    def _applied_with_command(self, voltage, command):
+        self.got.append((voltage.copy(), command.copy()))
+        voltage[...] = 99.0
+        command[...] = 99.0
+
+
+@pytest.mark.parametrize("with_command", [False, True])
+def test_the_hook_gets_copies_of_the_applied_voltage_and_the_delayed_command(with_command):
+    """Delay of 2 periods, supply 1 V: the hook hears the applied (clipped) voltage of each row
+    and, if it asks, the command the drive acted on (two rows old; the initial one first)."""
+    from notc_pin.sim import DriveSpec
+
+    ctl = Hooked(with_command)
+    res = simulate(
+        _plant(),
+        ctl,
+        _reference(),
+        _settings(0.03),
+        q0=np.array([0.1]),
+        drive=DriveSpec(supply_voltage=1.0),
+        sensors=SensorSpec(delay_periods=2),
+    )
+    cmd = res["v_cmd"][:, 0]
+    delayed = np.r_[cmd[0], cmd[0], cmd[:-2]]
+    np.testing.assert_array_equal(res["voltage"][:, 0], np.clip(delayed, -1.0, 1.0))
+    assert np.abs(cmd).max() > 1.0  # the supply clips
+    got_V = np.array([g[0] for g in ctl.got])[:, 0]
+    np.testing.assert_array_equal(got_V, res["voltage"][:, 0])
+    if with_command:
+        np.testing.assert_array_equal(np.array([g[1] for g in ctl.got])[:, 0], delayed)
+    else:
+        assert all(g[1] is None for g in ctl.got)
+
+
+def test_an_encoder_needs_revolute_joints():
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    model.appendBodyToJoint(j, pin.Inertia(1.0, np.zeros(3), np.eye(3)), pin.SE3.Identity())
+    plant = Plant(model, MotorBank([MOTOR]))
+    ctl = Law(lambda t, q, v: np.zeros(1))
+    ref = RampDwellReference((1.0, 0.0), ())  # (cos, sin) of the angle 0
+    with pytest.raises(ConfigError) as info:
+        simulate(plant, ctl, ref, _settings(0.01), sensors=SensorSpec(counts_per_rev=100))
+    assert str(info.value) == (
+        "SensorSpec.counts_per_rev needs revolute/prismatic joints (nq == nv), "
+        "the plant has nq=2, nv=1"
+    )
