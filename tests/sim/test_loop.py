@@ -430,3 +430,80 @@ def test_an_encoder_needs_revolute_joints():
         "SensorSpec.counts_per_rev needs revolute/prismatic joints (nq == nv), "
         "the plant has nq=2, nv=1"
     )
+
+
+class BatchLaw(Law):
+    """V = c - kp n (q - q*) - kd n q' + blow (t >= 73 ms) [V], c and blow per run."""
+
+    def __init__(self, c=0.3, blow=0.0):
+        super().__init__(self._law)
+        self.c, self.blow = c, blow
+
+    def _law(self, t, q, v):
+        n = MOTOR.n
+        return self.c - 2.0 * n * (q - 0.25) - 0.05 * n * v + self.blow * (t >= 0.073 - 1e-12)
+
+    @classmethod
+    def stack(cls, controllers):
+        from notc_pin.control.base import stacked
+
+        new = cls(stacked([c.c for c in controllers]), stacked([c.blow for c in controllers]))
+        new.batch = len(controllers)
+        new._init_signals()
+        return new
+
+
+def test_a_batch_is_each_run_by_the_hand_recursion_and_a_diverging_run_stops_alone():
+    from notc_pin.sim.loop import BatchRun, iter_batch, simulate_batch
+
+    starts, offsets, blows = (0.1, 0.3, -0.2), (0.3, -0.5, 0.0), (0.0, 3e4, 0.0)
+    runs = [
+        BatchRun(_plant(), BatchLaw(c, blow), q0=np.array([q0]), config={"run": i})
+        for i, (q0, c, blow) in enumerate(zip(starts, offsets, blows, strict=True))
+    ]
+    res = simulate_batch(runs, _reference(), _settings(0.2))
+    Phi, gam = _period(True)
+    assert [r.status for r in res] == ["ok", "diverged", "ok"]
+    for i, (r, q0, c, blow) in enumerate(zip(res, starts, offsets, blows, strict=True)):
+        law = BatchLaw(c, blow)._law
+        x = np.array([q0, 0.0, law(0.0, np.array([q0]), np.zeros(1))[0] / MOTOR.R])
+        xs = []
+        for k in range(r.time.size):
+            xs.append(x)
+            x = Phi @ x + gam * law(k * TS, x[:1], x[1:2])[0]
+        xs = np.array(xs)
+        np.testing.assert_allclose(r["q"][:, 0], xs[:, 0], rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(r["current"][:, 0], xs[:, 2], rtol=1e-9, atol=1e-12)
+        assert r.config["run"] == i and r["u"].shape == (r.time.size, 1)
+        assert r["calls"].shape == (r.time.size,)
+    assert res[0].time.size == res[2].time.size == 201 and res[1].time.size == 74
+    assert res[1].message.startswith("motor of joint 'j' voltage") and res[0].message == ""
+    # one at a time, in the order of the runs
+    again = [BatchRun(_plant(), BatchLaw(), q0=np.array([q0])) for q0 in starts]
+    it = iter_batch(again, _reference(), _settings(0.02))
+    assert [next(it)["q"][0, 0] for _ in range(3)] == list(starts)
+    with pytest.raises(StopIteration):
+        next(it)
+
+
+@pytest.mark.parametrize("drive", [None, "supply"])
+def test_a_batch_run_without_noise_has_no_measured_angle_as_alone(drive):
+    from notc_pin.sim import DriveSpec
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    spec = None if drive is None else DriveSpec(supply_voltage=50.0)
+    noises = (None, MeasurementNoise(1e-3, 5), MeasurementNoise(0.0, 2))
+    runs = [BatchRun(_plant(), BatchLaw(), noise=n, drive=spec) for n in noises]
+    res = simulate_batch(runs, _reference(), _settings(0.02))
+    alone = [
+        simulate(_plant(), BatchLaw(), _reference(), _settings(0.02), noise=n, drive=spec)
+        for n in noises
+    ]
+    for r, a in zip(res, alone, strict=True):
+        assert list(r.signals) == list(a.signals)
+    assert "q_meas" not in res[0].signals and "q_meas" not in res[2].signals
+    draws = np.random.default_rng(5).normal(0.0, 1e-3, size=(21, 1))
+    np.testing.assert_array_equal(res[1]["q_meas"], res[1]["q"] + draws)
+    # with an encoder every run measures apart
+    enc = simulate_batch(runs, _reference(), _settings(0.02), SensorSpec(counts_per_rev=1000))
+    assert all("q_meas" in r.signals for r in enc)

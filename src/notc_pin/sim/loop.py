@@ -327,10 +327,13 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
             logs["v_cmd"] = chain.v_cmd
         if chain.dq_est is not None:
             logs["dq_est"] = chain.dq_est
+    encoder = chain is not None and chain.encoder is not None
     for b, r in enumerate(runs):
         sl = slice(0, int(last[b]) + 1)
         run_logs = {
-            name: (np.ascontiguousarray(a[sl, b]) if batched else a[sl]) for name, a in logs.items()
+            name: (np.ascontiguousarray(a[sl, b]) if batched else a[sl])
+            for name, a in logs.items()
+            if name != "q_meas" or encoder or _noisy(r)  # as the run alone: measured apart
         }
         yield _result(
             r,
@@ -360,13 +363,18 @@ def _drives(runs) -> list | None:
     return [d.build(r.plant.motors) for d, r in zip(specs, runs, strict=True)]
 
 
+def _noisy(run) -> bool:
+    """Whether the run has noise on its measured angles."""
+    return run.noise is not None and run.noise.q_std > 0
+
+
 def _noise(runs, N: int, nq: int, batched: bool) -> np.ndarray | None:
     """Each run's seeded noise on the measured angles, (N + 1, *bs, nq), or None (none has any)."""
-    if not any(r.noise is not None and r.noise.q_std > 0 for r in runs):
+    if not any(_noisy(r) for r in runs):
         return None
     out = np.zeros((N + 1, len(runs), nq))
     for b, r in enumerate(runs):
-        if r.noise is not None and r.noise.q_std > 0:
+        if _noisy(r):
             rng = np.random.default_rng(r.noise.seed)
             out[:, b] = rng.normal(0.0, r.noise.q_std, size=(N + 1, nq))
     return out if batched else out[:, 0]
