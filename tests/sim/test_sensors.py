@@ -349,3 +349,13 @@ def test_no_delay_passes_a_copy_of_the_command():
     assert out[0] == 1.0
     with pytest.raises(ConfigError, match="delay_periods"):
         CommandDelay(-1, np.zeros(2))
+
+
+def test_encoder_rounds_down_on_the_motor_shaft_by_default():
+    """N = 4 counts per motor turn, gears 2 and 1: joint-side grid pi / 4 and pi / 2."""
+    enc = Encoder(4, np.array([2.0, 1.0]))
+    q = np.array([0.3 * math.pi, -0.1])
+    got = enc.measure(q, np.empty(2))
+    np.testing.assert_allclose(got, [math.pi / 4, -math.pi / 2], rtol=1e-15)
+    joint = Encoder(4, np.array([2.0, 1.0]), "joint")
+    np.testing.assert_allclose(joint.measure(q, np.empty(2)), [0.0, -math.pi / 2], rtol=1e-15)
