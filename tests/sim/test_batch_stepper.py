@@ -134,3 +134,42 @@ def test_what_the_linear_maps_cannot_carry_is_refused():
         )
     with pytest.raises(ConfigError, match="same sizes and state layout"):
         BatchRK4Stepper([Plant(base, motors(2)), Plant(base, motors(2), electrical=False)], 1e-4)
+
+
+def test_group_by_keeps_the_first_of_each_group_and_its_indices():
+    from notc_pin.sim.steppers import group_by
+
+    items = ["a", "bb", "cc", "d", "eee"]
+    groups = group_by(items, len)
+    assert [g[0] for g in groups] == ["a", "bb", "eee"]
+    for (_, idx), want in zip(groups, ([0, 3], [1, 2], [4]), strict=True):
+        np.testing.assert_array_equal(idx, want)
+    # one group of every item: a slice (views, not copies)
+    assert group_by(items, lambda s: 0) == [("a", slice(None))]
+    # keys compared by value: arrays by shape and entries, tuples entry by entry
+    keys = [
+        (np.ones(2), 1.0),
+        (np.ones(2), 1.0),
+        (np.ones(3), 1.0),
+        (np.ones(2), 2.0),
+        (np.array([1.0, 2.0]), 1.0),
+        (np.ones(2),),
+    ]
+    groups = group_by(range(len(keys)), lambda i: keys[i])
+    assert [g[0] for g in groups] == [0, 2, 3, 4, 5]
+    np.testing.assert_array_equal(groups[0][1], [0, 1])
+    nan = float("nan")
+    assert group_by([0, 1], lambda i: nan) == [(0, slice(None))]  # the same key object
+
+
+def test_batch_refusals_name_the_reason():
+    from notc_pin.sim.steppers import batch_refusal
+
+    base = arm(2, vertical_plane=True)
+    assert batch_refusal(Plant(base, motors(2))) is None
+    cont = pin.Model()
+    j = cont.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    cont.appendBodyToJoint(j, pin.Inertia(1.0, np.zeros(3), np.eye(3)), pin.SE3.Identity())
+    assert batch_refusal(Plant(cont, motors(1))) == "continuous joints (nq != nv)"
+    with pytest.raises(ConfigError, match=r"^continuous joints \(nq != nv\) does not run in a"):
+        BatchRK4Stepper([Plant(cont, motors(1))], 1e-4)
