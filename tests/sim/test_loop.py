@@ -507,3 +507,57 @@ def test_a_batch_run_without_noise_has_no_measured_angle_as_alone(drive):
     # with an encoder every run measures apart
     enc = simulate_batch(runs, _reference(), _settings(0.02), SensorSpec(counts_per_rev=1000))
     assert all("q_meas" in r.signals for r in enc)
+
+
+@pytest.mark.parametrize("estimator", ["filter", "observer"])
+def test_encoder_noise_and_velocity_estimate_feed_the_law_by_hand(estimator):
+    """2000 counts on the motor shaft, then seeded noise, then the velocity estimate from rest:
+    the filtered backward difference (a = exp(-2 pi f_c Ts)) or the tracking observer's
+    recursion (alpha = 1 - r^2, beta = (1 - r)^2, r = exp(-w_o Ts)); the law sees
+    (q_meas, dq_est) computed by hand from the hand-propagated state."""
+    N_counts, fc, wo, std, seed = 2000, 50.0, 300.0, 1e-5, 9
+    ctl = Law()
+    if estimator == "filter":
+        spec = SensorSpec(counts_per_rev=N_counts, velocity_cutoff_hz=fc)
+    else:
+        spec = SensorSpec(counts_per_rev=N_counts, velocity_observer_bandwidth=wo)
+    res = simulate(
+        _plant(),
+        ctl,
+        _reference(),
+        _settings(0.05),
+        q0=np.array([0.1]),
+        noise=MeasurementNoise(std, seed),
+        sensors=spec,
+    )
+    Phi, gam = _period(True)
+    D, n = 2 * math.pi / N_counts, MOTOR.n
+    a = math.exp(-2 * math.pi * fc * TS)
+    draws = np.random.default_rng(seed).normal(0.0, std, size=(51, 1))[:, 0]
+    V0 = ctl.law(0.0, np.array([0.1]), np.zeros(1))[0]
+    x = np.array([0.1, 0.0, V0 / MOTOR.R])
+    r = math.exp(-wo * TS)
+    al, be = 1 - r * r, (1 - r) ** 2
+    w, p, y_prev = 0.0, None, None
+    qm, vm = [], []
+    for k in range(51):
+        y = math.floor(x[0] * n / D) * D / n + draws[k]
+        if estimator == "filter":
+            w = a * w + (1 - a) * (0.0 if y_prev is None else (y - y_prev) / TS)
+            est = w
+        else:
+            p = (y if p is None else p) + TS * w
+            e = y - p
+            p, w = p + al * e, w + be / TS * e
+            est = w + al / TS * e
+        y_prev = y
+        qm.append(y)
+        vm.append(est)
+        x = Phi @ x + gam * ctl.law(k * TS, np.array([y]), np.array([est]))[0]
+    np.testing.assert_allclose(res["q_meas"][:, 0], qm, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(res["dq_est"][:, 0], vm, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(np.array([s[1] for s in ctl.seen[1:]]), res["q_meas"])
+    np.testing.assert_array_equal(np.array([s[2] for s in ctl.seen[1:]]), res["dq_est"])
+    np.testing.assert_array_equal(res["voltage"], res["u"])  # no drive: the command applied
+    assert "v_cmd" not in res.signals  # no drive and no delay: no command apart
+    assert np.abs(np.diff(qm)).max() > 0  # the arm crosses counts
