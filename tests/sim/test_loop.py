@@ -407,6 +407,8 @@ def test_the_hook_gets_copies_of_the_applied_voltage_and_the_delayed_command(wit
     )
     cmd = res["v_cmd"][:, 0]
     delayed = np.r_[cmd[0], cmd[0], cmd[:-2]]
+    # at rest under the voltage the drive applies to the initial command: i = 1 V / R
+    assert cmd[0] > 1.0 and res["current"][0, 0] == pytest.approx(1.0 / MOTOR.R, rel=1e-14)
     np.testing.assert_array_equal(res["voltage"][:, 0], np.clip(delayed, -1.0, 1.0))
     assert np.abs(cmd).max() > 1.0  # the supply clips
     got_V = np.array([g[0] for g in ctl.got])[:, 0]
@@ -561,3 +563,12 @@ def test_encoder_noise_and_velocity_estimate_feed_the_law_by_hand(estimator):
     np.testing.assert_array_equal(res["voltage"], res["u"])  # no drive: the command applied
     assert "v_cmd" not in res.signals  # no drive and no delay: no command apart
     assert np.abs(np.diff(qm)).max() > 0  # the arm crosses counts
+
+
+def test_a_batch_refuses_plants_of_other_sizes():
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    runs = [BatchRun(_plant(), BatchLaw()), BatchRun(_plant(False), BatchLaw())]
+    with pytest.raises(ConfigError) as info:
+        simulate_batch(runs, _reference(), _settings(0.01))
+    assert str(info.value) == "the plants of a batch must have the same sizes and state layout"
