@@ -572,3 +572,32 @@ def test_a_batch_refuses_plants_of_other_sizes():
     with pytest.raises(ConfigError) as info:
         simulate_batch(runs, _reference(), _settings(0.01))
     assert str(info.value) == "the plants of a batch must have the same sizes and state layout"
+
+
+def test_mechanics_with_states_of_their_own_are_logged():
+    """Elastic joint: the rotor angle and speed (joint side) are logged, thm is the real rotor
+    angle n q_m, and tau_load the spring's k (q_m - q) + d (w_m - q'); LuGre: the bristles."""
+    from notc_pin.sim import JointElasticity, LuGreFriction
+
+    k, d = 40.0, 0.05
+    plant = Plant(_one_joint(), MotorBank([MOTOR]), elasticity=JointElasticity((k,), (d,)))
+    res = simulate(plant, Law(), _reference(), _settings(0.02), q0=np.array([0.1]))
+    qm, wm = res["q_motor"], res["dq_motor"]
+    assert np.abs(qm - res["q"]).max() > 1e-6  # the spring deflects
+    np.testing.assert_allclose(res["thm"], MOTOR.n * qm, rtol=1e-15)
+    spring = k * (qm - res["q"]) + d * (wm - res["dq"])
+    np.testing.assert_allclose(res["tau_spring"], spring, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res["tau_load"], spring, rtol=1e-12, atol=1e-12)
+    lugre = LuGreFriction(
+        coulomb=(0.1,),
+        static=(0.2,),
+        stribeck_velocity=(0.01,),
+        sigma0=(1e3,),
+        sigma1=(1.0,),
+        viscous=(0.0,),
+    )
+    plant = Plant(_one_joint(), MotorBank([MOTOR]), friction_model=lugre)
+    res = simulate(plant, Law(), _reference(), _settings(0.01), q0=np.array([0.1]))
+    z = res["z_bristle"]
+    assert z.shape == (11, 1) and z[0, 0] == 0.0 and np.abs(z).max() > 0.0
+    assert np.all(np.abs(z) <= 0.2 / 1e3 * (1 + 1e-9))  # |z| <= F_s / sigma0
