@@ -359,3 +359,15 @@ def test_encoder_rounds_down_on_the_motor_shaft_by_default():
     np.testing.assert_allclose(got, [math.pi / 4, -math.pi / 2], rtol=1e-15)
     joint = Encoder(4, np.array([2.0, 1.0]), "joint")
     np.testing.assert_allclose(joint.measure(q, np.empty(2)), [0.0, -math.pi / 2], rtol=1e-15)
+
+
+@pytest.mark.parametrize("d", [1, 2, 4])
+def test_a_delay_returns_the_command_pushed_d_calls_earlier(d):
+    from notc_pin.sim import CommandDelay
+
+    initial = np.array([-1.0, -2.0])
+    delay = CommandDelay(d, initial)
+    out = [delay.push(np.array([k, 10.0 * k])) for k in range(12)]
+    for k in range(12):
+        want = initial if k < d else np.array([k - d, 10.0 * (k - d)])
+        np.testing.assert_array_equal(out[k], want)
