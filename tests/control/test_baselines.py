@@ -883,3 +883,135 @@ def test_stacked_pids_step_and_clip_as_each_alone():
     assert np.any(flags) and not np.all(flags)  # some periods clipped, some not
     both.reset()
     assert not both.saturated.any() and np.all(both.get_state() == 0.0)
+
+
+def test_baselines_name_the_controller_model_when_the_motors_do_not_fit():
+    one = MotorBank([paper_motor(False, 10.0)])
+    want = (
+        "^MotorBank has 1 motors but the controller model has 2 joints (nv); "
+        "give one DCMotor per joint$"
+    )
+    for make in (
+        lambda: model_with_armature(_arm(), one),
+        lambda: ClassicCT(_arm(), one, [1.0, 1.0], [1.0, 1.0], _Ref((0.0, 0.0))),
+        lambda: SlotineLi(_arm(), one, [1.0, 1.0], [1.0, 1.0], _Ref((0.0, 0.0))),
+    ):
+        with pytest.raises(ConfigError, match=want.replace("(", r"\(").replace(")", r"\)")):
+            make()
+    cont = pin.Model()
+    cont.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
+    with pytest.raises(ConfigError) as info:
+        SlotineLiRegressor(cont)
+    assert str(info.value) == "SlotineLiRegressor needs nq == nv (revolute/prismatic joints)"
+
+
+def test_with_zero_tolerance_only_a_difference_is_a_clip():
+    c = np.array([0.0, 2.0, -3.0])
+    np.testing.assert_array_equal(clipped_joints(c, c, 0.0), [False] * 3)
+    # exactly at the tolerance: not clipped (0.5 > 0.5 is false; binary-exact numbers)
+    np.testing.assert_array_equal(
+        clipped_joints(np.array([0.5, 0.25]), np.zeros(2), 0.5), [False, False]
+    )
+
+
+def test_zero_gains_are_allowed():
+    ctc = ClassicCT(_arm(), paper_motors(False), [0.0, 0.0], [0.0, 0.0], _Ref((0.0, 0.0)))
+    np.testing.assert_array_equal(ctc.kp, [0.0, 0.0])
+    sl = SlotineLi(_arm(), paper_motors(False), [0.0, 0.0], [0.0, 0.0], _Ref((0.0, 0.0)))
+    np.testing.assert_array_equal(sl.lam, [0.0, 0.0])
+    np.testing.assert_array_equal(sl.kd, [0.0, 0.0])
+
+
+def test_fresh_controllers_start_in_their_reset_state():
+    """Without a reset: the first PID step integrates nothing; a clip reported before any
+    step takes nothing back; the clip flags are booleans."""
+    pid = _pid_at_rest(omega_i=100.0)
+    q = np.array([0.5, 2.5])  # V_pd = (2, -2) V
+    np.testing.assert_allclose(pid.step(0.3, q, np.zeros(2)), [2.0, -2.0], rtol=1e-15)
+    assert np.all(pid.get_state() == 0.0) and pid.saturated.dtype == bool
+    pid.reset()
+    pid.applied(np.zeros(2))  # the command of no period yet is 0 V: no clip
+    assert not pid.saturated.any()
+    pid.applied(np.array([0.5, -0.5]))  # a clip with no increment to take back
+    np.testing.assert_array_equal(pid.saturated, [True, True])
+    assert np.all(pid.get_state() == 0.0)
+    sl = _slotine(gamma=0.5)[0]
+    assert sl.saturated.dtype == bool
+    sl.applied(np.array([0.5, 0.0]))  # fresh: no update made, nothing to redo
+    np.testing.assert_array_equal(sl.saturated, [True, False])
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+    sl.reset()
+    sl.applied(np.zeros(2))
+    assert not sl.saturated.any()
+    sl.applied(np.array([0.5, 0.0]))
+    np.testing.assert_array_equal(sl.saturated, [True, False])
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+
+
+def test_slotine_li_defaults_and_gain_checks():
+    sl = SlotineLi(_arm(), paper_motors(False), [1.0, 1.0], [1.0, 1.0], _Ref((0.0, 0.0)))
+    assert (sl.gamma, sl.projection, sl.min_mass, sl.clip_tolerance) == (1.0, True, 1e-3, 1e-12)
+    assert sl.theta_true is None
+    for lam, kd, msg in (
+        ([1.0, 1.0, 1.0], [1.0, 1.0], r"^SlotineLi.lam \[1/s\] must have 2 entries"),
+        ([1.0, 1.0], [1.0], r"^SlotineLi.kd \[N m s/rad\] must have 2 entries"),
+        ([1.0, 1.0], [1.0, -1.0], r"^SlotineLi.kd \[N m s/rad\] must be >= 0"),
+    ):
+        with pytest.raises(ConfigError, match=msg):
+            SlotineLi(_arm(), paper_motors(False), lam, kd, _Ref((0.0, 0.0)))
+
+
+def test_slotine_li_scales_take_each_class_whole():
+    """The first-moment scale is the largest of |m c_x|, |m c_y|, |m c_z| (m c_x here), not an
+    inertia entry; the inertia scale the largest of the six entries (I_xx here)."""
+    sl = _slotine()[0]
+    theta = np.zeros(24)
+    theta[:10] = [1.0, 0.2, 0.1, -0.05, 0.5, 0.01, 0.02, 0.0, 0.0, -0.03]
+    theta[10:20] = [3.0, -0.4, 0.0, 0.1, -0.9, 0.0, 0.3, 0.0, 0.0, 0.2]
+    theta[20:] = [0.5, 0.1, 0.2, 0.3]
+    got = sl._scales(theta)
+    np.testing.assert_allclose(got[:10], [1.0] + [0.2] * 3 + [0.5] * 6, rtol=1e-15)
+    np.testing.assert_allclose(got[10:20], [3.0] + [0.4] * 3 + [0.9] * 6, rtol=1e-15)
+
+
+def test_slotine_li_applied_without_an_update_this_period_keeps_the_estimate():
+    """No update in the first period, nor in a period at the same instant (dt = 0): a clip
+    then changes nothing, even on one joint only; an explicit command and the controller's
+    own tolerance decide the clip."""
+    sl, *_ = _slotine(gamma=0.5)
+    q, v = np.array([0.25, -0.3]), np.array([0.6, 0.1])
+    sl.reset()
+    cmd = sl.step(0.0, q, v).copy()
+    sl.applied(cmd - [0.5, 0.0])
+    np.testing.assert_array_equal(sl.saturated, [True, False])
+    np.testing.assert_array_equal(sl.theta_hat, sl.theta0)
+    sl.step(0.002, q, v)
+    moved = sl.theta_hat.copy()
+    assert not np.array_equal(moved, sl.theta0)
+    cmd = sl.step(0.002, q, v).copy()  # the same instant again: no update
+    sl.applied(cmd - [0.5, 0.0])
+    np.testing.assert_array_equal(sl.theta_hat, moved)
+    # gamma = 0 never updates: a clip after a later period keeps theta0
+    fixed, *_ = _slotine(gamma=0.0)
+    fixed.reset()
+    fixed.step(0.0, q, v)
+    cmd = fixed.step(0.002, q, v).copy()
+    fixed.applied(cmd - [0.5, 0.0])
+    np.testing.assert_array_equal(fixed.theta_hat, fixed.theta0)
+    # an explicit command: the output itself was applied, the command judged differs
+    sl.reset()
+    sl.step(0.0, q, v)
+    out = sl.step(0.002, q, v).copy()
+    updated = sl.theta_hat.copy()
+    sl.applied(out, command=out - [0.0, 0.5])
+    np.testing.assert_array_equal(sl.saturated, [False, True])
+    assert not np.array_equal(sl.theta_hat, updated)  # redone without joint 1
+    # the controller's own clip tolerance
+    tol, *_ = _slotine(gamma=0.5, clip_tolerance=0.01)
+    tol.reset()
+    tol.step(0.0, q, v)
+    out = tol.step(0.002, q, v).copy()
+    kept = tol.theta_hat.copy()
+    tol.applied(out - [0.005, 0.0])
+    assert not tol.saturated.any()
+    np.testing.assert_array_equal(tol.theta_hat, kept)
