@@ -12,6 +12,7 @@ from notc_pin.errors import ConfigError
 from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 from notc_pin.scenarios.scenario import build
 from notc_pin.sim import (
+    CommandDelay,
     DriveSpec,
     Encoder,
     MeasurementNoise,
@@ -48,28 +49,39 @@ def _run(sensors=None, noise=None, drive=None, record=False):
     return plant, r, seen[1:]  # the first call is the initial command's, before the loop
 
 
+CUTOFF = "SensorSpec.velocity_cutoff_hz [Hz] "
+BANDWIDTH = "SensorSpec.velocity_observer_bandwidth [rad/s] must be > 0"
+COUNTS = "SensorSpec.counts_per_rev must be an integer >= 1"
+DELAY = "SensorSpec.delay_periods must be an integer >= 0"
+
+
 @pytest.mark.parametrize(
-    ("kwargs", "field"),
+    ("kwargs", "start"),
     [
-        ({"counts_per_rev": 0}, "counts_per_rev"),
-        ({"counts_per_rev": -500}, "counts_per_rev"),
-        ({"counts_per_rev": 500.5}, "counts_per_rev"),
-        ({"counts_per_rev": True}, "counts_per_rev"),
-        ({"encoder_side": "wheel"}, "encoder_side"),
-        ({"velocity_cutoff_hz": 0.0}, "velocity_cutoff_hz"),
-        ({"velocity_cutoff_hz": -10.0}, "velocity_cutoff_hz"),
-        ({"velocity_cutoff_hz": math.nan}, "velocity_cutoff_hz"),
-        ({"velocity_observer_bandwidth": 0.0}, "velocity_observer_bandwidth"),
-        ({"velocity_observer_bandwidth": -5.0}, "velocity_observer_bandwidth"),
-        ({"velocity_observer_bandwidth": 100.0, "velocity_cutoff_hz": 50.0}, "exclude"),
-        ({"delay_periods": -1}, "delay_periods"),
-        ({"delay_periods": 1.5}, "delay_periods"),
-        ({"delay_periods": 2.0}, "delay_periods"),
+        ({"counts_per_rev": 0}, COUNTS),
+        ({"counts_per_rev": -500}, COUNTS),
+        ({"counts_per_rev": 500.5}, COUNTS),
+        ({"counts_per_rev": True}, COUNTS),
+        ({"encoder_side": "wheel"}, "SensorSpec.encoder_side must be one of"),
+        ({"velocity_cutoff_hz": 0.0}, CUTOFF),
+        ({"velocity_cutoff_hz": -10.0}, CUTOFF),
+        ({"velocity_cutoff_hz": math.nan}, CUTOFF),
+        ({"velocity_observer_bandwidth": 0.0}, BANDWIDTH),
+        ({"velocity_observer_bandwidth": -5.0}, BANDWIDTH),
+        (
+            {"velocity_observer_bandwidth": 100.0, "velocity_cutoff_hz": 50.0},
+            "SensorSpec.velocity_observer_bandwidth and velocity_cutoff_hz exclude each other",
+        ),
+        ({"delay_periods": -1}, DELAY),
+        ({"delay_periods": 1.5}, DELAY),
+        ({"delay_periods": 2.0}, DELAY),
     ],
 )
-def test_bad_sensors_are_one_line_config_errors(kwargs, field):
-    with pytest.raises(ConfigError, match=field) as info:
+def test_bad_sensors_are_one_line_config_errors(kwargs, start):
+    """The message starts with the field's full name (and the rule)."""
+    with pytest.raises(ConfigError) as info:
         SensorSpec(**kwargs)
+    assert str(info.value).startswith(start)
     assert "\n" not in str(info.value)
 
 
@@ -371,3 +383,36 @@ def test_a_delay_returns_the_command_pushed_d_calls_earlier(d):
     for k in range(12):
         want = initial if k < d else np.array([k - d, 10.0 * (k - d)])
         np.testing.assert_array_equal(out[k], want)
+
+
+def test_parts_name_their_parameter_and_take_integer_input():
+    """Each part's refusal starts with its parameter; one count per turn is an encoder; a first
+    measurement or initial command given as integers is taken as floats (no truncation of
+    what follows)."""
+    for make, start in (
+        (lambda: VelocityFilter(0.0, TS, 1), "velocity_cutoff_hz [Hz] must be > 0"),
+        (lambda: VelocityFilter(50.0, 0.0, 1), "Ts [s] must be > 0"),
+        (lambda: TrackingObserver(0.0, TS, 1), "velocity_observer_bandwidth [rad/s] must be > 0"),
+        (lambda: TrackingObserver(300.0, 0.0, 1), "Ts [s] must be > 0"),
+        (lambda: Encoder(0, np.ones(1)), "counts_per_rev must be an integer >= 1"),
+        (lambda: CommandDelay(-1, np.zeros(1)), "delay_periods must be an integer >= 0"),
+    ):
+        with pytest.raises(ConfigError) as info:
+            make()
+        assert str(info.value).startswith(start)
+    one = Encoder(1, np.array([1.0]), "joint")  # D = 2 pi
+    np.testing.assert_array_equal(one.measure(np.array([7.0]), np.empty(1)), [2 * math.pi])
+    fc = 50.0
+    a = math.exp(-2 * math.pi * fc * TS)
+    vf = VelocityFilter(fc, TS, 1)
+    vf.update(np.zeros(1, dtype=int))
+    vf.update(np.array([0.5]))
+    w = vf.update(np.array([0.5])).copy()  # no new motion: the estimate decays by a
+    np.testing.assert_allclose(w, [a * (1 - a) * 0.5 / TS], rtol=1e-12)
+    obs = TrackingObserver(300.0, TS, 1)
+    obs.update(np.zeros(1, dtype=int))
+    v = obs.update(np.array([0.5]))  # e = 0.5: v = (beta + alpha) / Ts e
+    np.testing.assert_allclose(v, [(obs.alpha + obs.beta) / TS * 0.5], rtol=1e-12)
+    delay = CommandDelay(1, np.zeros(2, dtype=int))
+    delay.push(np.array([0.5, 1.5]))
+    np.testing.assert_array_equal(delay.push(np.zeros(2)), [0.5, 1.5])
