@@ -326,13 +326,16 @@ def test_check_bounds_messages_by_hand():
 def test_a_current_limit_acts_at_every_sub_step_start():
     """Reduced model (i = (V - K_b n q') / R), i_max 2 A: the drive clips the command to
     K_b n q' +- R i_max at each sub-step start, so the hand recursion advances one sub-step
-    at a time with that clip; the log keeps the control instant's applied voltage and q''."""
-    from notc_pin.sim import DriveSpec
+    at a time with that clip; the log keeps the control instant's applied voltage and q''.
+    An external step of 0.3 N m at 20.3 ms (mid-period) acts from the next sub-step start,
+    20.4 ms: the forcing column f = h sum_k (hA)^k / (k+1)! e, e = (0, 1 / I)."""
+    from notc_pin.sim import DriveSpec, StepTorque
 
     m, imax = MOTOR, 2.0
     ctl = Law()
+    plant = Plant(_one_joint(), MotorBank([MOTOR]), StepTorque(0.0203, (0.3,)), electrical=False)
     res = simulate(
-        _plant(False),
+        plant,
         ctl,
         _reference(),
         _settings(0.05),
@@ -341,10 +344,16 @@ def test_a_current_limit_acts_at_every_sub_step_start():
     )
     T, s = _period(False, m=1)
     A, b = _linear(False)
+    e = np.array([0.0, 1.0 / (INERTIA + m.n**2 * m.J_m)])
+    hA = H * A
+    f = H * (np.eye(2) + hA / 2 + hA @ hA / 6 + hA @ hA @ hA / 24) @ e
     kbn = m.K_b * m.n
 
     def clip(V, x):
         return float(np.clip(V, kbn * x[1] - m.R * imax, kbn * x[1] + m.R * imax))
+
+    def ext(t):
+        return 0.3 if t >= 0.0203 - 1e-12 else 0.0
 
     x = np.array([0.1, 0.0])
     rows, cmds, applied, acc = [], [], [], []
@@ -353,15 +362,16 @@ def test_a_current_limit_acts_at_every_sub_step_start():
         rows.append(x)
         cmds.append(V)
         applied.append(clip(V, x))
-        acc.append((A @ x + b * applied[-1])[1])
-        for _ in range(5):
-            x = T @ x + s * clip(V, x)
+        acc.append((A @ x + b * applied[-1] + e * ext(k * TS))[1] - ext(k * TS) / INERTIA)
+        for j in range(5):
+            x = T @ x + s * clip(V, x) + f * ext(k * TS + j * H)
     rows = np.array(rows)
     assert max(cmds) > 2 * m.R * imax  # the limit acts (the command asks far more)
     np.testing.assert_allclose(res["q"][:, 0], rows[:, 0], rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(res["dq"][:, 0], rows[:, 1], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(res["v_cmd"][:, 0], cmds, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(res["voltage"][:, 0], applied, rtol=1e-10, atol=1e-12)
+    # tau_load = I q'' - tau_ext (the link's own equation)
     np.testing.assert_allclose(res["tau_load"][:, 0], INERTIA * np.array(acc), rtol=1e-8)
     assert np.all(np.abs(res["current"]) <= imax * (1 + 1e-12))
     assert res.config["drive"] == DriveSpec(current_limit=imax).describe()
@@ -601,3 +611,66 @@ def test_mechanics_with_states_of_their_own_are_logged():
     z = res["z_bristle"]
     assert z.shape == (11, 1) and z[0, 0] == 0.0 and np.abs(z).max() > 0.0
     assert np.all(np.abs(z) <= 0.2 / 1e3 * (1 + 1e-9))  # |z| <= F_s / sigma0
+
+
+def test_the_current_limiter_of_the_full_model_reads_the_current():
+    """Full model, i_max 2 A, the law asking 1 V until 5 ms, 30 V after: below the limit the
+    command is applied as it is (30 V at 5 ms, where i is about 0.3 A); then the limiter,
+    acting at each sub-step start on the state's current, holds i at the limit: above it by
+    at most one sub-step's rise (i_ss - i_max)(1 - e^{-hR/L}), i_ss = (30 V + K_b n q') / R,
+    and not below it once reached (V = R i_max + K_b n q' pulls i back to i_max)."""
+    from notc_pin.sim import DriveSpec
+
+    m, imax = MOTOR, 2.0
+    ctl = Law(lambda t, q, v: np.array([30.0 if t >= 0.005 - 1e-12 else 1.0]))
+    res = simulate(
+        _plant(), ctl, _reference(), _settings(0.02), drive=DriveSpec(current_limit=imax)
+    )
+    i = res["current"][:, 0]
+    assert i[5] < imax and res["voltage"][5, 0] == 30.0
+    i_ss = (30.0 + m.K_b * m.n * np.abs(res["dq"]).max()) / m.R
+    over = (i_ss - imax) * (1.0 - math.exp(-H * m.R / m.L))
+    assert np.all(i <= imax + over * (1 + 1e-3))
+    assert np.all(i[6:] >= imax * (1 - 1e-9))
+
+
+def test_the_load_torque_of_every_row_takes_the_torque_of_its_own_instant():
+    """A sine external torque: at every row (the last one too, which no step starts from)
+    tau_load = I q'' - tau_ext with q'' = (n K i - n^2 B q' + tau_ext) / (I + n^2 J) from the
+    logged state and the sine at the row's time."""
+    from notc_pin.sim import SineTorque
+
+    m = MOTOR
+    plant = Plant(_one_joint(), MotorBank([m]), SineTorque((0.5,), 7.0))
+    res = simulate(plant, Law(), _reference(), _settings(0.03), q0=np.array([0.1]))
+    tau_ext = 0.5 * np.sin(2 * math.pi * 7.0 * res.time)
+    np.testing.assert_allclose(res["tau_ext"][:, 0], tau_ext, rtol=1e-12, atol=1e-15)
+    i, v = res["current"][:, 0], res["dq"][:, 0]
+    acc = (m.n * m.K_m * i - m.n**2 * m.B_m * v + tau_ext) / (INERTIA + m.n**2 * m.J_m)
+    np.testing.assert_allclose(
+        res["tau_load"][:, 0], INERTIA * acc - tau_ext, rtol=1e-9, atol=1e-12
+    )
+
+
+def test_a_batch_reports_progress_and_refuses_no_runs():
+    from notc_pin.sim.loop import BatchRun, iter_batch, simulate_batch
+
+    for run in (simulate_batch, lambda *a, **k: list(iter_batch(*a, **k))):
+        seen = []
+        runs = [BatchRun(_plant(), BatchLaw()), BatchRun(_plant(), BatchLaw(c=0.1))]
+        run(runs, _reference(), _settings(0.05), progress=seen.append)
+        assert seen == [k / 50 for k in range(50)] + [1.0]
+        with pytest.raises(ConfigError) as info:
+            run([], _reference(), _settings(0.05))
+        assert str(info.value) == "simulate_batch needs at least one run"
+
+
+def test_check_bounds_reads_only_the_currents_before_later_states():
+    """With states after the currents (an elastic rotor: q_m, w_m), only i is a current."""
+    s = SimulationSettings(duration=1.0, max_speed=10.0, max_voltage=5.0, max_current=2.0)
+    x = np.array([0, 0, 1.0, 1.0, 1.5, -1.5, 9.0, 9.0, 0.0, 0.0])  # q, v, i, q_m, w_m
+    _check_bounds(0.0, x, np.zeros(2), _bounds_plant(), s)
+    S = x[None, None, :].repeat(3, axis=0)
+    np.testing.assert_array_equal(
+        _first_bad_rows(S, np.zeros((3, 1, 2)), 0, 2, _bounds_plant(), s), [-1]
+    )
