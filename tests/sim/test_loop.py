@@ -277,8 +277,9 @@ def test_first_bad_rows_per_run_by_hand():
     S[2, 1, 2] = 10.0
     V[4, 2, 1] = np.inf  # run 2: a non-finite voltage at row 4, too big from row 5
     V[5:, 2, 0] = 6.0
-    S[7, 3, 5] = 2.5  # run 3: a current at row 7 (and a voltage at the bound at row 1)
+    S[7, 3, 5] = 2.5  # run 3: a current at row 7 (a voltage and a current at the bound before)
     V[1, 3, 0] = -5.0
+    S[2, 3, 4] = -2.0
     # run 4: nothing
     plant = _bounds_plant()
     np.testing.assert_array_equal(_first_bad_rows(S, V, 0, N, plant, s), [6, 3, 4, 7, -1])
@@ -674,3 +675,34 @@ def test_check_bounds_reads_only_the_currents_before_later_states():
     np.testing.assert_array_equal(
         _first_bad_rows(S, np.zeros((3, 1, 2)), 0, 2, _bounds_plant(), s), [-1]
     )
+
+
+def test_a_batch_measures_each_run_on_its_own_encoder_grid():
+    """Gears 88 and 50, 1000 counts on the motor shaft: run b's angles lie on 2 pi / (1000 n_b)
+    (rounded down from the true angle)."""
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    gears = (88.0, 50.0)
+    runs = [
+        BatchRun(Plant(_one_joint(), MotorBank([paper_motor(True, n)])), BatchLaw()) for n in gears
+    ]
+    res = simulate_batch(runs, _reference(), _settings(0.03), SensorSpec(counts_per_rev=1000))
+    for r, n in zip(res, gears, strict=True):
+        step = 2 * math.pi / (1000 * n)
+        counts = r["q_meas"][:, 0] / step
+        np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+        e = r["q"][:, 0] - r["q_meas"][:, 0]
+        assert np.all(e >= -1e-15) and np.all(e < step)
+
+
+def test_a_batch_mixing_ideal_and_real_drives_is_refused():
+    from notc_pin.sim import DriveSpec
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    runs = [
+        BatchRun(_plant(), BatchLaw()),
+        BatchRun(_plant(), BatchLaw(), drive=DriveSpec(supply_voltage=10.0)),
+    ]
+    with pytest.raises(ConfigError) as info:
+        simulate_batch(runs, _reference(), _settings(0.01))
+    assert str(info.value) == "runs of a batch must all have a drive, or none"
