@@ -213,8 +213,8 @@ def test_noise_alone_gives_the_controller_q_plus_the_seeded_draw():
 
 def test_progress_is_reported_every_hundredth_and_at_the_end():
     seen = []
-    simulate(_plant(), Law(), _reference(), _settings(0.25), progress=seen.append)
-    N = 250  # every N // 100 = 2 rows, then 1 at the end
+    simulate(_plant(), Law(), _reference(), _settings(0.2), progress=seen.append)
+    N = 200  # every N // 100 = 2 rows, then 1 at the end
     assert seen == [k / N for k in range(0, N, 2)] + [1.0]
     seen = []
     simulate(_plant(), Law(), _reference(), _settings(0.05), progress=seen.append)
@@ -232,6 +232,13 @@ def test_a_run_that_leaves_its_bounds_stops_at_the_first_bad_row():
     )
     assert np.all(np.abs(res["voltage"][:-1]) <= 1e4) and res["voltage"][-1, 0] == 2e4
     assert len(ctl.seen) < 200  # stopped long before the 501 rows of the run
+    # out of bounds from the start (row 0), or only at the last row: caught too
+    first = simulate(_plant(), Law(lambda t, q, v: np.array([2e4])), _reference(), _settings(0.1))
+    assert first.status == "diverged" and first.time.size == 1
+    assert first.message.endswith("at t=0.0000 s")
+    last = Law(lambda t, q, v: np.array([2e4 if t >= 0.1 - 1e-12 else 0.5]))
+    late = simulate(_plant(), last, _reference(), _settings(0.1))
+    assert late.status == "diverged" and late.time.size == 101
     # a bound met exactly is no divergence
     at = simulate(
         _plant(), Law(lambda t, q, v: np.array([2.0])), _reference(), _settings(0.06, max_voltage=2)
@@ -256,6 +263,10 @@ def test_measurement_noise_and_settings_refuse_bad_values():
     for field, unit in (("max_speed", "rad/s"), ("max_voltage", "V"), ("max_current", "A")):
         with pytest.raises(ConfigError, match=rf"^{field} \({unit}\) must be > 0"):
             SimulationSettings(**{field: 0.0})
+    # a duration off a multiple of Ts by rounding (1e-9 relative) is accepted, more is not
+    assert SimulationSettings(duration=2.0 + 1e-9).control_steps == 2000
+    with pytest.raises(ConfigError, match="must be a multiple of Ts"):
+        SimulationSettings(duration=2.0 + 1e-8)
     s = SimulationSettings()  # the paper's timing: 10 s at Ts = 1 ms, five sub-steps of 0.2 ms
     assert (s.duration, s.Ts, s.h, s.substeps, s.control_steps) == (10.0, 1e-3, 2e-4, 5, 10000)
     assert (s.max_current, s.max_speed, s.max_voltage) == (1e3, 1e3, 1e4)
@@ -706,3 +717,47 @@ def test_a_batch_mixing_ideal_and_real_drives_is_refused():
     with pytest.raises(ConfigError) as info:
         simulate_batch(runs, _reference(), _settings(0.01))
     assert str(info.value) == "runs of a batch must all have a drive, or none"
+
+
+class _Ramp:
+    """q_d = 0.2 + 0.5 t [rad] (a Reference by duck typing)."""
+
+    nq = 1
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)
+        q = (0.2 + 0.5 * t)[..., None]
+        return q, np.full_like(q, 0.5), np.zeros_like(q), np.zeros_like(q)
+
+    def sample_grid(self, times):
+        return self.sample(np.asarray(times, dtype=float).reshape(-1))
+
+
+def test_the_default_start_is_the_reference_at_t_0():
+    res = simulate(_plant(), Law(), _Ramp(), _settings(0.01))
+    assert res["q"][0, 0] == 0.2 and res["dq"][0, 0] == 0.0
+    np.testing.assert_allclose(res["q_des"][:, 0], 0.2 + 0.5 * res.time, rtol=1e-15)
+
+
+def test_current_limits_run_with_elastic_joints_and_in_batches():
+    """The limiter reads the current of an elastic plant's state (before the rotor states);
+    a batch under a current limit advances one sub-step at a time too: each run as alone."""
+    from notc_pin.sim import DriveSpec, JointElasticity
+    from notc_pin.sim.loop import BatchRun, simulate_batch
+
+    imax = 2.0
+    spec = DriveSpec(current_limit=imax)
+    el = Plant(_one_joint(), MotorBank([MOTOR]), elasticity=JointElasticity((40.0,), (0.05,)))
+    ctl = Law(lambda t, q, v: np.array([30.0 if t >= 0.005 - 1e-12 else 1.0]))
+    res = simulate(el, ctl, _reference(), _settings(0.02), drive=spec)
+    assert res.status == "ok" and res["voltage"][5, 0] == 30.0
+    assert np.any(res["voltage"][6:, 0] < 30.0)  # the limiter acts
+    free = simulate(el, Law(ctl.law), _reference(), _settings(0.02))
+    assert np.abs(res["current"]).max() < 0.5 * np.abs(free["current"]).max()
+    runs = [BatchRun(_plant(False), BatchLaw(c), drive=spec) for c in (0.3, -0.5)]
+    batch = simulate_batch(runs, _reference(), _settings(0.02))
+    for r, c in zip(batch, (0.3, -0.5), strict=True):
+        alone = simulate(_plant(False), BatchLaw(c), _reference(), _settings(0.02), drive=spec)
+        np.testing.assert_allclose(r["q"], alone["q"], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(r["voltage"], alone["voltage"], rtol=1e-12, atol=1e-12)
+        assert np.all(np.abs(r["current"]) <= imax * (1 + 1e-12))
