@@ -12,6 +12,7 @@ from notc_pin.errors import ConfigError
 from notc_pin.scenarios.catalogue import PAPER_SCENARIOS
 from notc_pin.scenarios.scenario import build
 from notc_pin.sim import (
+    CommandDelay,
     DriveSpec,
     Encoder,
     MeasurementNoise,
@@ -48,28 +49,39 @@ def _run(sensors=None, noise=None, drive=None, record=False):
     return plant, r, seen[1:]  # the first call is the initial command's, before the loop
 
 
+CUTOFF = "SensorSpec.velocity_cutoff_hz [Hz] "
+BANDWIDTH = "SensorSpec.velocity_observer_bandwidth [rad/s] must be > 0"
+COUNTS = "SensorSpec.counts_per_rev must be an integer >= 1"
+DELAY = "SensorSpec.delay_periods must be an integer >= 0"
+
+
 @pytest.mark.parametrize(
-    ("kwargs", "field"),
+    ("kwargs", "start"),
     [
-        ({"counts_per_rev": 0}, "counts_per_rev"),
-        ({"counts_per_rev": -500}, "counts_per_rev"),
-        ({"counts_per_rev": 500.5}, "counts_per_rev"),
-        ({"counts_per_rev": True}, "counts_per_rev"),
-        ({"encoder_side": "wheel"}, "encoder_side"),
-        ({"velocity_cutoff_hz": 0.0}, "velocity_cutoff_hz"),
-        ({"velocity_cutoff_hz": -10.0}, "velocity_cutoff_hz"),
-        ({"velocity_cutoff_hz": math.nan}, "velocity_cutoff_hz"),
-        ({"velocity_observer_bandwidth": 0.0}, "velocity_observer_bandwidth"),
-        ({"velocity_observer_bandwidth": -5.0}, "velocity_observer_bandwidth"),
-        ({"velocity_observer_bandwidth": 100.0, "velocity_cutoff_hz": 50.0}, "exclude"),
-        ({"delay_periods": -1}, "delay_periods"),
-        ({"delay_periods": 1.5}, "delay_periods"),
-        ({"delay_periods": 2.0}, "delay_periods"),
+        ({"counts_per_rev": 0}, COUNTS),
+        ({"counts_per_rev": -500}, COUNTS),
+        ({"counts_per_rev": 500.5}, COUNTS),
+        ({"counts_per_rev": True}, COUNTS),
+        ({"encoder_side": "wheel"}, "SensorSpec.encoder_side must be one of"),
+        ({"velocity_cutoff_hz": 0.0}, CUTOFF),
+        ({"velocity_cutoff_hz": -10.0}, CUTOFF),
+        ({"velocity_cutoff_hz": math.nan}, CUTOFF),
+        ({"velocity_observer_bandwidth": 0.0}, BANDWIDTH),
+        ({"velocity_observer_bandwidth": -5.0}, BANDWIDTH),
+        (
+            {"velocity_observer_bandwidth": 100.0, "velocity_cutoff_hz": 50.0},
+            "SensorSpec.velocity_observer_bandwidth and velocity_cutoff_hz exclude each other",
+        ),
+        ({"delay_periods": -1}, DELAY),
+        ({"delay_periods": 1.5}, DELAY),
+        ({"delay_periods": 2.0}, DELAY),
     ],
 )
-def test_bad_sensors_are_one_line_config_errors(kwargs, field):
-    with pytest.raises(ConfigError, match=field) as info:
+def test_bad_sensors_are_one_line_config_errors(kwargs, start):
+    """The message starts with the field's full name (and the rule)."""
+    with pytest.raises(ConfigError) as info:
         SensorSpec(**kwargs)
+    assert str(info.value).startswith(start)
     assert "\n" not in str(info.value)
 
 
@@ -274,3 +286,133 @@ def test_a_delay_of_a_batch_shifts_every_run_by_d_rows():
         np.testing.assert_array_equal(out[k], initial)  # the initial command, per run
     for k in range(d, 8):
         np.testing.assert_array_equal(out[k], pushed[k - d])
+
+
+def test_spec_describes_itself_and_its_encoder_grid_by_hand():
+    spec = SensorSpec(
+        counts_per_rev=np.int64(1000), encoder_side="joint", velocity_cutoff_hz=50, delay_periods=2
+    )
+    d = spec.describe()
+    assert d == {
+        "counts_per_rev": 1000,
+        "encoder_side": "joint",
+        "velocity_cutoff_hz": 50.0,
+        "velocity_observer_bandwidth_rad_s": None,
+        "delay_periods": 2,
+    }
+    assert type(d["velocity_cutoff_hz"]) is float  # stored as a float, JSON-ready
+    gears = np.array([4.0, 8.0])
+    np.testing.assert_allclose(spec.joint_quantum(gears), [2 * math.pi / 1000] * 2, rtol=1e-15)
+    motor = SensorSpec(counts_per_rev=1000)
+    assert motor.encoder_side == "motor"  # the default side
+    np.testing.assert_allclose(motor.joint_quantum(gears), 2 * math.pi / (1000 * gears), rtol=1e-15)
+    assert SensorSpec().joint_quantum(gears) is None
+    obs = SensorSpec(velocity_observer_bandwidth=300)
+    assert type(obs.velocity_observer_bandwidth) is float and obs.velocity_observer_bandwidth == 300
+    assert obs.describe()["velocity_observer_bandwidth_rad_s"] == 300.0
+    # the smallest values allowed are accepted
+    low = SensorSpec(counts_per_rev=1, delay_periods=0)
+    assert (low.counts_per_rev, low.delay_periods) == (1, 0) and not low.has_chain
+
+
+def test_estimators_start_from_rest_and_restore_their_state():
+    """Before the first call the state is (y0, 0); a restored state continues the recursion
+    (filter: w = a w + (1 - a) (y - y_prev) / Ts; observer: the equations of its docstring)."""
+    fc, wo = 50.0, 300.0
+    a = math.exp(-2 * math.pi * fc * TS)
+    vf = VelocityFilter(fc, TS, 2)
+    np.testing.assert_array_equal(vf.get_state(np.array([0.1, 0.2])), [0.1, 0.2, 0.0, 0.0])
+    vf.set_state(np.array([0.1, 0.2, 3.0, -1.0]))
+    w = vf.update(np.array([0.1 + 1e-3, 0.2]))
+    np.testing.assert_allclose(w, [a * 3.0 + (1 - a) * 1.0, -a], rtol=1e-12)
+    np.testing.assert_allclose(vf.get_state(np.zeros(2)), [0.101, 0.2, *w], rtol=1e-12)
+    obs = TrackingObserver(wo, TS, 1)
+    r = math.exp(-wo * TS)
+    assert (obs.alpha, obs.beta) == pytest.approx((1 - r * r, (1 - r) ** 2), rel=1e-15)
+    np.testing.assert_array_equal(obs.get_state(np.array([0.5])), [0.5, 0.0])
+    obs.set_state(np.array([0.5, 2.0]))
+    y = 0.5 + 3e-3
+    e = y - (0.5 + TS * 2.0)  # 1e-3
+    v = obs.update(np.array([y]))
+    w_new = 2.0 + (obs.beta / TS) * e
+    np.testing.assert_allclose(v, [w_new + obs.alpha / TS * e], rtol=1e-12)
+    np.testing.assert_allclose(
+        obs.get_state(np.zeros(1)), [0.5 + TS * 2.0 + obs.alpha * e, w_new], rtol=1e-12
+    )
+    for make, field in (
+        (lambda: VelocityFilter(0.0, TS, 1), "velocity_cutoff_hz"),
+        (lambda: VelocityFilter(fc, 0.0, 1), "Ts"),
+        (lambda: TrackingObserver(0.0, TS, 1), "velocity_observer_bandwidth"),
+        (lambda: TrackingObserver(wo, -TS, 1), "Ts"),
+        (lambda: Encoder(0, np.ones(1)), "counts_per_rev"),
+    ):
+        with pytest.raises(ConfigError, match=field):
+            make()
+
+
+def test_no_delay_passes_a_copy_of_the_command():
+    from notc_pin.sim import CommandDelay
+
+    delay = CommandDelay(0, np.zeros(2))
+    c = np.array([1.0, 2.0])
+    out = delay.push(c)
+    np.testing.assert_array_equal(out, c)
+    c[0] = 5.0  # the caller reuses its buffer
+    assert out[0] == 1.0
+    with pytest.raises(ConfigError, match="delay_periods"):
+        CommandDelay(-1, np.zeros(2))
+
+
+def test_encoder_rounds_down_on_the_motor_shaft_by_default():
+    """N = 4 counts per motor turn, gears 2 and 1: joint-side grid pi / 4 and pi / 2."""
+    enc = Encoder(4, np.array([2.0, 1.0]))
+    q = np.array([0.3 * math.pi, -0.1])
+    got = enc.measure(q, np.empty(2))
+    np.testing.assert_allclose(got, [math.pi / 4, -math.pi / 2], rtol=1e-15)
+    joint = Encoder(4, np.array([2.0, 1.0]), "joint")
+    np.testing.assert_allclose(joint.measure(q, np.empty(2)), [0.0, -math.pi / 2], rtol=1e-15)
+
+
+@pytest.mark.parametrize("d", [1, 2, 4])
+def test_a_delay_returns_the_command_pushed_d_calls_earlier(d):
+    from notc_pin.sim import CommandDelay
+
+    initial = np.array([-1.0, -2.0])
+    delay = CommandDelay(d, initial)
+    out = [delay.push(np.array([k, 10.0 * k])) for k in range(12)]
+    for k in range(12):
+        want = initial if k < d else np.array([k - d, 10.0 * (k - d)])
+        np.testing.assert_array_equal(out[k], want)
+
+
+def test_parts_name_their_parameter_and_take_integer_input():
+    """Each part's refusal starts with its parameter; one count per turn is an encoder; a first
+    measurement or initial command given as integers is taken as floats (no truncation of
+    what follows)."""
+    for make, start in (
+        (lambda: VelocityFilter(0.0, TS, 1), "velocity_cutoff_hz [Hz] must be > 0"),
+        (lambda: VelocityFilter(50.0, 0.0, 1), "Ts [s] must be > 0"),
+        (lambda: TrackingObserver(0.0, TS, 1), "velocity_observer_bandwidth [rad/s] must be > 0"),
+        (lambda: TrackingObserver(300.0, 0.0, 1), "Ts [s] must be > 0"),
+        (lambda: Encoder(0, np.ones(1)), "counts_per_rev must be an integer >= 1"),
+        (lambda: CommandDelay(-1, np.zeros(1)), "delay_periods must be an integer >= 0"),
+    ):
+        with pytest.raises(ConfigError) as info:
+            make()
+        assert str(info.value).startswith(start)
+    one = Encoder(1, np.array([1.0]), "joint")  # D = 2 pi
+    np.testing.assert_array_equal(one.measure(np.array([7.0]), np.empty(1)), [2 * math.pi])
+    fc = 50.0
+    a = math.exp(-2 * math.pi * fc * TS)
+    vf = VelocityFilter(fc, TS, 1)
+    vf.update(np.zeros(1, dtype=int))
+    vf.update(np.array([0.5]))
+    w = vf.update(np.array([0.5])).copy()  # no new motion: the estimate decays by a
+    np.testing.assert_allclose(w, [a * (1 - a) * 0.5 / TS], rtol=1e-12)
+    obs = TrackingObserver(300.0, TS, 1)
+    obs.update(np.zeros(1, dtype=int))
+    v = obs.update(np.array([0.5]))  # e = 0.5: v = (beta + alpha) / Ts e
+    np.testing.assert_allclose(v, [(obs.alpha + obs.beta) / TS * 0.5], rtol=1e-12)
+    delay = CommandDelay(1, np.zeros(2, dtype=int))
+    delay.push(np.array([0.5, 1.5]))
+    np.testing.assert_array_equal(delay.push(np.zeros(2)), [0.5, 1.5])
