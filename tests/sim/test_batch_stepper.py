@@ -173,3 +173,53 @@ def test_batch_refusals_name_the_reason():
     assert batch_refusal(Plant(cont, motors(1))) == "continuous joints (nq != nv)"
     with pytest.raises(ConfigError, match=r"^continuous joints \(nq != nv\) does not run in a"):
         BatchRK4Stepper([Plant(cont, motors(1))], 1e-4)
+
+
+def _run_both(plants, h, block, periods, m, seed=2):
+    """Advance a batch and each plant alone over ``periods`` periods of m sub-steps from the
+    same random states and voltages; assert each run's state to the bit after every period."""
+    batch = BatchRK4Stepper(plants, h, block)
+    alone = [RK4Stepper(p, h, block) for p in plants]
+    rng = np.random.default_rng(seed)
+    x0 = np.stack([p.make_state(rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)) for p in plants])
+    batch.set_state(x0)
+    for s, x in zip(alone, x0, strict=True):
+        s.set_state(x)
+    for k in range(periods):
+        V = rng.uniform(-5, 5, (len(plants), 2))
+        batch.voltage[...] = V
+        batch.advance(k * m * h, m)
+        for i, s in enumerate(alone):
+            s.voltage[...] = V[i]
+            s.advance(k * m * h, m)
+            np.testing.assert_array_equal(batch.x[i], s.x, err_msg=f"run {i} period {k}")
+
+
+@pytest.mark.parametrize("block", [1, 5])
+def test_without_friction_steps_inside_a_period_and_model_changes_match_the_runs_alone(block):
+    """No friction, so periods where nothing changes take the batch's constant-input path;
+    a step torque 0.3 sub-steps into period 1 and model changes (a heavier arm from 0.0017 s,
+    shared by two runs; other times for runs with their own model) inside periods 1-3 take the
+    per-stage path. Each run equals itself alone to the bit."""
+    base = arm(2, vertical_plane=True)
+    h, m = 2e-4, 5  # periods of 1 ms
+    heavy, heavier = _heavier(base, 1.5), _heavier(base, 2.0)
+    step = StepTorque(1e-3 + 0.3 * h, [0.4, -0.3])
+    plants = [
+        Plant(base, motors(2)),
+        Plant(base, motors(2), disturbance=step),
+        Plant(base, motors(2), model_changes=[(0.0017, heavy)]),
+        Plant(base, motors(2), model_changes=[(0.0017, heavy)], disturbance=step),
+        Plant(_heavier(base, 0.8), motors(2), model_changes=[(0.0026, heavier)]),
+        Plant(_heavier(base, 1.2), motors(2), model_changes=[(0.0031, heavy)]),
+    ]
+    _run_both(plants, h, block, 5, m)
+
+
+def test_a_batch_of_one_run_advances_as_alone():
+    """B = 1, with and without a model of its own in the batch's grouping."""
+    base = arm(2, vertical_plane=True)
+    _run_both([Plant(base, motors(2))], 2e-4, 5, 3, 5)
+    _run_both(
+        [Plant(base, motors(2), model_changes=[(0.0012, _heavier(base, 2.0))])], 2e-4, 1, 3, 5
+    )

@@ -413,7 +413,8 @@ class BatchRK4Stepper:
         if steps % B:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         t1 = t + steps * h + 1e-12
-        constant = all(p.constant_on(t, t1) for p, _, _ in self._models)
+        # the models in force (shared and side by side) and the external torques
+        constant = all(p.constant_on(t, t1) for p, _, _ in (*self._models, *self._alone))
         constant = constant and all(d.constant_on(t, t1) for d, _ in self._disturbances)
         general = bool(self._frictions) or not constant
         if not general:
