@@ -90,7 +90,7 @@ class Controller(ABC):
         return {"type": type(self).__name__}
 
 
-def stacked(values: Sequence, name: str = "") -> np.ndarray:
+def stacked(values: Sequence) -> np.ndarray:
     """Per-run values as one array with the runs on a new first axis: scalars give (B, 1),
     arrays of shape s give (B, *s), so each broadcasts against per-run arrays (B, nv)."""
     arr = np.stack([np.asarray(v, dtype=float) for v in values])
