@@ -15,6 +15,7 @@ from mech_helpers import arm, motors
 from notc_pin.errors import ConfigError
 from notc_pin.models import DCMotor, MotorBank
 from notc_pin.sim import (
+    Backlash,
     JointElasticity,
     JointFriction,
     LuGreFriction,
@@ -173,6 +174,15 @@ def test_batch_refusals_name_the_reason():
     assert batch_refusal(Plant(cont, motors(1))) == "continuous joints (nq != nv)"
     with pytest.raises(ConfigError, match=r"^continuous joints \(nq != nv\) does not run in a"):
         BatchRK4Stepper([Plant(cont, motors(1))], 1e-4)
+    loose = Plant(
+        arm(1, vertical_plane=False),
+        motors(1, coupled=False),
+        elasticity=JointElasticity(stiffness=(500.0,), damping=(0.5,)),
+        backlash=Backlash(width=(0.02,)),
+    )
+    assert batch_refusal(loose) == "backlash"
+    with pytest.raises(ConfigError, match=r"^backlash does not run in a batch"):
+        BatchRK4Stepper([loose], 1e-4)
 
 
 def _run_both(plants, h, block, periods, m, seed=2):
