@@ -50,8 +50,7 @@ def test_design_then_analysis_round_trip(w, zeta):
     np.testing.assert_allclose(z2, zeta, rtol=1e-12)
 
 
-def _scipy_radius(inertia, m, kp, kd, Ts, scale=1.0):
-    """Independent: the third-order joint model written out, ZOH by scipy, PD state feedback."""
+def _scipy_zoh(inertia, m, scale, Ts):
     A = np.array(
         [
             [0, 1, 0],
@@ -61,8 +60,14 @@ def _scipy_radius(inertia, m, kp, kd, Ts, scale=1.0):
     )
     B = np.array([[0], [0], [1 / m.L]])
     Phi, Gam, *_ = cont2discrete((A, B, np.eye(3), np.zeros((3, 1))), Ts, method="zoh")
+    return Phi, Gam[:, 0]
+
+
+def _scipy_radius(inertia, m, kp, kd, Ts, scale=1.0):
+    """Independent: the third-order joint model written out, ZOH by scipy, PD state feedback."""
+    Phi, Gam = _scipy_zoh(inertia, m, scale, Ts)
     K = np.array([[kp * m.n, kd * m.n, 0.0]])
-    return np.max(np.abs(np.linalg.eigvals(Phi - Gam @ K)))
+    return np.max(np.abs(np.linalg.eigvals(Phi - Gam[:, None] @ K)))
 
 
 @pytest.mark.parametrize("kd", [0.2, 5.0, 20.0])
@@ -324,19 +329,6 @@ def test_baseline_gains_cases_reach_every_branch():
 
 
 # --- the sampled loop with the sensing chain, against the runtime parts stepped by hand ---------
-
-
-def _scipy_zoh(inertia, m, scale, Ts):
-    A = np.array(
-        [
-            [0, 1, 0],
-            [0, -(m.n**2) * m.B_m / inertia, m.n * scale * m.K_m / inertia],
-            [0, -m.K_b * m.n / m.L, -m.R / m.L],
-        ]
-    )
-    B = np.array([[0], [0], [1 / m.L]])
-    Phi, Gam, *_ = cont2discrete((A, B, np.eye(3), np.zeros((3, 1))), Ts, method="zoh")
-    return Phi, Gam[:, 0]
 
 
 def _loop_by_hand(inertia, m, kp, kd, Ts, scale, sensors):
