@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pinocchio as pin
 
 from notc_pin.models import DCMotor, MotorBank
@@ -55,3 +56,15 @@ def motors(n_joints: int, *, B_m: float = 1e-4, coupled: bool = True, L: float =
     return MotorBank(
         [DCMotor(R=2.0, L=L, K_b=K, K_m=K, J_m=2e-5, B_m=B_m, n=50.0) for _ in range(n_joints)]
     )
+
+
+def one_joint(inertia: float) -> pin.Model:
+    """One revolute joint about z, no gravity: the joint is exactly I q'' = tau, with I =
+    ``inertia`` [kg m^2] for the link about its axis."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
+    model.appendBodyToJoint(
+        j, pin.Inertia(2.0, np.zeros(3), np.diag([1.0, 1.0, inertia])), pin.SE3.Identity()
+    )
+    model.gravity.linear[:] = 0.0
+    return model

@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from mech_helpers import one_joint
 
 from notc_pin.control import NOTC, IndependentJointCT, MotorPID, TwoLayerPerceptron
 from notc_pin.models import MotorBank, RampDwellReference, paper_motor
@@ -13,14 +14,7 @@ INERTIA = 0.3  # kg m^2 about the joint axis, link only (about the paper shoulde
 
 
 def _one_joint() -> pin.Model:
-    """One revolute joint about z, no gravity: the joint is exactly I q'' = tau."""
-    model = pin.Model()
-    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
-    model.appendBodyToJoint(
-        j, pin.Inertia(2.0, np.zeros(3), np.diag([1.0, 1.0, INERTIA])), pin.SE3.Identity()
-    )
-    model.gravity.linear[:] = 0.0
-    return model
+    return one_joint(INERTIA)
 
 
 def _rk4_closed_loop(m, kp, kd):

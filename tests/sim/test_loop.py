@@ -16,6 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pinocchio as pin
 import pytest
+from mech_helpers import one_joint
 
 from notc_pin.control import Controller
 from notc_pin.errors import ConfigError, SimulationDiverged
@@ -30,13 +31,7 @@ Q_DES = 0.2  # rad, the reference (at rest)
 
 
 def _one_joint() -> pin.Model:
-    model = pin.Model()
-    j = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
-    model.appendBodyToJoint(
-        j, pin.Inertia(2.0, np.zeros(3), np.diag([1.0, 1.0, INERTIA])), pin.SE3.Identity()
-    )
-    model.gravity.linear[:] = 0.0
-    return model
+    return one_joint(INERTIA)
 
 
 def _plant(electrical=True) -> Plant:
