@@ -756,3 +756,75 @@ def test_current_limits_run_with_elastic_joints_and_in_batches():
         np.testing.assert_allclose(r["q"], alone["q"], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(r["voltage"], alone["voltage"], rtol=1e-12, atol=1e-12)
         assert np.all(np.abs(r["current"]) <= imax * (1 + 1e-12))
+
+
+class _CopiedSignals(Controller):
+    """A controller's law with its signals copied at every step (no replay after the run)."""
+
+    def __init__(self, inner: Controller) -> None:
+        super().__init__()
+        self.inner, self.nv = inner, inner.nv
+        self.signal_names, self.signals = inner.signal_names, inner.signals
+        self.scalar_signal_names = inner.scalar_signal_names
+        self.compensation_signals = inner.compensation_signals
+
+    def prepare(self, times):
+        self.inner.prepare(times)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, t, q, v):
+        return self.inner.step(t, q, v)
+
+    def describe(self) -> dict:
+        return self.inner.describe()
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"noise.q_std": 1e-4, "noise.seed": 2}, {"sensors.counts_per_rev": 4096}],
+    ids=["ideal", "noise", "encoder"],
+)
+def test_replayed_signals_equal_the_ones_copied_at_every_step(changes):
+    """A lone run's controller signals that are pure functions of (t, q, v) are recomputed after
+    the run from what the controller measured (NOTC on the paper law: v_pd, v_ffc, v_ct, em,
+    dem); they equal, to the bit, the signals the controller left at each step."""
+    from notc_pin.scenarios.resolve import scenario
+    from notc_pin.scenarios.scenario import build
+
+    sc = scenario("notc-disturbed", overrides={"duration": 0.3, "disturbance.time": 0.1, **changes})
+    b = build(sc)
+    assert set(b.controller.replayable_signals) == {"v_pd", "v_ffc", "v_ct", "em", "dem"}
+    replayed = simulate(b.plant, b.controller, b.reference, b.settings, **b.loop_options)
+    b = build(sc)
+    copied = simulate(
+        b.plant, _CopiedSignals(b.controller), b.reference, b.settings, **b.loop_options
+    )
+    assert list(replayed.signals) == list(copied.signals)
+    for name in copied.signals:
+        np.testing.assert_array_equal(replayed[name], copied[name], err_msg=name)
+
+
+def test_the_external_torque_is_sampled_as_at_each_instant():
+    """Plant.derived_signals takes tau_ext once per constant stretch (ExternalTorque.constant_on):
+    every row equals torque(t) at its own time, for steps (at, between, outside the grid), sums
+    of steps and a smooth sine."""
+    from notc_pin.sim import SineTorque, StepTorque, SumTorque
+    from notc_pin.sim.disturbances import NoTorque
+    from notc_pin.sim.plant import sample_torque
+
+    times = np.arange(2001) * 1e-3
+    torques = [
+        StepTorque(1.0, (-2.0, 1.0)),
+        StepTorque(0.0, (1.0, 2.0)),
+        StepTorque(5.0, (1.0, 2.0)),
+        StepTorque(0.0005, (1.0, 2.0)),
+        NoTorque(2),
+        SineTorque((0.5, 0.3), 7.0, start=0.1),
+        SumTorque([StepTorque(0.1003, (-2.0, 1.0)), StepTorque(1.5, (1.0, 1.0))]),
+    ]
+    for tau in torques:
+        for t in (times, times[:1], times[:7], times[3:977]):
+            want = np.array([tau.torque(s).copy() for s in t]).reshape(-1, 2)
+            np.testing.assert_array_equal(sample_torque(tau, t, 2), want, err_msg=repr(tau))

@@ -2,7 +2,8 @@
 signal, row by row; a run that diverges stops alone; what a batch cannot do is refused.
 
 The runs alone are the independent reference here: :func:`simulate` of one run is the loop with
-arrays of shape (nv,), its plant advanced by :class:`RK4Stepper` with one ``pin.aba`` per stage;
+arrays of shape (nv,), its plant advanced by :class:`RK4Stepper` with one ABA of one run per
+stage (``abaInParallel`` of one column: ``pin.aba``'s algorithm in the WORLD convention);
 the batch advances (B, nv) rows through :class:`BatchRK4Stepper` (``abaInParallel`` or one model
 of the arms side by side). Both compute each run's arithmetic in the same order (the same
 matrix-vector products, the same ABA frame convention), so the values are equal to the bit, and

@@ -303,3 +303,28 @@ def test_linear_map_stepper_takes_a_sine_at_the_stage_times(block):
     for s in range(5):
         x = plant.rk4_step(0.1 + s * 1e-3, x, np.array([2.0, -1.0]), 1e-3)
     np.testing.assert_allclose(st.x, x, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("block", [1, 5])
+def test_every_stage_is_pin_aba_in_the_world_convention_to_the_bit(block):
+    """The stepper calls abaInParallel of one column into z: each stage's accelerations are
+    exactly pin.aba of that stage's inputs (q, v, tau = U z) in the WORLD convention."""
+    import pinocchio as pin
+
+    from notc_pin.sim.steppers import ABA_CONVENTION
+
+    plant = _plants()["friction+sine"]
+    st = RK4Stepper(plant, H, block=block)
+    rng = np.random.default_rng(3)
+    x0 = plant.make_state(rng.normal(size=2), rng.normal(size=2), rng.normal(size=2))
+    st.set_state(x0)
+    st.voltage[:] = (1.5, -0.5)
+    st.advance(0.0, block)  # one block
+    z = st.z.copy()  # its work vector: the stages' inputs and outputs, the state after it
+    z[: plant.nx] = x0  # (the state the block started from)
+    nv, data = plant.nv, plant.model.createData()
+    for U, a0 in zip(st.maps.stage_maps, st.maps.stage_rows, strict=True):
+        u = U.dot(z[:a0])
+        tau = u[2 * nv :] + plant.friction.torque(u[nv : 2 * nv])
+        a = pin.aba(plant.model, data, u[:nv], u[nv : 2 * nv], tau, ABA_CONVENTION)
+        np.testing.assert_array_equal(z[a0 : a0 + nv], a)

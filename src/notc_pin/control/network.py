@@ -88,15 +88,35 @@ class TwoLayerPerceptron:
             rng = np.random.default_rng(seed)
             W1[k] = rng.uniform(-r, r, size=(n_h, n_in))
             b1[k] = rng.uniform(-r, r, size=n_h)
-        self._xa = np.ones((*bs, n_in + 1))  # (x - offset) * scale, then 1
+        # the factors of the update's outer products in one buffer: [S1 | S2 | xa | a1a], xa the
+        # (normalised) input then 1, a1a the hidden activations then 1 (see train)
+        o_x, o_a = n_h + n_out, n_h + n_out + n_in + 1
+        self._factors = np.ones((*bs, o_a + n_h + 1))
+        self._S1, self._S2 = self._factors[..., :n_h], self._factors[..., n_h:o_x]
+        self._xa = self._factors[..., o_x:o_a]  # (x - offset) * scale, then 1
         self._x = self._xa[..., :n_in]
-        self._a1a = np.ones((*bs, n_h + 1))  # hidden activations, then 1
+        self._a1a = self._factors[..., o_a:]  # hidden activations, then 1
         self._a1 = self._a1a[..., :n_h]
+        self._S1[...] = 0.0
+        self._S2[...] = 0.0
         self._n1 = np.zeros((*bs, n_h))
         self._y = np.zeros((*bs, n_out))
-        self._S1, self._S2, self._g = (np.zeros((*bs, n)) for n in (n_h, n_out, n_h))
-        self._G1, self._G2 = np.zeros_like(self._L1), np.zeros_like(self._L2)
-        self._minus_2_alpha = -2.0 * self.learning_rate
+        self._g = np.zeros((*bs, n_h))
+        self._ones = np.ones(n_h)
+        # theta's entry (L1 (h, c) then L2 (o, c)) is updated by S[h] a_prev[c]: the indices in
+        # the factor buffer of both factors of every entry, and the gathered pair [S.. | a..]
+        rows1, cols1 = np.divmod(np.arange(n1), n_in + 1)
+        rows2, cols2 = np.divmod(np.arange(n_out * (n_h + 1)), n_h + 1)
+        left = np.concatenate([rows1, n_h + rows2])
+        right = np.concatenate([o_x + cols1, o_a + cols2])
+        self._pick = np.concatenate([left, right])
+        n_theta = self._theta.shape[-1]
+        self._picked = np.zeros((*bs, 2 * n_theta))
+        self._step = np.zeros((*bs, n_theta))  # the update, theta -= step
+        self._G1 = self._step[..., :n1].reshape(*bs, n_h, n_in + 1)
+        self._G2 = self._step[..., n1:].reshape(*bs, n_out, n_h + 1)
+        # (an array, also for one network: NumPy takes it faster than a Python float)
+        self._minus_2_alpha = np.asarray(-2.0 * self.learning_rate, dtype=float)
         self._S1col, self._S2col = self._S1[..., None], self._S2[..., None]
         self._xrow, self._a1row = self._xa[..., None, :], self._a1a[..., None, :]
         self._W2T = np.swapaxes(self.W2, -1, -2)
@@ -155,10 +175,11 @@ class TwoLayerPerceptron:
         doc="output biases (n_out,)",
     )
 
-    def forward(self, x: np.ndarray) -> np.ndarray:
+    def forward(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Network output y for input x; caches the activations for :meth:`train`.
 
-        The returned array is reused by the next call."""
+        The returned array is reused by the next call; with ``out`` (a C-contiguous array of
+        y's shape) y is written there and ``out`` returned."""
         if self._plain_input:
             self._x[...] = x
         else:
@@ -169,11 +190,11 @@ class TwoLayerPerceptron:
         if self.batch is None:
             self._L1.dot(self._xa, self._n1)  # W1 x + b1
             expit(self._n1, self._a1)  # 1 / (1 + exp(-n1))
-            return self._L2.dot(self._a1a, self._y)  # W2 a1 + b2
+            return self._L2.dot(self._a1a, self._y if out is None else out)  # W2 a1 + b2
         np.matmul(self._L1, self._xcol, out=self._n1col)
         expit(self._n1, self._a1)
-        np.matmul(self._L2, self._a1col, out=self._ycol)
-        return self._y
+        np.matmul(self._L2, self._a1col, out=self._ycol if out is None else out[..., None])
+        return self._y if out is None else out
 
     def sensitivities(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S1, S2) of eqs. (3)-(4) for error ``e`` at the last forward pass (reused buffers)."""
@@ -198,16 +219,22 @@ class TwoLayerPerceptron:
         The learning rate is folded into the sensitivities (alpha S2 = -2 alpha e, alpha S1 =
         F1' W2^T alpha S2), so each layer's update [W | b] -= (alpha S) [a_prev | 1]^T is one outer
         product and one subtraction."""
-        S1, S2, G1, G2 = self._S1, self._S2, self._G1, self._G2
+        S1, S2, a1 = self._S1, self._S2, self._a1
         np.multiply(e, self._minus_2_alpha, S2)  # alpha S2
         np.matmul(self._W2T, self._S2vec, out=self._gcol)  # before W2 changes
-        np.subtract(1.0, self._a1, S1)
-        S1 *= self._a1
+        np.subtract(self._ones, a1, S1)
+        S1 *= a1
         S1 *= self._g  # alpha S1
-        np.multiply(self._S1col, self._xrow, G1)  # outer product
-        self._L1 -= G1
-        np.multiply(self._S2col, self._a1row, G2)
-        self._L2 -= G2
+        # the outer products S1 xa^T and S2 a1a^T into one update vector, then one subtraction
+        # (per entry the product S1[h] xa[c] or S2[o] a1a[c] and theta - it, as layer by layer)
+        if self.batch is None:  # one network: its factors gathered side by side, one product
+            picked, n = self._picked, self._step.shape[-1]
+            self._factors.take(self._pick, out=picked)
+            np.multiply(picked[:n], picked[n:], self._step)
+        else:  # a batch: the products written into the update's layer views
+            np.multiply(self._S1col, self._xrow, self._G1)
+            np.multiply(self._S2col, self._a1row, self._G2)
+        np.subtract(self._theta, self._step, self._theta)
 
     def weight_norm(self) -> float | np.ndarray:
         """Frobenius norm of all weights and biases [-] (one per network of a batch)."""

@@ -139,6 +139,7 @@ class NOTC(Controller):
         self.saturated = np.zeros(shape, dtype=bool)  # last period clipped by the drive
         self._init_signals()
         self.signals.update(self.base.signals)  # share the base's arrays: no copy per step
+        self._v_nn, self._norm = self.signals["v_nn"], self.signals["nn_weight_norm"]
 
     @classmethod
     def stack(cls, controllers):
@@ -213,9 +214,8 @@ class NOTC(Controller):
     def step(self, t, q, v):
         v_base = self.base.step(t, q, v)
         net = self.network
-        y = net.forward(self._input(t, q, v))
-        v_nn = self.signals["v_nn"]
-        v_nn[:] = y
+        v_nn = self._v_nn  # the network's output is written there
+        y = net.forward(q if self.input_names == ("q",) else self._input(t, q, v), v_nn)
         e = self._e
         e[...] = self.base.signals[self.teaching]
         self._theta_before[...] = net._theta
@@ -226,11 +226,26 @@ class NOTC(Controller):
                 out = np.abs(y) > self.output_limit
                 e[out & (np.sign(e) == np.sign(y))] = 0.0
                 np.clip(v_nn, -self.output_limit, self.output_limit, out=v_nn)
-        self._learn(e)
-        self.signals["nn_weight_norm"][..., 0] = net.weight_norm()
-        V = v_base + v_nn
-        self._command[...] = V
-        return V
+        if self.leakage == 0.0:
+            net.train(e)
+        else:
+            self._learn(e)
+        if self.batch is None:
+            self._norm[0] = net.weight_norm()
+        else:
+            self._norm[:, 0] = net.weight_norm()
+        # the output is this period's command buffer (reused by the next call)
+        return np.add(v_base, v_nn, self._command)
+
+    @property
+    def replayable_signals(self) -> tuple[str, ...]:
+        """The base's (:meth:`IndependentJointCT.replay_signals`): its signals are this
+        controller's, and the network does not change them."""
+        return tuple(getattr(self.base, "replayable_signals", ()))
+
+    def replay_signals(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
+        """The base's signals after a run, from the q, v this controller was called with."""
+        return self.base.replay_signals(q, v)
 
     def applied(self, voltage: np.ndarray, command: np.ndarray | None = None) -> None:
         """The drive applied ``voltage`` [V] this period for ``command`` [V] (default: this

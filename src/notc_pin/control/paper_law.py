@@ -127,20 +127,53 @@ class IndependentJointCT(Controller):
         return new
 
     def _batch_buffers(self) -> None:
-        """Allocate the per-run buffers and signals for :attr:`batch_shape`."""
+        """Allocate the per-run buffers and signals for :attr:`batch_shape`.
+
+        The per-joint signals are rows of one block (*batch_shape, signals, nv), in the order of
+        :attr:`signal_names` (a subclass may add its own): where two signals the law computes
+        alike are neighbours (``em`` and ``dem``; ``v_ffc`` and ``v_ct``), :meth:`step` treats
+        them as one array (the same arithmetic per element, fewer NumPy calls)."""
         bs = self.batch_shape
         self._out = np.zeros((*bs, self.nv))
         self._tmp = np.zeros((*bs, self.nv))
-        self._init_signals()
+        names = self.signal_names
+        self._signal_block = np.zeros((*bs, len(names), self.nv))
+        self.signals = {name: self._signal_block[..., i, :] for i, name in enumerate(names)}
+        self.signals.update({name: np.zeros((*bs, 1)) for name in self.scalar_signal_names})
+        self._errors = self._pair("em", "dem")  # (..., 2 nv): e_m then e_m'
+        self._feedforwards = self._pair("v_ffc", "v_ct")
+        self._gains = None  # (kp, kd, [kp | kd]), made by step when first needed
+        self._n_pair = None  # (n, [n | n])
+        self._gain_products = np.zeros((*bs, 2 * self.nv))  # [kp e_m | kd e_m']
+        self._kp_em = self._gain_products[..., : self.nv]
+        self._kd_dem = self._gain_products[..., self.nv :]
+
+    def _pair(self, first: str, second: str) -> np.ndarray | None:
+        """Signals ``first`` and ``second`` as one view (..., 2 nv), ``first`` then ``second``,
+        when they are neighbouring rows of the signal block, else None."""
+        names = self.signal_names
+        if first in names and second in names and names.index(second) == names.index(first) + 1:
+            i = names.index(first)
+            pair = self._signal_block[..., i : i + 2, :].view()
+            pair.shape = (*pair.shape[:-2], 2 * self.nv)  # a view of both rows (never a copy)
+            return pair
+        return None
 
     def _feedforward(self, qd, vd, ad, jd) -> tuple[np.ndarray, np.ndarray]:
         """(V_ffc, V_ct) [V] along the desired motion (rows: samples)."""
         v_ffc = self._n * (self._ff1 * vd + self._ff2 * ad + self._ff3 * jd)
         if not self.computed_torque:
             return v_ffc, np.zeros_like(v_ffc)
-        model, data, rnea = self.model, self.data, pin.rnea
-        tau_ct = np.array([rnea(model, data, *qva) for qva in zip(qd, vd, ad, strict=True)])
-        v_ct = self._ct_gain * tau_ct.reshape(v_ffc.shape)
+        model, data = self.model, self.data
+        # one rneaInParallel over the samples: each column is the pin.rnea of that sample
+        pool = getattr(self, "_rnea_pool", None)
+        if pool is None:
+            pool = self._rnea_pool = pin.ModelPool(model, 1)
+        qd = np.asarray(qd, dtype=float).reshape(-1, model.nq)
+        vd, ad = (np.asarray(a, dtype=float).reshape(-1, self.nv) for a in (vd, ad))
+        tau_ct = np.empty((self.nv, len(qd)), order="F")
+        pin.rneaInParallel(1, pool, qd.T, vd.T, ad.T, tau_ct)
+        v_ct = self._ct_gain * tau_ct.T.reshape(v_ffc.shape)
         if self.ct_inductance:
             for k, (q_, v_, a_, j_) in enumerate(zip(qd, vd, ad, jd, strict=True)):
                 dq, dv, M = pin.computeRNEADerivatives(model, data, q_, v_, a_)
@@ -155,6 +188,8 @@ class IndependentJointCT(Controller):
         self._grid = {t: k for k, t in enumerate(times.tolist())}  # t [s] -> index
         self._qd, self._vd, self._v_ffc, self._v_ct = qd, vd, v_ffc, v_ct
         self._v_ff = v_ffc + v_ct
+        self._ffc_ct = np.concatenate([v_ffc, v_ct], axis=-1)  # rows (..., 2 nv) of both
+        self._gains = self._n_pair = None  # taken again from kp, kd, n by the next step
 
     def step(self, t, q, v):
         s = self.signals
@@ -168,20 +203,70 @@ class IndependentJointCT(Controller):
             v_ff = s["v_ffc"] + s["v_ct"]
         else:
             qd, vd, v_ff = self._qd[k], self._vd[k], self._v_ff[k]
-            s["v_ffc"][...] = self._v_ffc[k]
-            s["v_ct"][...] = self._v_ct[k]
-        em, dem, v_pd, tmp, out = s["em"], s["dem"], s["v_pd"], self._tmp, self._out
+            if self._feedforwards is not None:
+                self._feedforwards[...] = self._ffc_ct[k]
+            else:
+                s["v_ffc"][...] = self._v_ffc[k]
+                s["v_ct"][...] = self._v_ct[k]
+        em, dem, v_pd, out = s["em"], s["dem"], s["v_pd"], self._out
         if self._same_size:
             np.subtract(qd, q, em)
         else:  # continuous joints: the error in the tangent space
             em[...] = pin.difference(self.model, q, qd)
-        em *= n
         np.subtract(vd, v, dem)
-        dem *= n
-        np.multiply(self.kp, em, v_pd)
-        np.multiply(self.kd, dem, tmp)
-        v_pd += tmp
+        pairs = self._errors
+        if pairs is not None:  # em *= n, dem *= n in one call
+            n_pair = self._n_pair
+            if n_pair is None or n_pair[0] is not n:
+                n_pair = self._n_pair = (n, np.concatenate([n, n], axis=-1))
+            pairs *= n_pair[1]
+        else:
+            em *= n
+            dem *= n
+        if pairs is not None:  # kp em and kd dem in one call, then their sum
+            gains = self._gains
+            if gains is None or gains[0] is not self.kp or gains[1] is not self.kd:
+                kp, kd = np.broadcast_arrays(self.kp, self.kd)
+                gains = self._gains = (self.kp, self.kd, np.concatenate([kp, kd], axis=-1))
+            np.multiply(gains[2], pairs, self._gain_products)
+            np.add(self._kp_em, self._kd_dem, v_pd)
+        else:
+            tmp = self._tmp
+            np.multiply(self.kp, em, v_pd)
+            np.multiply(self.kd, dem, tmp)
+            v_pd += tmp
         return np.add(v_pd, v_ff, out)
+
+    @property
+    def replayable_signals(self) -> tuple[str, ...]:
+        """Signals :meth:`replay_signals` gives after a run (all of this law's, which are
+        functions of t, q, v alone); none for subclasses (their laws may add state) and for
+        continuous joints."""
+        if type(self) is IndependentJointCT and self._same_size:
+            return self.signal_names
+        return ()
+
+    def replay_signals(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
+        """The signals :meth:`step` left at the first ``len(q)`` instants of the prepared grid,
+        given the q [rad], v [rad/s] it was called with there (rows (len(q), *batch_shape,
+        nv)): the same operations on whole columns, so the same values to the bit."""
+        rows = len(q)
+        at = (slice(0, rows),) + (None,) * len(self.batch_shape)  # grid rows, per run
+        n = self._n
+        em = np.subtract(self._qd[at], q)
+        em *= n
+        dem = np.subtract(self._vd[at], v)
+        dem *= n
+        v_pd = self.kp * em
+        v_pd += self.kd * dem
+        shape = em.shape
+        return {
+            "v_pd": v_pd,
+            "v_ffc": np.broadcast_to(self._v_ffc[at], shape),
+            "v_ct": np.broadcast_to(self._v_ct[at], shape),
+            "em": em,
+            "dem": dem,
+        }
 
     def describe(self) -> dict:
         return {

@@ -247,15 +247,21 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
     # Logs are preallocated; the loop only copies rows. Signals that are functions of logged
     # ones (currents of the reduced model, load and disturbance torques) are computed after it.
     check_log_memory(settings.duration, Ts, nv, B)  # before any row is allocated
-    states = np.zeros((N + 1, *bs, nx))
-    voltages = np.zeros((N + 1, *bs, nv))
-    accelerations = np.zeros((N + 1, *bs, nv))  # q'' at each control instant (first RK4 stage)
-    ctrl_log = {name: np.zeros((N + 1, *bs, nv)) for name in controller.signal_names}
-    scal_log = {name: np.zeros((N + 1, *bs, 1)) for name in controller.scalar_signal_names}
+    states = _log(N, bs, nx)
+    voltages = _log(N, bs, nv)
+    accelerations = _log(N, bs, nv)  # q'' at each control instant (first RK4 stage)
+    ctrl_log = {name: _log(N, bs, nv) for name in controller.signal_names}
+    scal_log = {name: _log(N, bs, 1) for name in controller.scalar_signal_names}
+    # signals a lone run's controller recomputes after the run from what it measured (its
+    # step's pure functions of t, q, v: the same arithmetic on whole columns) are not copied
+    # per step (a batch copies its small rows: cheaper than whole (N + 1, B, nv) columns)
+    replayed = [] if batched else getattr(controller, "replayable_signals", ())
+    replayed = [n for n in replayed if n in ctrl_log]
     copies = [(ctrl_log[n], controller.signals[n]) for n in controller.signal_names]
+    copies = [c for n, c in zip(controller.signal_names, copies, strict=True) if n not in replayed]
     copies += [(scal_log[n], controller.signals[n]) for n in controller.scalar_signal_names]
     q_noise = _noise(runs, N, nq, batched)
-    q_meas = None if q_noise is None else np.zeros((N + 1, *bs, nv))
+    q_meas = None if q_noise is None else _log(N, bs, nv)
     if drives is not None and batched:
         drive = Drive.stack(drives)
     else:
@@ -271,33 +277,36 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
     status, message = ["ok"] * B, [""] * B
     last = np.full(B, N)
     active = np.ones(B, dtype=bool)
-    flat_states = states.reshape(N + 1, B, nx)
-    flat_voltages = voltages.reshape(N + 1, B, nv)
+    flat_states = states if batched else states[:, None]  # (N + 1, B, nx)
+    flat_voltages = voltages if batched else voltages[:, None]
     every = max(1, N // 100)
     check_every = 50  # bounds are checked on blocks of logged rows, see _first_bad_rows
     checked = 0
+    bounds = _Bounds(plant, settings)
     x_now, V_in = stepper.x, stepper.voltage
-    step = controller.step
+    step, advance, a_start = controller.step, stepper.advance, stepper.start_acceleration
+    Q, W = states[..., :nq], states[..., nq : nq + nv]  # (the rows' q and v as views)
+    ideal = chain is None and q_noise is None
+    limits = chain is not None and chain.limits_current
+    k = 0  # after the loop: the last row the controller was called at
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is caught below
         for k in range(N + 1):
             t = k * Ts
-            row = states[k]
-            row[...] = x_now
-            q, v = row[..., :nq], row[..., nq : nq + nv]
-            if chain is not None:
-                V = chain.control(k, t, q, v, row, step, voltages[k])
-            elif q_noise is None:
-                V = step(t, q, v)
+            states[k] = x_now
+            if ideal:
+                V = step(t, Q[k], W[k])
                 voltages[k] = V
+            elif chain is not None:
+                V = chain.control(k, t, Q[k], W[k], states[k], step, voltages[k])
             else:
-                np.add(q, q_noise[k], out=q_meas[k])
-                V = step(t, q_meas[k], v)
+                np.add(Q[k], q_noise[k], out=q_meas[k])
+                V = step(t, q_meas[k], W[k])
                 voltages[k] = V
             for dst, src in copies:
                 dst[k] = src
             if k == N or k - checked >= check_every:
-                bad = _first_bad_rows(flat_states, flat_voltages, checked, k, plant, settings)
-                for b in np.flatnonzero((bad >= 0) & active):
+                bad = bounds.first_bad_rows(flat_states, flat_voltages, checked, k)
+                for b in () if bad is None else np.flatnonzero((bad >= 0) & active):
                     status[b], last[b], active[b] = "diverged", bad[b], False
                     try:
                         row_b = flat_states[bad[b], b]
@@ -309,16 +318,23 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
                 checked = k
             if k == N:
                 break
-            if chain is not None and chain.limits_current:
+            if limits:
                 chain.advance(stepper, t, m, h, voltages[k])
             else:
                 V_in[...] = voltages[k] if chain is not None else V
-                stepper.advance(t, m)
-            accelerations[k] = stepper.start_acceleration
+                advance(t, m)
+            accelerations[k] = a_start
             if progress is not None and k % every == 0:
                 progress(k / N)
     if progress is not None:
         progress(1.0)
+    if replayed:  # from the q, v the controller was given at rows 0..k
+        rows = k + 1
+        q_in = Q if q_meas is None else q_meas
+        v_in = W if chain is None or chain.dq_est is None else chain.dq_est
+        for name, values in controller.replay_signals(q_in[:rows], v_in[:rows]).items():
+            if name in replayed:
+                ctrl_log[name][:rows] = values
     logs = {"states": states, "voltages": voltages, "accelerations": accelerations}
     logs.update({f"ctrl.{n}": a for n, a in ctrl_log.items()})
     logs.update({f"scal.{n}": a[..., 0] for n, a in scal_log.items()})
@@ -330,10 +346,17 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
         if chain.dq_est is not None:
             logs["dq_est"] = chain.dq_est
     encoder = chain is not None and chain.encoder is not None
+    if batched:  # each log run by run: a run's rows are then one block (copied out below)
+        # (dropping every other reference first: each original log is freed once copied)
+        del states, voltages, accelerations, ctrl_log, scal_log, q_meas, copies, Q, W
+        del flat_states, flat_voltages
+        chain = None
+        for name in list(logs):
+            logs[name] = _runs_first(logs[name])
     for b, r in enumerate(runs):
         sl = slice(0, int(last[b]) + 1)
         run_logs = {
-            name: (np.ascontiguousarray(a[sl, b]) if batched else a[sl])
+            name: (a[b, sl].copy() if batched else a[sl])
             for name, a in logs.items()
             if name != "q_meas" or encoder or _noisy(r)  # as the run alone: measured apart
         }
@@ -349,6 +372,20 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
             status[b],
             message[b],
         )
+
+
+def _log(N: int, bs: tuple[int, ...], width: int) -> np.ndarray:
+    """A log of N + 1 rows (N + 1, *bs, width) of zeros (rows written as the run goes)."""
+    return np.zeros((N + 1, *bs, width))
+
+
+def _runs_first(a: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """A batch's log (N + 1, B, ...) copied run by run, (B, N + 1, ...), in blocks of ``chunk``
+    rows (so that each run's rows are read from memory in order, not one page per row)."""
+    out = np.empty((a.shape[1], a.shape[0], *a.shape[2:]))
+    for r0 in range(0, a.shape[0], chunk):
+        out[:, r0 : r0 + chunk] = a[r0 : r0 + chunk].swapaxes(0, 1)
+    return out
 
 
 def _run_row(a: np.ndarray, b: int, batched: bool) -> np.ndarray:
@@ -478,10 +515,10 @@ class _Chain:
         self.logs_command = self.drive is not None or self.delay is not None
         self.q_noise = q_noise
         measured = self.encoder is not None or q_noise is not None
-        self.q_meas = np.zeros((N + 1, *bs, nv)) if measured else None
-        self.dq_est = None if self.filter is None else np.zeros((N + 1, *bs, nv))
-        self.v_cmd = np.zeros((N + 1, *bs, nv))
-        self.hook = getattr(controller, "applied", None)
+        self.q_meas = _log(N, bs, nv) if measured else None
+        self.dq_est = None if self.filter is None else _log(N, bs, nv)
+        self.v_cmd = _log(N, bs, nv)
+        self.hook = getattr(controller, "applied", None) if self.active else None
         self.hook_takes_command = (
             self.hook is not None and "command" in inspect.signature(self.hook).parameters
         )
@@ -549,6 +586,32 @@ def _emf_speed_index(plant) -> slice | np.ndarray:
     if where.shape == (nv,) and np.all(np.diff(where) == 1):
         return slice(int(where[0]), int(where[0]) + nv)
     return where
+
+
+class _Bounds:
+    """The bounds check of a block of logged rows: :func:`_first_bad_rows`, after one quick test
+    of the whole block (every state entry finite, within its bound where it has one)."""
+
+    def __init__(self, plant, s: SimulationSettings) -> None:
+        nq, nv = plant.nq, plant.nv
+        big = np.finfo(float).max  # "finite" for the entries without a bound
+        bound = np.full(plant.nx, big)
+        bound[nq : nq + nv] = min(s.max_speed, big)
+        if plant.electrical:
+            bound[nq + nv : nq + 2 * nv] = min(s.max_current, big)
+        self.state_bound, self.voltage_bound = bound, min(s.max_voltage, big)
+        self.plant, self.settings = plant, s
+
+    def first_bad_rows(self, states, voltages, k0: int, k1: int) -> np.ndarray | None:
+        """As :func:`_first_bad_rows` (per run the first bad row in [k0, k1], or -1), or None
+        when no row of the block is out of bounds."""
+        S, V = states[k0 : k1 + 1], voltages[k0 : k1 + 1]
+        # max |x| is NaN (so fails <=) if any entry is NaN, and inf fails a finite bound
+        if (np.abs(S).max(axis=0) <= self.state_bound).all() and (
+            np.abs(V).max() <= self.voltage_bound
+        ):
+            return None
+        return _first_bad_rows(states, voltages, k0, k1, self.plant, self.settings)
 
 
 def _first_bad_rows(states, voltages, k0, k1, plant, s) -> np.ndarray:

@@ -58,6 +58,31 @@ __all__ = [
 ]
 
 
+def sample_torque(torque: ExternalTorque, times: np.ndarray, nv: int) -> np.ndarray:
+    """``torque.torque(t)`` [N m] at each of the increasing ``times`` [s], shape (N, nv): one
+    call per stretch of times over which the torque is constant (:meth:`ExternalTorque.constant_on`,
+    found by doubling then halving the stretch), one call per time where it varies (a smooth
+    torque). Every row is the value ``torque(t)`` gives at its own time."""
+    times = np.asarray(times, dtype=float)
+    out = np.empty((times.size, nv))
+    constant_on = torque.constant_on
+    k, N = 0, times.size
+    while k < N:
+        out[k] = torque.torque(times[k])  # (a reused buffer of the torque's: copied here)
+        t0, last = times[k], k  # rows k..last are known to share the value of row k
+        step = 1
+        while last + 1 < N and constant_on(t0, times[min(last + step, N - 1)]):
+            last = min(last + step, N - 1)
+            step *= 2
+        while step > 1:  # halve the step: the last row of the stretch
+            step //= 2
+            if last + step < N and constant_on(t0, times[last + step]):
+                last += step
+        out[k + 1 : last + 1] = out[k]
+        k = last + 1
+    return out
+
+
 class Plant:
     """True robot + motors + external torques.
 
@@ -490,8 +515,7 @@ class Plant:
             tau_load = motor_torque - np.array(self.model.armature) * accelerations
         if self.lugre is not None:
             extra["z_bristle"] = states[:, self._iz]
-        # (torque() may return a reused buffer: copy each row)
-        tau_ext = np.array([self.disturbance.torque(t).copy() for t in times]).reshape(-1, nv)
+        tau_ext = sample_torque(self.disturbance, times, nv)
         comp_gain = np.array(self.motors.K_m / self.motors.R)
         return {
             "current": current,

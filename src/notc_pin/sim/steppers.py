@@ -95,11 +95,13 @@ class RK4Stepper:
         z = [x (nx) | V (nv) | tau_ext at each stage (S nv) | ABA outputs a_1..a_S (S nv)],
 
     S = 4 ``block`` stages. The maps are built once; a stage is one ``np.dot`` into a
-    preallocated buffer, one ``pin.aba`` on views of it and one slice copy of the accelerations
-    into z; the state is updated once per block. The result equals :meth:`Plant.rk4_step` up to
-    floating-point rounding (sums are ordered differently). As in :meth:`Plant.rk4_step`,
-    smooth external torques are taken at the stage times t, t + h/2, t + h/2, t + h (fourth
-    order), switches (steps, model changes) at the start of each sub-step.
+    preallocated buffer and one ``pinocchio.abaInParallel`` of one run on views of it, which
+    writes the accelerations straight into z (the same ABA as ``pin.aba`` in the WORLD convention,
+    :data:`ABA_CONVENTION`, without the allocation of its return value); the state is updated once
+    per block. The result equals :meth:`Plant.rk4_step` up to floating-point rounding (sums are
+    ordered differently). As in :meth:`Plant.rk4_step`, smooth external torques are taken at the
+    stage times t, t + h/2, t + h/2, t + h (fourth order), switches (steps, model changes) at the
+    start of each sub-step.
 
     Args:
         plant: the plant (needs nq == nv: revolute/prismatic joints, where ``pin.integrate`` is
@@ -124,16 +126,34 @@ class RK4Stepper:
         self.tau_ext = pairs[:, 0]  # per stage
         self.accelerations = pairs[:, 1]  # a_1 .. a_S of the last block
         nv = plant.nv
-        self._stages = []
+        # one pool of one model/data per true model: abaInParallel of one run (columns (nv, 1))
+        models = getattr(plant, "models", None) or [plant.model_at(0.0)[0]]
+        self._pools = {id(m): pin.ModelPool(m, 1) for m in models}
+        self._general_stages = []
         for U, a0 in zip(maps.stage_maps, maps.stage_rows, strict=True):
             u = np.zeros(3 * nv)
             av = self.z[a0 : a0 + nv]
-            # the bound ``U.dot`` is the cheapest call of the product into u
-            self._stages.append((U.dot, self.z[:a0], u, u[:nv], u[nv : 2 * nv], u[2 * nv :], av))
+            # the bound ``U.dot`` is the cheapest call of the product into u; (nv, 1) column
+            # views of u and z are what abaInParallel reads and writes without a copy
+            cols = (u[:nv, None], u[nv : 2 * nv, None], u[2 * nv :, None], av[:, None])
+            self._general_stages.append((U.dot, self.z[:a0], u, u[nv : 2 * nv], u[2 * nv :], cols))
+        # per true model, each stage as (product, its input, its output, the arguments of its
+        # abaInParallel call): a prebuilt argument tuple is the cheapest way to make the call
+        self._plans = {
+            key: [
+                (Udot, zp, u, (1, pool, *cols)) for Udot, zp, u, _, _, cols in self._general_stages
+            ]
+            for key, pool in self._pools.items()
+        }
         self._stage_times = maps.stage_times
         self._final = maps.final
         self._xnew = np.zeros(maps.nx)
         self.start_acceleration = np.zeros(nv)
+        # what advance() need not ask again each period: no model changes, no friction
+        self._fixed_model = not getattr(plant, "change_times", True)
+        self._key0 = id(plant.model_at(0.0)[0])
+        self._pool0 = self._pools[self._key0]
+        self._held = None  # the read-only torque array last copied into tau_ext (see advance)
 
     def set_state(self, x: np.ndarray) -> None:
         self.x[:] = x
@@ -151,31 +171,44 @@ class RK4Stepper:
         h, z, B = self.h, self.z, self.block
         if steps % B:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
-        model, data = p.model_at(t)
         fric = p.friction
-        general = fric is not None or not p.constant_on(t, t + steps * h + 1e-12)
+        t1 = t + steps * h + 1e-12
+        if self._fixed_model:  # Plant.constant_on is then the torque's alone
+            general = fric is not None or not p.disturbance.constant_on(t, t1)
+            key = self._key0
+        else:
+            general = fric is not None or not p.constant_on(t, t1)
+            key = id(p.model_at(t)[0])
+        pool = self._pools[key]
         if not general:
-            self.tau_ext[:] = p.disturbance.torque(t)
-        aba, world = pin.aba, ABA_CONVENTION
-        stages, final_dot, xnew, x = self._stages, self._final.dot, self._xnew, self.x
+            tq = p.disturbance.torque(t)
+            # a read-only array (a step's value, zeros) cannot have changed since it was copied
+            if tq is not self._held or tq.flags.writeable:
+                self.tau_ext[:] = tq
+                self._held = None if tq.flags.writeable else tq
+        else:
+            self._held = None  # the stage torques overwrite tau_ext
+        aba = pin.abaInParallel
+        final_dot, xnew, x = self._final.dot, self._xnew, self.x
         # (``a[...] = b`` is the cheapest way to copy into a small preallocated array)
         for n in range(0, steps, B):
             if general:
                 stage_torque = p.disturbance.stage_torque
-                for (Udot, zp, u, uq, uv, ut, av), (b, c), e in zip(
-                    stages, self._stage_times, self.tau_ext, strict=True
+                for (Udot, zp, u, uv, ut, cols), (b, c), e in zip(
+                    self._general_stages, self._stage_times, self.tau_ext, strict=True
                 ):
                     t0 = t + (n + b) * h  # start of this stage's sub-step, as in rk4_step
                     e[...] = stage_torque(t0, t0 + c)
-                    model, data = p.model_at(t0)
+                    if not self._fixed_model:
+                        pool = self._pools[id(p.model_at(t0)[0])]
                     Udot(zp, u)
                     if fric is not None:
                         ut += fric.torque(uv)
-                    av[...] = aba(model, data, uq, uv, ut, world)
+                    aba(1, pool, *cols)
             else:
-                for Udot, zp, u, uq, uv, ut, av in stages:
+                for Udot, zp, u, args in self._plans[key]:
                     Udot(zp, u)  # u = U z: this stage's (q, v, tau)
-                    av[...] = aba(model, data, uq, uv, ut, world)
+                    aba(*args)  # a_j into z
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[0]
             final_dot(z, xnew)
@@ -276,9 +309,9 @@ class BatchRK4Stepper:
     run (the one :class:`RK4Stepper` makes) and one ABA call per group of runs sharing a true
     model, ``pinocchio.abaInParallel`` over a ``ModelPool``; runs with a model of their own go
     through :func:`side_by_side` models of at most :data:`SIDE_BY_SIDE_NV` velocity dimensions,
-    one ``pin.aba`` call each. The maps are those of :class:`RK4Maps` (shared when the runs'
-    linear parts agree, else one per run); the external torques, friction and model changes are
-    taken per run as in :class:`RK4Stepper`.
+    one ``abaInParallel`` of one column each. The maps are those of :class:`RK4Maps` (shared
+    when the runs' linear parts agree, else one per run); the external torques, friction and
+    model changes are taken per run as in :class:`RK4Stepper`.
 
     Attributes as :class:`RK4Stepper` (``x`` (B, nx), ``voltage`` (B, nv),
     ``start_acceleration`` (B, nv)).
@@ -337,13 +370,15 @@ class BatchRK4Stepper:
         self._stage_rows, self._stage_times = m.stage_rows, m.stage_times
         u = self._u
         self._z_all, self._xnew_col = self.Z[:, :, None], self._xnew[:, :, None]
+        self._u_col = u[:, :, None]
         self._abi = (u[:, :nv].T, u[:, nv : 2 * nv].T, u[:, 2 * nv :].T)  # (nv, B) views
-        # per stage: the prefix of z it reads, as columns (B, a0, 1), and where its a_j goes
-        self._stage_io = [
-            (Mj, self.Z[:, :a0, None], self.Z[:, a0 : a0 + nv])
-            for Mj, a0 in zip(self._stage_maps, self._stage_rows, strict=True)
-        ]
-        # runs sharing a true model (schedule of models and change times)
+        # per stage: the prefix of z it reads, as columns (B, a0, 1), where its a_j goes, and
+        # that place as the (nv, B) view abaInParallel writes into
+        self._stage_io = []
+        for Mj, a0 in zip(self._stage_maps, self._stage_rows, strict=True):
+            out = self.Z[:, a0 : a0 + nv]
+            self._stage_io.append((Mj, self.Z[:, :a0, None], out, out.T))
+        # runs sharing a true model (schedule of models and change times): a pool per model
         self._models, alone = [], []
         for p, idx in group_by(plants, lambda p: (tuple(p.models), tuple(p.change_times))):
             size = B if isinstance(idx, slice) else idx.size
@@ -353,38 +388,82 @@ class BatchRK4Stepper:
             else:
                 alone.append((p, 0 if isinstance(idx, slice) else int(idx[0])))
         # runs with a model of their own: one Pinocchio model of their arms side by side per
-        # model index (for each set of change times), so one ABA call advances them all
+        # model index (for each set of change times), so one ABA call advances them all; its
+        # inputs are gathered from u into one buffer (q, v, tau of every such run, run-major),
+        # its accelerations land in another, scattered into z once per stage
         self._alone = []
+        n_alone = len(alone)
+        groups = group_by([p for p, _ in alone], lambda p: tuple(p.change_times))
+        order = []  # the runs alone, group after group: buffer position -> index in ``alone``
+        for _, idx in groups:
+            order += list(range(n_alone)) if isinstance(idx, slice) else [int(i) for i in idx]
+        self._alone_rows = np.array([alone[i][1] for i in order], dtype=int)
+        self._alone_in = np.zeros((3, n_alone, nv))
+        self._alone_out = np.zeros((n_alone, nv))
         per_model = max(1, SIDE_BY_SIDE_NV // nv)  # arms per model (its Data grows as nv^3)
-        for p, idx in group_by([p for p, _ in alone], lambda p: tuple(p.change_times)):
-            runs = [alone[i] for i in (range(len(alone)) if isinstance(idx, slice) else idx)]
-            for start in range(0, len(runs), per_model):
-                part = runs[start : start + per_model]
-                rows = np.array([i for _, i in part])
-                combined = [
-                    side_by_side([q.models[k] for q, _ in part]) for k in range(len(p.models))
-                ]
-                self._alone.append((p, rows, [(m, m.createData()) for m in combined]))
+        at = 0
+        for p, idx in groups:
+            size = n_alone if isinstance(idx, slice) else idx.size
+            for start in range(at, at + size, per_model):
+                part = slice(start, min(start + per_model, at + size))
+                arms = [alone[i][0] for i in order[part]]
+                combined = [side_by_side([q.models[k] for q in arms]) for k in range(len(p.models))]
+                cols = [self._alone_in[c, part].reshape(-1, 1) for c in range(3)]
+                cols.append(self._alone_out[part].reshape(-1, 1))
+                self._alone.append((p, [pin.ModelPool(model, 1) for model in combined], cols))
+            at += size
+        # u rows of the runs alone, as (3, n_alone, nv): a view when every run is one
+        ordered = n_alone == B and np.array_equal(self._alone_rows, np.arange(B))
+        self._alone_view = u.reshape(B, 3, nv).transpose(1, 0, 2) if ordered else None
         self._disturbances = [
             (p.disturbance, idx) for p, idx in group_by(plants, lambda p: _pickled(p.disturbance))
         ]
+        self._held = [None] * len(self._disturbances)  # see advance
         self._frictions = [
             (p.friction, idx)
             for p, idx in group_by(plants, lambda p: _pickled(p.friction))
             if p.friction is not None
         ]
+        # the common case gets a loop of its own: one model shared by every run; per model of
+        # its schedule, each stage as (map, input columns, abaInParallel's prebuilt arguments)
+        shared = len(self._models) == 1 and isinstance(self._models[0][1], slice)
+        self._one_group = self._models[0] if shared and not self._alone else None
+        if self._one_group is not None:
+            self._plans = [
+                [
+                    (Mj, z_col, (self.threads, pool, *self._abi, out_t))
+                    for Mj, z_col, _, out_t in self._stage_io
+                ]
+                for pool in self._one_group[2]
+            ]
 
     def set_state(self, x: np.ndarray) -> None:
         self.x[...] = x
 
-    def _aba(self, t0: float, out: np.ndarray) -> None:
-        """Accelerations of every run from this stage's inputs ``self._u``, into ``out`` (B, nv),
-        the models in force at t0 [s]."""
+    @staticmethod
+    def _model_index(p, t0: float) -> int:
+        """Index in ``p.models`` of the true model in force at t0 [s]."""
+        return sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
+
+    def aba_calls(self) -> list[tuple[object, int, int]]:
+        """The Pinocchio calls of one RK4 stage: (pool, columns, threads) of each
+        ``abaInParallel`` (the models in force at t = 0), for a floor of the batch's ABA."""
+        calls = []
+        for _, idx, pools in self._models:
+            size = self.B if isinstance(idx, slice) else idx.size
+            calls.append((pools[0], size, self.threads))
+        for _, pools, _ in self._alone:
+            calls.append((pools[0], 1, 1))
+        return calls
+
+    def _aba(self, t0: float, out: np.ndarray, out_t: np.ndarray) -> None:
+        """Accelerations of every run from this stage's inputs ``self._u``, into ``out`` (B, nv)
+        (``out_t``: its transpose), the models in force at t0 [s]."""
         nv, u = self.nv, self._u
         for p, idx, pools in self._models:
-            k = sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
+            k = self._model_index(p, t0)
             if isinstance(idx, slice):  # every run: in place
-                pin.abaInParallel(self.threads, pools[k], *self._abi, out.T)
+                pin.abaInParallel(self.threads, pools[k], *self._abi, out_t)
             else:
                 ug = u[idx]
                 a = np.empty((nv, idx.size))
@@ -392,19 +471,27 @@ class BatchRK4Stepper:
                     self.threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a
                 )
                 out[idx] = a.T
-        for p, rows, combined in self._alone:
-            k = sum(1 for tc in p.change_times if t0 >= tc - 1e-9) if p.change_times else 0
-            model, data = combined[k]
-            ur = u[rows]
-            a = pin.aba(
-                model,
-                data,
-                ur[:, :nv].ravel(),
-                ur[:, nv : 2 * nv].ravel(),
-                ur[:, 2 * nv :].ravel(),
-                ABA_CONVENTION,
-            )
-            out[rows] = a.reshape(-1, nv)
+        if self._alone:
+            staged = self._alone_in
+            if self._alone_view is not None:
+                staged[...] = self._alone_view
+            else:
+                staged[...] = u[self._alone_rows].reshape(-1, 3, nv).transpose(1, 0, 2)
+            for p, pools, cols in self._alone:
+                pin.abaInParallel(1, pools[self._model_index(p, t0)], *cols)
+            if self._alone_view is not None:
+                out[...] = self._alone_out
+            else:
+                out[self._alone_rows] = self._alone_out
+
+    def _hold_torques(self, t: float) -> None:
+        """The external torques at t [s] into every stage of tau_ext, per group of runs (a
+        read-only array the group's torque gave last time is not copied again)."""
+        for i, (d, idx) in enumerate(self._disturbances):
+            tq = d.torque(t)
+            if tq is not self._held[i] or tq.flags.writeable:
+                self.tau_ext[idx] = tq
+                self._held[i] = None if tq.flags.writeable else tq
 
     def advance(self, t: float, steps: int) -> None:
         """``steps`` RK4 sub-steps of h from time t [s] for every run, ``self.voltage`` held
@@ -414,29 +501,43 @@ class BatchRK4Stepper:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         t1 = t + steps * h + 1e-12
         # the models in force (shared and side by side) and the external torques
-        constant = all(p.constant_on(t, t1) for p, _, _ in (*self._models, *self._alone))
+        constant = all(p.constant_on(t, t1) for p, _, _ in self._models)
+        constant = constant and all(p.constant_on(t, t1) for p, _, _ in self._alone)
         constant = constant and all(d.constant_on(t, t1) for d, _ in self._disturbances)
         general = bool(self._frictions) or not constant
         if not general:
-            for d, idx in self._disturbances:
-                self.tau_ext[idx] = d.torque(t)
+            self._hold_torques(t)
+        else:
+            self._held = [None] * len(self._disturbances)  # the stage torques overwrite tau_ext
+        matmul, u_col = np.matmul, self._u_col
+        if not general and self._one_group is not None:  # one model for all, held all period
+            p, _, pools = self._one_group
+            aba, plan = pin.abaInParallel, self._plans[self._model_index(p, t)]
+            for n in range(0, steps, B):
+                for Mj, z_col, args in plan:
+                    matmul(Mj, z_col, u_col)
+                    aba(*args)
+                if n == 0:
+                    self.start_acceleration[...] = self.accelerations[:, 0]
+                matmul(self._final, self._z_all, out=self._xnew_col)
+                self.x[...] = self._xnew
+            return
         uv, ut = self._u[:, nv : 2 * nv], self._u[:, 2 * nv :]
-        u_col = self._u[:, :, None]
         for n in range(0, steps, B):
-            for j, ((Mj, z_col, out), (b, c)) in enumerate(
+            for j, ((Mj, z_col, out, out_t), (b, c)) in enumerate(
                 zip(self._stage_io, self._stage_times, strict=True)
             ):
                 t0 = t + (n + b) * h  # start of this stage's sub-step
                 if general:
                     for d, idx in self._disturbances:
                         self.tau_ext[idx, j] = d.stage_torque(t0, t0 + c)
-                np.matmul(Mj, z_col, out=u_col)
+                matmul(Mj, z_col, out=u_col)
                 for fric, idx in self._frictions:
                     ut[idx] += fric.torque(uv[idx])
-                self._aba(t0 if general else t, out)
+                self._aba(t0 if general else t, out, out_t)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[:, 0]
-            np.matmul(self._final, self._z_all, out=self._xnew_col)
+            matmul(self._final, self._z_all, out=self._xnew_col)
             self.x[...] = self._xnew
 
 
