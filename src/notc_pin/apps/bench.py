@@ -13,8 +13,14 @@ For each it prints the median wall time of ``simulate`` over several runs, the r
 separately on the logged trajectory, so the timed run itself carries no instrumentation), and the
 *floor*: the time of the Pinocchio calls alone that the run needs (4 ABA per RK4 sub-step, one RNEA
 per control step, each called from a Python loop on the run's own models), measured in the same
-process. The ratio run / floor says how much the loop adds to Pinocchio.
+process. The ratio run / floor says how much the loop adds to Pinocchio. It also prints the time of
+the calls as the run makes them (``abaInParallel`` of one column into a preallocated buffer, one
+``rneaInParallel`` over the control grid; the same algorithms to the bit) and run / that.
 
+``notc-pin bench --batch B`` (:func:`batch_bench`) times B batched runs beside the same runs one
+by one, and the floor of the batch's own ABA calls (:func:`batch_aba_floor`): as many
+``abaInParallel`` calls of the same sizes and threads, in the same process; it prints
+``batched / ABA floor = R``.
 """
 
 from __future__ import annotations
@@ -132,6 +138,34 @@ def pinocchio_floor(case: BenchCase, repeats: int = 3) -> tuple[float, float]:
     return _median_times(calls, repeats)
 
 
+def own_calls_floor(case: BenchCase, repeats: int = 3) -> tuple[float, float]:
+    """Seconds (wall, CPU) of the Pinocchio calls the run makes, called as the run calls them:
+    4 ``abaInParallel`` of one column per RK4 sub-step, written into a preallocated column
+    (what :class:`~notc_pin.sim.steppers.RK4Stepper` does), and one ``rneaInParallel`` over the
+    control grid (what the controller's ``prepare`` does). The same algorithms as
+    :func:`pinocchio_floor`'s ``pin.aba`` / ``pin.rnea`` (to the bit), without the allocation of
+    a return value per call."""
+    s = case.settings
+    n_aba = 4 * s.substeps * s.control_steps
+    p = case.plant
+    pool = pin.ModelPool(p.model, 1)
+    rng = np.random.default_rng(0)
+    q, v, tau = (rng.uniform(-0.5, 0.5, (p.nv, 1)) for _ in range(3))
+    a = np.zeros((p.nv, 1))
+    cm = case.controller_model
+    cpool = pin.ModelPool(cm, 1)
+    grid = [np.asfortranarray(rng.uniform(-0.5, 0.5, (cm.nv, s.control_steps + 1))) for _ in "qva"]
+    out = np.zeros((cm.nv, s.control_steps + 1), order="F")
+    aba = pin.abaInParallel
+
+    def calls() -> None:
+        for _ in range(n_aba):
+            aba(1, pool, q, v, tau, a)
+        pin.rneaInParallel(1, cpool, *grid, out)
+
+    return _median_times(calls, repeats)
+
+
 def split(case: BenchCase, result, repeats: int = 3) -> tuple[float, float]:
     """(plant sub-steps, control steps) CPU seconds, replayed on the logged run."""
     s = case.settings
@@ -190,6 +224,7 @@ def bench(
         wall, cpu = _median_times(one_run, repeats)
         plant_s, ctrl_s = split(case, result, max(1, repeats // 2))
         floor, floor_cpu = pinocchio_floor(case, repeats)
+        own, own_cpu = own_calls_floor(case, repeats)
         row = {
             "case": case.name,
             "nv": case.plant.nv,
@@ -206,6 +241,9 @@ def bench(
             "other_s": cpu - plant_s - ctrl_s,
             "floor_s": floor,
             "ratio_to_floor": wall / floor,
+            "own_calls_floor_s": own,
+            "own_calls_floor_cpu_s": own_cpu,
+            "ratio_to_own_calls_floor": wall / own,
             "max_abs_q_error_rad": float(np.max(np.abs(result["q_des"] - result["q"]))),
         }
         rows.append(row)
@@ -222,7 +260,11 @@ def bench(
             f"logging and the rest {row['other_s']:.3f} s\n"
             f"  floor (Pinocchio calls alone: {4 * s.substeps * s.control_steps} ABA + "
             f"{s.control_steps + 1} RNEA)  {floor:.3f} s   run / floor = {row['ratio_to_floor']:.2f}"
-            f"   (CPU: {floor_cpu:.3f} s, {row['cpu_ratio_to_floor']:.2f})"
+            f"   (CPU: {floor_cpu:.3f} s, {row['cpu_ratio_to_floor']:.2f})\n"
+            f"  the run's own calls ({4 * s.substeps * s.control_steps} abaInParallel of one "
+            f"column, 1 rneaInParallel of {s.control_steps + 1})  {own:.3f} s   "
+            f"run / own calls = {row['ratio_to_own_calls_floor']:.2f}   (CPU: {own_cpu:.3f} s, "
+            f"{cpu / own_cpu:.2f})"
         )
     by = {r["case"]: r for r in rows}
     if "paper-notc" in by:
@@ -289,17 +331,53 @@ def batch_scenarios(name: str, B: int, duration: float = 10.0) -> list:
 BATCH_CASES = ("paper", "ur5", "perturbation")
 
 
+def batch_aba_floor(plants, settings: SimulationSettings, threads: int = 1):
+    """The ABA calls of a batch of ``plants`` alone, ready to time: (calls, what), ``calls()``
+    making the ``abaInParallel`` calls a batched run makes (per RK4 stage one per group of runs
+    sharing a true model, with that group's columns and ``threads``, and one per side-by-side
+    model of runs with a model of their own; 4 stages per sub-step), on random inputs, into
+    preallocated outputs; ``what`` describes one stage's calls."""
+    from notc_pin.sim.steppers import BatchRK4Stepper, block_for
+
+    stepper = BatchRK4Stepper(
+        plants, settings.h, block_for(plants[0].nv, settings.substeps), threads
+    )
+    rng = np.random.default_rng(0)
+    prepared = []
+    for pool, columns, n_threads in stepper.aba_calls():
+        nq, nv = pool.getModel(0).nq, pool.getModel(0).nv
+        args = [np.asfortranarray(rng.uniform(-0.5, 0.5, (n, columns))) for n in (nq, nv, nv)]
+        prepared.append((n_threads, pool, *args, np.zeros((nv, columns), order="F")))
+    n_stages = 4 * settings.substeps * settings.control_steps
+    aba = pin.abaInParallel
+
+    def calls(n: int = n_stages) -> None:
+        for _ in range(n):
+            for args in prepared:
+                aba(*args)
+
+    sizes = sorted({c for _, c, _ in stepper.aba_calls()})
+    what = (
+        f"{n_stages} x {len(prepared)} abaInParallel call(s) of "
+        f"{'/'.join(str(c) for c in sizes)} column(s), {threads} thread(s)"
+    )
+    return calls, n_stages, what
+
+
 def batch_bench(
     names: Sequence[str] = BATCH_CASES,
     B: int = 256,
     serial: int = 8,
     duration: float = 10.0,
     log: Callable[[str], None] = print,
+    threads: int = 1,
 ) -> list[dict]:
     """Time B batched runs of each case (:func:`batch_scenarios`) beside the first ``serial`` of
     the same runs one after another, in this process (half of them before the batch, half
     after); print runs per CPU-second of both, the largest difference between a run alone and in
-    the batch, and ``batched / serial throughput``."""
+    the batch, and ``batched / serial throughput``; then the floor of the batch's ABA calls
+    (:func:`batch_aba_floor`: as many ``abaInParallel`` calls, of the same sizes and threads,
+    half of them timed before the batch and half after) and ``batched / ABA floor``."""
     from notc_pin.scenarios.scenario import build
     from notc_pin.sim.loop import BatchRun, simulate_batch
 
@@ -334,11 +412,26 @@ def batch_bench(
             for b in builds
         ]
         first = builds[0]
+        floor_calls, n_stages, floor_what = batch_aba_floor(
+            [b.plant for b in builds], first.settings, threads
+        )
+        half = n_stages // 2
+        c0, t0 = time.process_time(), time.perf_counter()
+        floor_calls(half)
+        floor_cpu, floor_wall = time.process_time() - c0, time.perf_counter() - t0
         c0, t0 = time.process_time(), time.perf_counter()
         batch = simulate_batch(
-            runs, first.reference, first.settings, first.loop_options.get("sensors")
+            runs,
+            first.reference,
+            first.settings,
+            first.loop_options.get("sensors"),
+            threads=threads,
         )
         batch_cpu, batch_wall = time.process_time() - c0, time.perf_counter() - t0
+        c0, t0 = time.process_time(), time.perf_counter()
+        floor_calls(n_stages - half)
+        floor_cpu += time.process_time() - c0
+        floor_wall += time.perf_counter() - t0
         second_half, cpu_b = one_by_one(range(1, k, 2))
         serial_cpu = cpu_a + cpu_b
         pairs = [(r, batch[i]) for r, i in zip(first_half, range(0, k, 2), strict=True)]
@@ -356,6 +449,9 @@ def batch_bench(
             "ratio": (B / batch_cpu) / (k / serial_cpu),
             "largest_difference": worst,
             "diverged": sum(r.status != "ok" for r in batch),
+            "aba_floor_cpu_s": floor_cpu,
+            "aba_floor_wall_s": floor_wall,
+            "ratio_to_aba_floor": batch_cpu / floor_cpu,
         }
         rows.append(row)
         log(
@@ -366,6 +462,11 @@ def batch_bench(
             f"batched {worst:.1e} (relative to each signal's largest value), "
             f"{row['diverged']} diverged"
         )
+        log(
+            f"{name}: ABA floor ({floor_what}) {floor_cpu:.2f} s CPU ({floor_wall:.2f} s wall), "
+            f"{1e3 * floor_cpu / B:.1f} ms per run; batched {1e3 * batch_cpu / B:.1f} ms per run"
+        )
+        log(f"{name}: batched / ABA floor = {row['ratio_to_aba_floor']:.2f}")
         log(f"{name}: batched / serial throughput = {row['ratio']:.2f}")
     return rows
 
