@@ -11,6 +11,7 @@ import pytest
 from notc_pin.apps.cli import main
 from notc_pin.apps.compare import TimedController, compare
 from notc_pin.control.base import Controller
+from notc_pin.errors import ConfigError
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -102,6 +103,27 @@ def test_timed_controller_passes_the_drive_hooks_to_the_controller():
     assert inner.calls == [("prepare", 3), ("applied", 24.0, 30.0)]
     assert "command" in inspect.signature(timed.applied).parameters
     assert getattr(TimedController(_Plain()), "applied", None) is None
+
+
+class _Stackable(_Hooked):
+    @classmethod
+    def stack(cls, controllers):
+        out = cls()
+        out.batch = len(controllers)
+        return out
+
+
+def test_timed_controllers_stack_as_their_inner_ones_and_share_one_timer():
+    """In a batch the loop stacks the timed controllers: the inner class stacks (or refuses,
+    and the batch runs one by one), and every run's timer points at the batch's."""
+    a, b = TimedController(_Stackable()), TimedController(_Stackable())
+    both = TimedController.stack([a, b])
+    assert isinstance(both, TimedController) and isinstance(both.inner, _Stackable)
+    assert both.batch == 2 and a.batch_timer is both and b.batch_timer is both
+    both.step(0.0, np.zeros((2, 1)), np.zeros((2, 1)))
+    assert both.calls == 1 and both.mean_step_us(2) == both.mean_step_us() / 2
+    with pytest.raises(ConfigError, match="does not run in a batch"):
+        TimedController.stack([TimedController(_Plain()), TimedController(_Plain())])
 
 
 @pytest.mark.parametrize("robot", ["paper", str(DATA / "arm3.urdf")])

@@ -331,6 +331,8 @@ def cmd_compare(args) -> int:
         out=args.out,
         duration=args.duration,
         jobs=args.jobs,
+        engine=args.engine,
+        progress=not args.quiet,
         log=None if args.quiet else _log,
         plots=not args.no_plots,
         setup_log=_log,
@@ -588,7 +590,10 @@ def build_parser() -> argparse.ArgumentParser:
         "OUT/compare.csv, OUT/compare.md and one overlay plot OUT/<scenario>.png per scenario. "
         "Scenarios: paper (5 s step load), payload (attached at 5 s), friction (unmodelled), "
         "fast (sum of sines), noise (on q). Controllers: ct, notc, notc-qv, notc-noct, pid, ctc, "
-        "slotine-li. Lists may be comma or space separated; 'all' selects every one.",
+        "slotine-li. Lists may be comma or space separated; 'all' selects every one. Each "
+        "finished row goes to OUT/compare.rows.jsonl and the tables are rewritten after each "
+        "batch: the same command again resumes an interrupted comparison, running only the "
+        "rows still missing.",
     )
     c.add_argument(
         "--robot",
@@ -609,7 +614,20 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="simulated time per run [s] (default: the set-up's, 10 on paper and URDF arms)",
     )
-    c.add_argument("--jobs", type=int, default=1, help="parallel runs (processes, default 1)")
+    c.add_argument(
+        "--engine",
+        choices=("batch", "pool", "serial"),
+        default="batch",
+        help="batch: compatible rows (one controller over scenarios that share the reference "
+        "and timing) advance together as one batch, the batches spread over --jobs processes; "
+        "pool: one row per process task; serial: one row after the other in this process. "
+        "The table is the same, byte for byte, but for its wall-clock columns wall_s and step_us",
+    )
+    c.add_argument(
+        "--jobs",
+        type=int,
+        help="processes of --engine batch and pool (default: the cores this process may use)",
+    )
     c.add_argument(
         "--adaptation-gain",
         type=float,
@@ -643,7 +661,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--overwrite",
         action="store_true",
         help="replace a comparison of other rows in OUT (OUT/compare.spec.json names the one "
-        "there; by default another one is refused before any run, the same one is replaced)",
+        "there; by default another one is refused before any run), or run the same one again "
+        "from the start (by default it resumes: only the rows missing from OUT run)",
     )
     c.add_argument("--quiet", action="store_true", help="no output but errors")
     c.set_defaults(func=cmd_compare)

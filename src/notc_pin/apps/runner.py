@@ -37,8 +37,10 @@ def run(scenario, progress: Callable[[float], None] | None = None) -> Result:
     return _run_built(scenario, build(scenario), progress)
 
 
-def _run_built(scenario: Scenario, b: Built, progress=None) -> Result:
-    """Simulate a built scenario alone; the result with its configuration and metrics."""
+def _run_built(scenario: Scenario, b: Built, progress=None, thin: bool = True) -> Result:
+    """Simulate a built scenario alone; the result with its configuration and metrics
+    (``thin``: every ``scenario.log_every``-th row kept, :func:`finish`; False: every control
+    row, the same metrics)."""
     result = simulate(
         b.plant,
         b.controller,
@@ -48,7 +50,7 @@ def _run_built(scenario: Scenario, b: Built, progress=None) -> Result:
         progress=progress,
         **b.loop_options,
     )
-    return finish(scenario, result, b.reference)
+    return _finish(scenario, result, b.reference, thin)
 
 
 def finish(scenario: Scenario, result: Result, reference=None) -> Result:
@@ -56,6 +58,14 @@ def finish(scenario: Scenario, result: Result, reference=None) -> Result:
     then every ``scenario.log_every``-th row kept (:meth:`notc_pin.sim.Result.every`)."""
     result.metrics = scenario_metrics(scenario, result, reference)
     return result.every(scenario.log_every)
+
+
+def _finish(scenario: Scenario, result: Result, reference, thin: bool = True) -> Result:
+    """:func:`finish`, or with ``thin`` False the metrics alone (every control row kept)."""
+    if thin:
+        return finish(scenario, result, reference)
+    result.metrics = scenario_metrics(scenario, result, reference)
+    return result
 
 
 def _run_config(scenario: Scenario, b: Built) -> dict:
@@ -116,19 +126,26 @@ def run_batch(
         yield from _run_group(group, threads)
 
 
-def _run_alone(items) -> Iterator[tuple[int, Result | Exception]]:
+def _run_alone(items, thin: bool = True) -> Iterator[tuple[int, Result | Exception]]:
     for i, sc, b in items:
         try:
-            result = _run_built(sc, b)
+            result = _run_built(sc, b, thin=thin)
         except Exception as exc:
             yield i, exc
             continue
         yield i, result
 
 
-def _run_group(items, threads: int) -> Iterator[tuple[int, Result | Exception]]:
+def _run_group(
+    items, threads: int, thin: bool = True, refused: Callable[[str], None] | None = None
+) -> Iterator[tuple[int, Result | Exception]]:
+    """Run ``items`` ((index, scenario, built), one :func:`batch_key`) as one batch; yields
+    (index, result with metrics, or exception). Controllers that do not stack: the items run
+    one by one, each as :func:`run` runs it, and ``refused`` (if given) gets the refusal's
+    message first. ``thin``: results as :func:`finish` gives them; False: every control row
+    kept (the same metrics)."""
     if len(items) == 1:
-        yield from _run_alone(items)
+        yield from _run_alone(items, thin)
         return
     first = items[0][2]
     runs = [
@@ -146,8 +163,10 @@ def _run_group(items, threads: int) -> Iterator[tuple[int, Result | Exception]]:
             runs, first.reference, first.settings, first.loop_options.get("sensors"), None, threads
         )
         head = next(results)  # the batch runs here: a refusal comes before any result
-    except ConfigError:  # runs that look alike but do not stack (e.g. another model): alone
-        yield from _run_alone(items)
+    except ConfigError as exc:  # runs that look alike but do not stack (another model): alone
+        if refused is not None:
+            refused(str(exc))
+        yield from _run_alone(items, thin)
         return
     except Exception as exc:
         for i, _, _ in items:
@@ -155,7 +174,7 @@ def _run_group(items, threads: int) -> Iterator[tuple[int, Result | Exception]]:
         return
     for (i, sc, b), result in zip(items, itertools.chain([head], results), strict=True):
         try:
-            result = finish(sc, result, b.reference)
+            result = _finish(sc, result, b.reference, thin)
         except Exception as exc:
             yield i, exc
             continue
