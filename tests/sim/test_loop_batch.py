@@ -203,3 +203,28 @@ def test_ur5_runs_under_the_drive_preset_equal_the_runs_alone():
     alone, batch = _alone_and_batched(scenarios)
     _assert_same(alone, batch)
     assert "v_cmd" in batch[0].signals and "dq_est" in batch[0].signals
+
+
+def test_a_mixed_batch_runs_in_blocks_and_gives_each_run_its_own_result_in_order():
+    """Steps, friction and a payload interleaved: the batch advances them in blocks of rows
+    sharing a model and a friction law (batch_order), and returns each run's result, equal to
+    the run alone to the bit, in the order the runs were given."""
+    from notc_pin.scenarios.setups import paper_setup
+    from notc_pin.sim.steppers import batch_order
+
+    setup = paper_setup()
+    base = _short("ct-disturbed")
+    fric = replace(base, friction=setup.friction)
+    payload = replace(base, payload=PayloadEvent(setup.payload, 0.1))
+    quiet = apply_overrides(base, {"disturbance": False})
+    scenarios = [base, fric, payload, quiet, fric, payload, base]
+    plants = [build(sc).plant for sc in scenarios]
+    order = batch_order(plants)
+    assert sorted(order) == list(range(7))
+    # the shared model first (runs 0, 1, 3, 4, 6: friction-free ones, then the friction ones),
+    # then the payload runs (2, 5), each group in the order given
+    assert order == [0, 3, 6, 1, 4, 2, 5]
+    alone, batch = _alone_and_batched(scenarios)
+    _assert_same(alone, batch)
+    assert not np.array_equal(batch[0]["q"], batch[1]["q"])  # friction changed run 1
+    assert not np.array_equal(batch[0]["q"], batch[2]["q"])  # the payload changed run 2

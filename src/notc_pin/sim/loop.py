@@ -24,7 +24,7 @@ from notc_pin.sim.sensors import (
     TrackingObserver,
     VelocityFilter,
 )
-from notc_pin.sim.steppers import BatchRK4Stepper, block_for, check_steps
+from notc_pin.sim.steppers import BatchRK4Stepper, batch_order, block_for, check_steps
 
 
 @dataclass(frozen=True)
@@ -183,12 +183,20 @@ def iter_batch(
     runs = list(runs)
     if not runs:
         raise ConfigError("simulate_batch needs at least one run")
-    yield from _simulate(runs, reference, settings, sensors, progress, True, threads)
+    # the runs advance in the order that makes their model and friction groups blocks of rows
+    # (batch_order: the same results in any order); results come in the order of ``runs``
+    order = batch_order([r.plant for r in runs])
+    position = np.argsort(order)
+    inner = [runs[i] for i in order]
+    yield from _simulate(inner, reference, settings, sensors, progress, True, threads, position)
 
 
-def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) -> Iterator[Result]:
+def _simulate(
+    runs, reference, settings, sensors, progress, batched, threads=1, yield_order=None
+) -> Iterator[Result]:
     """The loop of :func:`simulate` (one run, arrays (nv,)) and :func:`simulate_batch` (arrays
-    (B, nv)): the same code for both."""
+    (B, nv)): the same code for both; the results in the order ``yield_order`` (positions in
+    ``runs``; default: as ``runs``)."""
     plant = runs[0].plant  # sizes, names and bounds: the same for every run
     nv, nq, nx = plant.nv, plant.nq, plant.nx
     for r in runs:
@@ -353,7 +361,8 @@ def _simulate(runs, reference, settings, sensors, progress, batched, threads=1) 
         chain = None
         for name in list(logs):
             logs[name] = _runs_first(logs[name])
-    for b, r in enumerate(runs):
+    for b in range(B) if yield_order is None else (int(i) for i in yield_order):
+        r = runs[b]
         sl = slice(0, int(last[b]) + 1)
         run_logs = {
             name: (a[b, sl].copy() if batched else a[sl])

@@ -292,6 +292,48 @@ def _pickled(obj) -> bytes | object:
         return obj
 
 
+def _model_key(p) -> tuple:
+    """What runs sharing one ABA call of a batch share: the true models and their schedule."""
+    return (tuple(p.models), tuple(p.change_times))
+
+
+def _friction_key(p) -> bytes | object:
+    """What runs sharing one friction call of a batch share."""
+    return _pickled(p.friction)
+
+
+def batch_order(plants) -> list[int]:
+    """An order of ``plants`` (indices) in which the runs of :class:`BatchRK4Stepper` that share
+    a true model, and within those a friction law, are neighbours: each such group is then
+    one contiguous block of the batch's arrays (views, no gathering per RK4 stage). Stable: the
+    groups in order of first appearance, the runs of a group in their order. Every run's
+    result is the same in any order (a run's arithmetic never involves another run)."""
+    rank_model, rank_friction = _ranks(plants, _model_key), _ranks(plants, _friction_key)
+    return sorted(range(len(plants)), key=lambda i: (rank_model[i], rank_friction[i]))
+
+
+def _ranks(items, key) -> list[int]:
+    """Per item, the index of its :func:`group_by` group."""
+    ranks = [0] * len(items)
+    for g, (_, idx) in enumerate(group_by(items, key)):
+        for i in range(len(items))[idx] if isinstance(idx, slice) else idx:
+            ranks[int(i)] = g
+    return ranks
+
+
+def _block(idx, B: int) -> slice | np.ndarray:
+    """A group's indices as a slice when they are one contiguous block (indexing makes views)."""
+    if isinstance(idx, slice):
+        return slice(0, B)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+def _size(idx, B: int) -> int:
+    return len(range(B)[idx]) if isinstance(idx, slice) else int(idx.size)
+
+
 def batch_refusal(plant: RK4Plant) -> str | None:
     """Why ``plant`` cannot advance in a batch, or None (the batch needs the linear-map RK4)."""
     if plant.nq != plant.nv:
@@ -311,7 +353,10 @@ class BatchRK4Stepper:
     through :func:`side_by_side` models of at most :data:`SIDE_BY_SIDE_NV` velocity dimensions,
     one ``abaInParallel`` of one column each. The maps are those of :class:`RK4Maps` (shared
     when the runs' linear parts agree, else one per run); the external torques, friction and
-    model changes are taken per run as in :class:`RK4Stepper`.
+    model changes are taken per run as in :class:`RK4Stepper`, held over a control period when
+    they do not change in it. A group that is one block of rows (:func:`batch_order`, which
+    :func:`~notc_pin.sim.loop.simulate_batch` applies) is called on views of the work arrays;
+    other groups gather their rows.
 
     Attributes as :class:`RK4Stepper` (``x`` (B, nx), ``voltage`` (B, nv),
     ``start_acceleration`` (B, nv)).
@@ -378,15 +423,27 @@ class BatchRK4Stepper:
         for Mj, a0 in zip(self._stage_maps, self._stage_rows, strict=True):
             out = self.Z[:, a0 : a0 + nv]
             self._stage_io.append((Mj, self.Z[:, :a0, None], out, out.T))
-        # runs sharing a true model (schedule of models and change times): a pool per model
+        # runs sharing a true model (schedule of models and change times): a pool per model;
+        # a group that is one block of rows (see batch_order) calls abaInParallel on views,
+        # with its arguments prebuilt per model and stage, other groups gather their rows
         self._models, alone = [], []
-        for p, idx in group_by(plants, lambda p: (tuple(p.models), tuple(p.change_times))):
-            size = B if isinstance(idx, slice) else idx.size
-            if size > 1:
-                pools = [pin.ModelPool(model, max(1, self.threads)) for model in p.models]
-                self._models.append((p, idx, pools))
+        model_groups = [(p, _block(idx, B)) for p, idx in group_by(plants, _model_key)]
+        singles = sum(1 for _, idx in model_groups if _size(idx, B) == 1)
+        for p, idx in model_groups:
+            size = _size(idx, B)
+            if size > 1 or singles == 1:  # (one run of its own: a group of one, no gathering)
+                n_threads = max(1, min(self.threads, size))
+                pools = [pin.ModelPool(model, n_threads) for model in p.models]
+                plans = None
+                if isinstance(idx, slice):
+                    cols = [c[:, idx] for c in self._abi]
+                    plans = [
+                        [(n_threads, pool, *cols, out_t[:, idx]) for *_, out_t in self._stage_io]
+                        for pool in pools
+                    ]
+                self._models.append((p, idx, pools, plans, n_threads))
             else:
-                alone.append((p, 0 if isinstance(idx, slice) else int(idx[0])))
+                alone.append((p, int(idx[0]) if not isinstance(idx, slice) else idx.start))
         # runs with a model of their own: one Pinocchio model of their arms side by side per
         # model index (for each set of change times), so one ABA call advances them all; its
         # inputs are gathered from u into one buffer (q, v, tau of every such run, run-major),
@@ -420,21 +477,21 @@ class BatchRK4Stepper:
         ]
         self._held = [None] * len(self._disturbances)  # see advance
         self._frictions = [
-            (p.friction, idx)
-            for p, idx in group_by(plants, lambda p: _pickled(p.friction))
+            (p.friction, _block(idx, B))
+            for p, idx in group_by(plants, _friction_key)
             if p.friction is not None
         ]
         # the common case gets a loop of its own: one model shared by every run; per model of
         # its schedule, each stage as (map, input columns, abaInParallel's prebuilt arguments)
-        shared = len(self._models) == 1 and isinstance(self._models[0][1], slice)
+        shared = len(self._models) == 1 and _size(self._models[0][1], B) == B
         self._one_group = self._models[0] if shared and not self._alone else None
         if self._one_group is not None:
             self._plans = [
                 [
-                    (Mj, z_col, (self.threads, pool, *self._abi, out_t))
-                    for Mj, z_col, _, out_t in self._stage_io
+                    (Mj, z_col, args)
+                    for (Mj, z_col, _, _), args in zip(self._stage_io, plan, strict=True)
                 ]
-                for pool in self._one_group[2]
+                for plan in self._one_group[3]
             ]
 
     def set_state(self, x: np.ndarray) -> None:
@@ -449,27 +506,32 @@ class BatchRK4Stepper:
         """The Pinocchio calls of one RK4 stage: (pool, columns, threads) of each
         ``abaInParallel`` (the models in force at t = 0), for a floor of the batch's ABA."""
         calls = []
-        for _, idx, pools in self._models:
-            size = self.B if isinstance(idx, slice) else idx.size
-            calls.append((pools[0], size, self.threads))
+        for _, idx, pools, _, n_threads in self._models:
+            calls.append((pools[0], _size(idx, self.B), n_threads))
         for _, pools, _ in self._alone:
             calls.append((pools[0], 1, 1))
         return calls
 
-    def _aba(self, t0: float, out: np.ndarray, out_t: np.ndarray) -> None:
-        """Accelerations of every run from this stage's inputs ``self._u``, into ``out`` (B, nv)
-        (``out_t``: its transpose), the models in force at t0 [s]."""
+    def _indices(self, t0: float) -> tuple[list[int], list[int]]:
+        """The index of the model in force at t0 [s] of each shared group and each side-by-side
+        model."""
+        return (
+            [self._model_index(p, t0) for p, *_ in self._models],
+            [self._model_index(p, t0) for p, _, _ in self._alone],
+        )
+
+    def _aba(self, models: tuple[list[int], list[int]], j: int, out: np.ndarray) -> None:
+        """Accelerations of every run from stage j's inputs ``self._u``, into ``out`` (B, nv),
+        with the models ``models`` (:meth:`_indices`)."""
         nv, u = self.nv, self._u
-        for p, idx, pools in self._models:
-            k = self._model_index(p, t0)
-            if isinstance(idx, slice):  # every run: in place
-                pin.abaInParallel(self.threads, pools[k], *self._abi, out_t)
+        aba = pin.abaInParallel
+        for (_, idx, pools, plans, n_threads), k in zip(self._models, models[0], strict=True):
+            if plans is not None:  # a block of rows: in place
+                aba(*plans[k][j])
             else:
                 ug = u[idx]
                 a = np.empty((nv, idx.size))
-                pin.abaInParallel(
-                    self.threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a
-                )
+                aba(n_threads, pools[k], ug[:, :nv].T, ug[:, nv : 2 * nv].T, ug[:, 2 * nv :].T, a)
                 out[idx] = a.T
         if self._alone:
             staged = self._alone_in
@@ -477,8 +539,8 @@ class BatchRK4Stepper:
                 staged[...] = self._alone_view
             else:
                 staged[...] = u[self._alone_rows].reshape(-1, 3, nv).transpose(1, 0, 2)
-            for p, pools, cols in self._alone:
-                pin.abaInParallel(1, pools[self._model_index(p, t0)], *cols)
+            for (_, pools, cols), k in zip(self._alone, models[1], strict=True):
+                aba(1, pools[k], *cols)
             if self._alone_view is not None:
                 out[...] = self._alone_out
             else:
@@ -500,18 +562,18 @@ class BatchRK4Stepper:
         if steps % B:
             raise ConfigError(f"advance needs a multiple of {B} sub-steps, got {steps}")
         t1 = t + steps * h + 1e-12
-        # the models in force (shared and side by side) and the external torques
-        constant = all(p.constant_on(t, t1) for p, _, _ in self._models)
-        constant = constant and all(p.constant_on(t, t1) for p, _, _ in self._alone)
-        constant = constant and all(d.constant_on(t, t1) for d, _ in self._disturbances)
-        general = bool(self._frictions) or not constant
-        if not general:
+        # the models in force (shared and side by side) and the external torques: held over
+        # the period when they do not change in it (as RK4Stepper: the same values)
+        models_held = all(p.constant_on(t, t1) for p, *_ in self._models)
+        models_held = models_held and all(p.constant_on(t, t1) for p, _, _ in self._alone)
+        torques_held = all(d.constant_on(t, t1) for d, _ in self._disturbances)
+        if torques_held:
             self._hold_torques(t)
         else:
             self._held = [None] * len(self._disturbances)  # the stage torques overwrite tau_ext
         matmul, u_col = np.matmul, self._u_col
-        if not general and self._one_group is not None:  # one model for all, held all period
-            p, _, pools = self._one_group
+        if models_held and torques_held and not self._frictions and self._one_group is not None:
+            p = self._one_group[0]  # one model for all, held all period
             aba, plan = pin.abaInParallel, self._plans[self._model_index(p, t)]
             for n in range(0, steps, B):
                 for Mj, z_col, args in plan:
@@ -523,18 +585,19 @@ class BatchRK4Stepper:
                 self.x[...] = self._xnew
             return
         uv, ut = self._u[:, nv : 2 * nv], self._u[:, 2 * nv :]
+        models = self._indices(t) if models_held else None
         for n in range(0, steps, B):
-            for j, ((Mj, z_col, out, out_t), (b, c)) in enumerate(
+            for j, ((Mj, z_col, out, _), (b, c)) in enumerate(
                 zip(self._stage_io, self._stage_times, strict=True)
             ):
                 t0 = t + (n + b) * h  # start of this stage's sub-step
-                if general:
+                if not torques_held:
                     for d, idx in self._disturbances:
                         self.tau_ext[idx, j] = d.stage_torque(t0, t0 + c)
                 matmul(Mj, z_col, out=u_col)
                 for fric, idx in self._frictions:
                     ut[idx] += fric.torque(uv[idx])
-                self._aba(t0 if general else t, out, out_t)
+                self._aba(models if models_held else self._indices(t0), j, out)
             if n == 0:
                 self.start_acceleration[...] = self.accelerations[:, 0]
             matmul(self._final, self._z_all, out=self._xnew_col)
