@@ -51,9 +51,9 @@ def _same_table(a, b) -> None:
 @pytest.mark.parametrize(
     "robot, drive, scenarios, controllers",
     [
-        ("paper", None, "paper,noise,friction,fast", "ct,notc,pid"),  # fast: a reference alone
-        # most of its time is the UR5's set-up under the preset (resolved once per process)
-        pytest.param("ur5", "realistic", "paper,noise", "ct,notc", marks=pytest.mark.slow),
+        # fast: a reference alone; payload: a model of its own in the batch. (n-DOF arms under
+        # the drive preset in a batch: tests/sim/test_loop_batch.py, equal to the runs alone)
+        ("paper", None, "paper,noise,friction,payload,fast", "ct,notc,pid"),
     ],
 )
 def test_batch_and_serial_engines_write_the_same_table(
