@@ -8,6 +8,7 @@ import io
 import json
 
 import pytest
+from plugin_helpers import write_plugin
 
 import notc_pin.apps.compare as cmp
 from notc_pin.apps.cli import main
@@ -190,41 +191,10 @@ def test_overwrite_runs_the_same_comparison_again_and_a_held_folder_is_refused(
             compare(out=tmp_path, **kw)
 
 
-PLUGIN = '''
-import numpy as np
-
-import notc_pin as nc
-
-
-class MotorP(nc.Controller):
-    """V = kp e_m [V] on the motor-side error e_m = n (q_d - q) [rad]."""
-
-    signal_names = ("v_pd", "em")
-
-    def __init__(self, n, kp, reference):
-        super().__init__(nv=len(n))
-        self.n, self.kp, self.ref = np.asarray(n), np.asarray(kp), reference
-
-    def reset(self):
-        pass
-
-    def step(self, t, q, v):
-        self.signals["em"][:] = self.n * (self.ref.sample(t)[0] - q)
-        self.signals["v_pd"][:] = self.kp * self.signals["em"]
-        return self.signals["v_pd"].copy()
-
-
-@nc.register_controller("cmp-engines-p", description="P on the motor angle")
-def motor_p(ctx):
-    return MotorP(ctx.model_motors.n, ctx.scenario.kp, ctx.reference)
-'''
-
-
 def test_worker_processes_load_the_plugins_and_rows_without_a_batched_form_run_alone(tmp_path):
     """A plugin's controller (no batched form) in a comparison on two processes: the workers
     load the plugin file themselves; its rows run one by one, ct's in a batch."""
-    plugin = tmp_path / "cmp_engines_plugin.py"
-    plugin.write_text(PLUGIN)
+    plugin = write_plugin(tmp_path, "cmp-engines")
     argv = ["--plugin", str(plugin), "compare", "--robot", "paper", "--scenarios", "paper,noise"]
     argv += ["--controllers", "cmp-engines-p,ct", "--duration", "1.5", "--set"]
     argv += ["disturbance.time=1.0", "--no-plots", "--quiet"]

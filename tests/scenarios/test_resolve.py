@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from plugin_helpers import write_plugin
 
 import notc_pin as nc
 from notc_pin.apps.cli import main
@@ -15,50 +16,9 @@ from notc_pin.errors import ConfigError
 from notc_pin.scenarios.resolve import resolve, scenario
 from notc_pin.scenarios.spec import ExperimentSpec
 
-PLUGIN = '''
-from dataclasses import replace
-
-import numpy as np
-
-import notc_pin as nc
-from notc_pin.scenarios.setups import paper_setup
-
-
-@nc.register_setup("{name}", description="the paper arm, PD gains x scale", robots=("paper",))
-def soft(robot, *, duration=10.0, check=True, scale=0.5):
-    s = paper_setup(False, duration)
-    joints = tuple(replace(j, kp=j.kp * scale, kd=j.kd * scale) for j in s.joints)
-    return replace(s, joints=joints, name="{name}")
-
-
-class MotorP(nc.Controller):
-    """V = kp e_m [V] on the motor-side error e_m = n (q_d - q) [rad]."""
-
-    signal_names = ("v_pd", "em")
-
-    def __init__(self, n, kp, reference):
-        super().__init__(nv=len(n))
-        self.n, self.kp, self.ref = np.asarray(n), np.asarray(kp), reference
-
-    def reset(self):
-        pass
-
-    def step(self, t, q, v):
-        self.signals["em"][:] = self.n * (self.ref.sample(t)[0] - q)
-        self.signals["v_pd"][:] = self.kp * self.signals["em"]
-        return self.signals["v_pd"].copy()
-
-
-@nc.register_controller("{name}-p", description="P on the motor angle")
-def motor_p(ctx):
-    return MotorP(ctx.model_motors.n, ctx.scenario.kp, ctx.reference)
-'''
-
 
 def _plugin(tmp_path: Path, name: str = "soft-paper") -> Path:
-    path = tmp_path / f"{name.replace('-', '_')}.py"
-    path.write_text(PLUGIN.format(name=name))
-    return path
+    return write_plugin(tmp_path, name, f"{name.replace('-', '_')}.py")
 
 
 def test_a_plugin_registers_a_setup_and_a_controller_every_command_finds(tmp_path, capsys):

@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from notc_pin.apps.engines import BATCH_SIZE, EngineError, InProcess, LocalPool, cpu_count
+from notc_pin.apps.resume_log import drop_torn_tail, read_records
 from notc_pin.apps.runner import _run_config, _run_group, batch_key, scenario_metrics
 from notc_pin.control import Controller, controller_names, get_entry
 from notc_pin.errors import ConfigError
@@ -589,7 +590,7 @@ def _compare(
     if overwrite:  # the same comparison from the start (another one was removed by the claim)
         book.log_path.unlink(missing_ok=True)
         _remove_traces(out)
-    _drop_torn_tail(book.log_path)
+    drop_torn_tail(book.log_path)
     book.read()
     todo = [r for r in rows_in if r.k not in book.rows]
     scen_names = list(dict.fromkeys(r.scenario for r in rows_in))
@@ -961,30 +962,8 @@ def _run_one_group(group, save, traces, info, cname) -> list:
 
 
 # --- the folder: resume log, traces, temporary files ------------------------------------------
-def read_log(path: Path) -> list[dict]:
-    """The records of a resume log (:data:`ROWS_FILE`); a torn line (interrupted write) is
-    ignored."""
-    out = []
-    if not path.is_file():
-        return out
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if isinstance(rec, dict):
-            out.append(rec)
-    return out
-
-
-def _drop_torn_tail(path: Path) -> None:
-    """Cut a last line left incomplete by an interrupted write, so appends start on a new line."""
-    if not path.is_file():
-        return
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        with open(path, "r+b") as f:
-            f.truncate(data.rfind(b"\n") + 1)
+read_log = read_records
+"""The records of a resume log (:data:`ROWS_FILE`): :func:`~notc_pin.apps.resume_log.read_records`."""
 
 
 TEMP_RE = re.compile(

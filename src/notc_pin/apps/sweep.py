@@ -70,6 +70,7 @@ from typing import BinaryIO
 import numpy as np
 
 from notc_pin.apps.engines import BATCH_SIZE, DASK_TIMEOUT_S, Engine, EngineError, make_engine
+from notc_pin.apps.resume_log import drop_torn_tail, read_records
 from notc_pin.errors import ConfigError
 from notc_pin.scenarios.overrides import check_key
 from notc_pin.scenarios.resolve import resolve
@@ -475,27 +476,8 @@ def _cell(v):
 LEAD = ("run_id", "grid", "draw", "scenario", "controller_label", "status", "error", "same_as")
 
 
-def read_rows(path: Path) -> list[dict]:
-    """Rows of a ``rows.jsonl`` log; a torn last line (interrupted write) is ignored."""
-    rows = []
-    if not path.is_file():
-        return rows
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
-
-
-def _drop_torn_tail(path: Path) -> None:
-    """Cut a last line left incomplete by an interrupted write, so appends start on a new line."""
-    if not path.is_file():
-        return
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        with open(path, "r+b") as f:
-            f.truncate(data.rfind(b"\n") + 1)
+read_rows = read_records
+"""Rows of a ``rows.jsonl`` log: :func:`~notc_pin.apps.resume_log.read_records`."""
 
 
 def table(rows: list[dict]) -> tuple[list[str], list[dict]]:
@@ -732,7 +714,7 @@ def _run_sweep(spec, out, engine, limit, progress, log, batch_size, save_runs, o
         clear_sweep(out, done)
         done = []
     remove_temps(out)  # of a sweep killed while writing its tables (we hold the lock)
-    _drop_torn_tail(log_path)
+    drop_torn_tail(log_path)
     finished = {r["run_id"]: r for r in done}
     points = list_points(spec, progress, log)
     todo = [p for p in points if p["run_id"] not in finished]
