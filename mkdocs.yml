@@ -98,6 +98,7 @@ nav:
     - notc_pin.apps.engines: api/notc_pin.apps.engines.md
     - notc_pin.apps.ndof: api/notc_pin.apps.ndof.md
     - notc_pin.apps.reproduce: api/notc_pin.apps.reproduce.md
+    - notc_pin.apps.resume_log: api/notc_pin.apps.resume_log.md
     - notc_pin.apps.runner: api/notc_pin.apps.runner.md
     - notc_pin.apps.sweep: api/notc_pin.apps.sweep.md
     - notc_pin.control: api/notc_pin.control.md
