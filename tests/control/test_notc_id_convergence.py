@@ -40,7 +40,7 @@ PENDULUM = """<?xml version="1.0"?>
 """
 
 #: the stated convergence: a-priori prediction error, RMS over the last 2 s of a 6 s run of the
-#: fast sines, relative to the RMS link torque (measured 0.9 %; 4.9 % over the first 0.5 s)
+#: fast sines, relative to the RMS link torque (measured 0.9 %; 7.2 % over the first 0.5 s)
 LATE_RELATIVE_ERROR = 0.02
 
 

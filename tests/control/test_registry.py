@@ -57,7 +57,8 @@ FACTORIES = [n for n in controller_names() if not get_entry(n).is_alias]
 
 
 def test_aliases_name_a_registered_base():
-    aliases = set(controller_names()) - set(FACTORIES)
+    # (entries, not names: a plugin another test loaded in this process may add factories)
+    aliases = {n for n in controller_names() if get_entry(n).is_alias}
     assert {"notc", "notc-qv", "notc-noct"} <= aliases
     for name in aliases:
         base, notc = resolve(name)
@@ -241,7 +242,11 @@ def test_first_lookup_imports_every_controller_module(private, monkeypatch):
 
     import notc_pin.control as package
 
-    want = set(private.controller_names())
+    def own(name: str) -> bool:  # the package's names (not a plugin's another test loaded)
+        entry = private.get_entry(name)
+        return entry.is_alias or entry.factory.__module__.startswith("notc_pin.")
+
+    want = {n for n in private.controller_names() if own(n)}
     monkeypatch.setattr(private, "_ENTRIES", {})
     monkeypatch.setattr(private, "_loaded", False)
     for name in ("baselines", "design", "network", "notc", "paper_law", "notc_id", "nn_lewis"):

@@ -168,6 +168,7 @@ def test_continuous_joints_are_checked_and_only_the_controllers_that_need_nq_nv_
         "ct",
         "notc",
         "pid",
+        "notc-id",
     }
     assert nc.run(sc).status == "ok"
     with pytest.raises(ConfigError, match="'slotine-li' needs nq == nv"):

@@ -168,7 +168,7 @@ def test_continuous_joints_are_checked_without_ctc_and_slotine_li_and_refused_th
     s = setup_for("double_pendulum_continuous", **opts)
     assert (len(s.q0), len(s.joints)) == (4, 2)
     assert s.check.skipped == ("ctc", "slotine-li")
-    assert [k for k, _ in s.check.nominal] == ["ct", "notc", "pid"] and s.check.stable
+    assert [k for k, _ in s.check.nominal] == ["ct", "notc", "pid", "notc-id"] and s.check.stable
     assert s.check.to_dict()["skipped"] == ["ctc", "slotine-li"]
     assert s.lines()[-1] == (
         "  check skipped ctc, slotine-li: they do not run on an arm with continuous joints "
@@ -323,7 +323,7 @@ def test_stability_check_verdicts_by_hand():
     skipped = replace(ok, skipped=("ctc", "slotine-li"))  # what an arm with continuous joints skips
     assert skipped.to_dict()["skipped"] == ["ctc", "slotine-li"] and skipped.stable
     assert setup_mod.MARGIN_CONTROLLERS == ("ct", "notc", "pid")
-    assert setup_mod.CHECK_CONTROLLERS == ("ct", "notc", "pid", "ctc", "slotine-li")
+    assert setup_mod.CHECK_CONTROLLERS == ("ct", "notc", "pid", "ctc", "slotine-li", "notc-id")
 
 
 def test_checked_derates_on_pd_failures_and_halves_notc_learning_rate(monkeypatch):

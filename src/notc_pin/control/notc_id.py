@@ -55,7 +55,8 @@ class DeliveredTorque:
             i_mean = i_ss + (i_0 - i_ss) (L^ / (R^ Ts)) (1 - exp(-Ts R^/L^)) and the next
             period starts from i(Ts) (a filter of the voltage; it starts at i_ss, at rest).
     ``"current"``: i_mean [A] is the measured mean current of the period, given by
-    :meth:`measured_current` before each estimate.
+    :meth:`measured_current` before each estimate (the loop's current sensor,
+    :class:`~notc_pin.sim.SensorSpec` ``current_sensor``).
 
     Arrays have shape (*bs, nv); ``motors_hat`` the controller's motor estimates.
     """
@@ -99,8 +100,8 @@ class DeliveredTorque:
             if self.i_meas is None:
                 raise ConfigError(
                     "torque_estimate='current' needs the mean motor current of each control "
-                    "period: the loop must call measured_current(i) before step(); "
-                    "sim/loop.py does not yet (use torque_estimate='voltage')"
+                    "period: call measured_current(i) before step() (the loop does so with "
+                    "SensorSpec(current_sensor=True))"
                 )
             i, self.i_meas = self.i_meas, None
             return i
@@ -154,7 +155,7 @@ class NOTCID(Controller):
         network: TwoLayerPerceptron,
         motors_hat: MotorBank,
         reference: Reference,
-        id_learning_rate: float = 0.015,
+        id_learning_rate: float = 0.0075,
         torque_estimate: str = "voltage",
         electrical: bool = False,
         accel_cutoff_hz: float | None = None,
@@ -274,6 +275,12 @@ class NOTCID(Controller):
         """The mean motor current [A] over the control period that just ended (for
         ``torque_estimate="current"``; call it before each :meth:`step`)."""
         self.estimator.measured_current(current)
+
+    @property
+    def needs_measured_current(self) -> bool:
+        """True with ``torque_estimate="current"``: the loop refuses to run it without a current
+        sensor (:class:`~notc_pin.sim.SensorSpec` ``current_sensor``)."""
+        return self.torque_estimate == "current"
 
     def get_state(self) -> np.ndarray:
         """Base state, network weights, the last period's start (q, v, V), the current
@@ -439,15 +446,16 @@ class NOTCIDParams:
         seed: seed of the initial W1, b1 draw.
         init_range: W1, b1 uniform in +-init_range.
         min_range: smallest half-range of the input normalisation (rad, rad/s, rad/s^2).
-        torque_estimate: "voltage" (applied voltage through the motor model) or "current" (a
-            measured current, which the loop must pass: :meth:`NOTCID.measured_current`).
+        torque_estimate: "voltage" (the default: applied voltage through the motor model) or
+            "current" (the mean current of the loop's current sensor, which must be on:
+            ``sensors.current_sensor = true``; :meth:`NOTCID.measured_current`).
         accel_cutoff_hz: low-pass of the identification sample [Hz] (> 0), or None (none).
         freeze_when_saturated: no learning from a joint the drive clipped.
     """
 
     hidden: int = 12
-    learning_rate: float = 0.03
-    id_learning_rate: float = 0.015
+    learning_rate: float = 0.015
+    id_learning_rate: float = 0.0075
     seed: int = 0
     init_range: float = 0.5
     min_range: float = 0.1
@@ -478,6 +486,12 @@ class NOTCIDParams:
 
 def _notc_id(ctx: BuildContext) -> Controller:
     sc, p = ctx.scenario, ctx.params
+    sensors = getattr(getattr(sc, "realism", None), "sensors", None)
+    if p.torque_estimate == "current" and not getattr(sensors, "current_sensor", False):
+        raise ConfigError(
+            "notc-id with controller.torque_estimate = 'current' needs the motor-current sensor: "
+            "switch it on with [sensors] current_sensor = true (--set sensors.current_sensor=true)"
+        )
     model = ctx.robot.model
     base = IndependentJointCT(
         model, ctx.model_motors, sc.kp, sc.kd, ctx.reference, sc.electrical, False
@@ -512,6 +526,7 @@ def register_entries() -> None:
         "notc-id",
         params=NOTCIDParams,
         description="PD + FFC + a network of the inverse dynamics (identified online + PD teaching)",
+        learning_rates=("learning_rate", "id_learning_rate"),
     )(_notc_id)
 
 

@@ -60,6 +60,9 @@ class ControllerEntry:
         notc: for an alias, the NOTC configuration fields it changes (empty: the set-up's default).
         continuous_joints: the controller runs on a model with continuous joints (nq != nv);
             an alias takes its base's (see :func:`runs_with_continuous_joints`).
+        learning_rates: names of ``params`` fields that are learning rates [-]: a set-up's
+            stability check may scale them all by one factor (halving until its sampled loop
+            is stable, :mod:`notc_pin.scenarios.setups.check`).
     """
 
     name: str
@@ -69,6 +72,7 @@ class ControllerEntry:
     base: str | None = None
     notc: tuple = field(default_factory=tuple)
     continuous_joints: bool = True
+    learning_rates: tuple[str, ...] = ()
 
     @property
     def is_alias(self) -> bool:
@@ -84,19 +88,34 @@ def register_controller(
     params: type | None = None,
     description: str = "",
     continuous_joints: bool = True,
+    learning_rates: tuple[str, ...] = (),
 ) -> Callable[[ControllerFactory], ControllerFactory]:
     """Decorator: make a controller factory available as ``Scenario(controller=name)``.
 
     ``params`` is a frozen dataclass whose fields are the controller's parameters (with defaults);
     the factory finds the validated instance in ``ctx.params``. ``continuous_joints``: False if
-    the controller cannot run on a model with continuous joints (nq != nv)."""
+    the controller cannot run on a model with continuous joints (nq != nv). ``learning_rates``:
+    the fields of ``params`` a set-up's check may scale (:class:`ControllerEntry`)."""
     if params is not None and not is_dataclass(params):
         raise ConfigError(f"controller {name!r}: params must be a dataclass, got {params!r}")
+    learning_rates = tuple(learning_rates)
+    if learning_rates:
+        names = {f.name for f in fields(params)} if params is not None else set()
+        unknown = [k for k in learning_rates if k not in names]
+        if unknown:
+            raise ConfigError(
+                f"controller {name!r}: learning_rates {unknown} are not fields of its params"
+            )
 
     def deco(factory: ControllerFactory) -> ControllerFactory:
         text = description or ((factory.__doc__ or "").strip().splitlines() or [""])[0]
         _ENTRIES[name] = ControllerEntry(
-            name, factory, params, text, continuous_joints=bool(continuous_joints)
+            name,
+            factory,
+            params,
+            text,
+            continuous_joints=bool(continuous_joints),
+            learning_rates=learning_rates,
         )
         return factory
 

@@ -152,6 +152,18 @@ def resolve(spec: ExperimentSpec, log: Callable[[str], None] | None = None) -> S
                 "add --notc (notc = true) or run controller notc"
             )
     sc = apply_overrides(sc, first)
+    # the learning rates the set-up's check derated (its one rule), unless the spec sets them
+    learned = {
+        f"controller.{k}": v
+        for k, v in setup.learning_params(controller).items()
+        if f"controller.{k}" not in overrides
+    }
+    if learned:
+        sc = apply_overrides(sc, learned)
+        notes.append(
+            f"{controller} learning rates from the set-up's stability check: "
+            + ", ".join(f"{k.split('.', 1)[1]} {v:g}" for k, v in learned.items())
+        )
     if overrides:
         try:
             sc = apply_overrides(sc, overrides)

@@ -21,36 +21,56 @@ from notc_pin.scenarios.setups.robot import (
     _sensors,
 )
 
-CHECK_CONTROLLERS = ("ct", "notc", "pid", "ctc", "slotine-li")
+CHECK_CONTROLLERS = ("ct", "notc", "pid", "ctc", "slotine-li", "notc-id")
+
+LEARNING_HALVINGS = 6
+"""How many times the check may halve one learning controller's rates (to 1/64) before it
+gives up on that controller (it stays unstable, named in the check's notes)."""
 
 
 def _checked(
     setup: RobotSetup, derate: float = 0.8, max_rounds: int = 8, strict: bool = True
 ) -> RobotSetup:
-    """Run the linearised check; while a PD-based controller fails lower every joint's
-    bandwidth by ``derate`` (gains scaled: Kp by derate^2, the damping kept), while only NOTC
-    fails halve its learning rate; ConfigError after ``max_rounds`` (``strict``), else the
-    first set-up's gains with the failing controllers named in the check's notes."""
+    """Run the linearised check; while only learning controllers fail (NOTC, or a controller
+    with registered ``learning_rates``) halve each failing one's learning rates (NOTC's in
+    ``setup.notc``, the others' factor in ``setup.learning_scale``; at most
+    :data:`LEARNING_HALVINGS` times each, then that controller is left unstable and named);
+    while a PD-based controller fails lower every joint's bandwidth by ``derate`` (gains scaled:
+    Kp by derate^2, the damping kept); ConfigError after ``max_rounds`` of bandwidth derating
+    (``strict``), else the first set-up's gains with the failing controllers named in the
+    check's notes."""
     notes = []
     first = None
-    for _ in range(max_rounds):
+    halvings: dict[str, int] = {}
+    given_up: list[str] = []
+    rounds = 0
+    while rounds < max_rounds:
         chk = stability_check(setup, setup.duration)
         if first is None:
             first = (setup, chk)
-        bad = chk.failing()
+        bad = [c for c in chk.failing() if c not in given_up]
         if not bad:
             return replace(setup, check=replace(chk, notes="; ".join(notes)))
+        if all(_learns(c) for c in bad):
+            for c in bad:
+                if halvings.get(c, 0) >= LEARNING_HALVINGS:
+                    given_up.append(c)
+                    notes.append(f"{c} unstable with its learning rates / {2**LEARNING_HALVINGS}")
+                    continue
+                halvings[c] = halvings.get(c, 0) + 1
+                setup = _halved(setup, c)
+                if c == "notc":
+                    notes.append(f"NOTC learning rate -> {setup.notc.learning_rate:g}")
+                else:
+                    notes.append(f"{c} learning rates x {0.5 ** halvings[c]:g}")
+            continue
         if not strict and not (set(bad) & set(MARGIN_CONTROLLERS)):
             # only controllers whose own rules a lower PD bandwidth does not fix: keep the gains
             note = f"{', '.join(bad)} unstable with these gains"
             return replace(setup, check=replace(chk, notes="; ".join([*notes, note])))
-        if bad == ["notc"]:
-            lr = setup.notc.learning_rate / 2
-            notes.append(f"NOTC learning rate -> {lr:g}")
-            setup = replace(setup, notc=replace(setup.notc, learning_rate=lr))
-            continue
         setup = _derated(setup, derate)
         notes.append(f"bandwidth x {derate:g} ({', '.join(bad)} unstable)")
+        rounds += 1
     if not strict:
         s0, c0 = first
         note = (
@@ -61,6 +81,22 @@ def _checked(
         f"robot {setup.name!r}: no stable set-up after {max_rounds} derating rounds "
         f"({'; '.join(notes)}); radius {dict(chk.radius)}"
     )
+
+
+def _learns(controller: str) -> bool:
+    """NOTC, or a controller whose learning rates the check may scale."""
+    from notc_pin.control.registry import get_entry
+
+    return controller == "notc" or bool(get_entry(controller).learning_rates)
+
+
+def _halved(setup: RobotSetup, controller: str) -> RobotSetup:
+    """``setup`` with ``controller``'s learning rates halved."""
+    if controller == "notc":
+        return replace(setup, notc=replace(setup.notc, learning_rate=setup.notc.learning_rate / 2))
+    scale = dict(setup.learning_scale)
+    scale[controller] = scale.get(controller, 1.0) / 2
+    return replace(setup, learning_scale=tuple(sorted(scale.items())))
 
 
 def _derated(setup: RobotSetup, f: float) -> RobotSetup:
@@ -133,7 +169,10 @@ def stability_check(
         else:
             if name not in controller_names():
                 raise ConfigError(f"stability check: unknown controller {name!r}")
-            sc = setup.scenario("check", controller=name, duration=duration)
+            params = tuple(sorted(setup.learning_params(name).items()))
+            sc = setup.scenario(
+                "check", controller=name, duration=duration, controller_params=params
+            )
         r_max = r_nom = 0.0
         for q in configs:
             probe = _Probe(ref, q)

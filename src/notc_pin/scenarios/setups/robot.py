@@ -195,6 +195,8 @@ class RobotSetup:
             the preset's supply (the paper's motor: 24 V, the preset's, stated as such).
         peak_current: per motor [A]: the drive's current limit a preset gives it; None: the
             preset's rule (min of its peak current and V_s / R).
+        learning_scale: (controller, factor [-]) pairs: the factor the stability check scaled
+            that controller's learning rates by (:meth:`learning_params`); absent: 1.
     """
 
     name: str
@@ -222,6 +224,7 @@ class RobotSetup:
     default_scenario: str = "paper"
     rated_voltage: tuple[float, ...] | None = None
     peak_current: tuple[float, ...] | None = None
+    learning_scale: tuple[tuple[str, float], ...] = ()
 
     def joint_table(self, kp, kd, sensors=None) -> tuple[JointSetup, ...]:
         """The per-joint table of this set-up for PD gains ``kp`` [V/rad], ``kd`` [V s/rad]
@@ -258,6 +261,19 @@ class RobotSetup:
     @property
     def kd(self) -> tuple[float, ...]:
         return tuple(j.kd for j in self.joints)
+
+    def learning_params(self, controller: str) -> dict[str, float]:
+        """The set-up's values of a controller's learning rates (the registry's
+        ``learning_rates``): its defaults x the factor the stability check derated them by;
+        empty when the check left them as they are."""
+        from notc_pin.control import make_params
+        from notc_pin.control.registry import get_entry
+
+        scale = dict(self.learning_scale).get(controller)
+        if scale is None or scale == 1.0:
+            return {}
+        defaults = make_params(controller, {})
+        return {k: getattr(defaults, k) * scale for k in get_entry(controller).learning_rates}
 
     def scenario(self, name: str, description: str = "", **changes) -> Scenario:
         """A :class:`Scenario` on this set-up (robot, motors, gains, timing, reference, record);
@@ -322,6 +338,7 @@ class RobotSetup:
             "sizing": self.sizing.to_dict() if hasattr(self.sizing, "to_dict") else None,
             "default_scenario": self.default_scenario,
             **({} if self.realism is None else {"realism": self.realism.to_dict()}),
+            **({"learning_scale": dict(self.learning_scale)} if self.learning_scale else {}),
         }
 
     def rated_voltages(self) -> list[float]:
