@@ -129,9 +129,14 @@ def test_current_estimate_takes_the_measured_current():
         est.mean_current(np.zeros(2), np.zeros(2), 1e-3)
 
 
-def test_a_run_with_the_current_estimate_needs_the_loop_to_give_the_current():
-    with pytest.raises(ConfigError, match="measured_current"):
+def test_a_run_with_the_current_estimate_needs_the_current_sensor():
+    """Refused before the run, saying how to switch the sensor on; with it on the run goes."""
+    with pytest.raises(ConfigError, match=r"--set sensors\.current_sensor=true"):
         _run(duration=0.05, params={"torque_estimate": "current"})
+    _, _, r = _run(
+        duration=0.05, params={"torque_estimate": "current"}, **{"sensors.current_sensor": True}
+    )
+    assert r.status == "ok" and r.config["controller"]["torque_estimate"] == "current"
 
 
 def _batch(scenarios):

@@ -18,7 +18,7 @@ Keys (a value always *sets* the field):
 * ``drive = false``, ``drive.<field>`` of :class:`~notc_pin.sim.DriveSpec` (``supply_voltage`` [V],
   ``current_limit`` [A], ``bits``); ``sensors = false``, ``sensors.<field>`` of
   :class:`~notc_pin.sim.SensorSpec` (``counts_per_rev``, ``velocity_cutoff_hz``, ``delay_periods``,
-  ...); ``drive.preset`` = a preset name is a choice of the spec
+  ``current_sensor``, ``current_noise_std`` [A], ``current_resolution`` [A], ...); ``drive.preset`` = a preset name is a choice of the spec
   (:class:`notc_pin.scenarios.spec.ExperimentSpec`), resolved with the set-up, the explicit
   ``drive.*`` / ``sensors.*`` keys winning over its values, ``kp`` / ``kd`` over its gains;
 * ``mechanics`` = a table (``[mechanics]`` of :mod:`notc_pin.scenarios.realism`: friction

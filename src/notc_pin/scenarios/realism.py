@@ -1,5 +1,6 @@
 """What a scenario adds to the ideal loop: the drive (supply saturation, current limit, PWM
-resolution), the sensing chain (encoder, velocity estimate, computation delay) and the true plant's
+resolution), the sensing chain (encoder, velocity estimate, computation delay, current sensor:
+``[sensors] current_sensor = true``) and the true plant's
 mechanics beyond rigid gears (Stribeck or LuGre friction, elastic joints, backlash). Each part is
 optional; the paper's runs have none. TOML tables ``[drive]``, ``[sensors]``, ``[mechanics]``."""
 
@@ -109,6 +110,9 @@ class Realism:
             out["drive"] = _table(self.drive)
         if self.sensors is not None:
             out["sensors"] = _table(self.sensors)
+            if not self.sensors.current_sensor:  # off: the table as before the current sensor
+                for key in ("current_sensor", "current_noise_std", "current_resolution"):
+                    del out["sensors"][key]
         mech: dict = {}
         if self.friction is not None:
             kind = next(k for k, c in FRICTION_TYPES.items() if isinstance(self.friction, c))

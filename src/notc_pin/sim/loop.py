@@ -18,7 +18,9 @@ from notc_pin.sim.drive import Drive, DriveSpec
 from notc_pin.sim.protocols import PlantBackend
 from notc_pin.sim.results import Result
 from notc_pin.sim.sensors import (
+    CURRENT_NOISE_STREAM,
     CommandDelay,
+    CurrentSensor,
     Encoder,
     SensorSpec,
     TrackingObserver,
@@ -353,6 +355,8 @@ def _simulate(
             logs["v_cmd"] = chain.v_cmd
         if chain.dq_est is not None:
             logs["dq_est"] = chain.dq_est
+        if chain.i_meas is not None:
+            logs["i_meas"] = chain.i_meas
     encoder = chain is not None and chain.encoder is not None
     if batched:  # each log run by run: a run's rows are then one block (copied out below)
         # (dropping every other reference first: each original log is freed once copied)
@@ -464,6 +468,8 @@ def _result(run, times, q_des, dq_des, logs, controller, settings, sensors, stat
         signals["q_meas"] = logs["q_meas"]
     if "dq_est" in logs:
         signals["dq_est"] = logs["dq_est"]
+    if "i_meas" in logs:
+        signals["i_meas"] = logs["i_meas"]
     signals.update({name: logs[f"scal.{name}"] for name in controller.scalar_signal_names})
     noise = run.noise
     run_config = {
@@ -532,6 +538,52 @@ class _Chain:
             self.hook is not None and "command" in inspect.signature(self.hook).parameters
         )
         self.command = np.zeros((*bs, nv))  # the (delayed) command the drive acts on [V]
+        self._current_sensor(runs, plant, settings, s, controller, N, bs)
+
+    def _current_sensor(self, runs, plant, settings, s, controller, N, bs) -> None:
+        """The current sensor (``i_meas`` [A], the hook ``measured_current``), or refuse a
+        controller that needs measured currents without one."""
+        self.current_sensor = self.i_meas = self.current_hook = None
+        if not s.current_sensor:
+            if getattr(controller, "needs_measured_current", False):
+                raise ConfigError(
+                    f"{type(controller).__name__} needs measured motor currents: switch the "
+                    "current sensor on ([sensors] current_sensor = true, --set "
+                    "sensors.current_sensor=true, SensorSpec(current_sensor=True))"
+                )
+            return
+        if self.nq != self.nv:
+            raise ConfigError(
+                f"SensorSpec.current_sensor needs revolute/prismatic joints (nq == nv), "
+                f"the plant has nq={self.nq}, nv={self.nv}"
+            )
+        motors = [r.plant.motors for r in runs]
+        R, L, kbn = (
+            np.stack([np.array(f(m), dtype=float) for m in motors])
+            for f in (lambda m: m.R, lambda m: m.L, lambda m: m.K_b * m.n)
+        )
+        noise = None
+        if s.current_noise_std > 0.0:
+            noise = np.zeros((N + 1, len(runs), self.nv))
+            for b, r in enumerate(runs):
+                seed = 0 if r.noise is None else r.noise.seed
+                rng = np.random.default_rng((seed, CURRENT_NOISE_STREAM))
+                noise[:, b] = rng.normal(0.0, s.current_noise_std, size=(N + 1, self.nv))
+            noise = noise if bs else noise[:, 0]
+        if not bs:
+            R, L, kbn = R[0], L[0], kbn[0]
+        Ts = settings.Ts
+        self.current_sensor = CurrentSensor(R, L, kbn, Ts, noise, s.current_resolution)
+        # where the back-EMF's angle lies: the rotor's with elastic joints, else q
+        rotor = getattr(plant, "rotor", None)
+        where = np.arange(self.nq)
+        if rotor is not None:
+            where = np.asarray(rotor(np.arange(plant.nx, dtype=float))[0]).astype(int)
+        contiguous = where.shape == (self.nv,) and np.all(np.diff(where) == 1)
+        self.emf_angle = slice(int(where[0]), int(where[0]) + self.nv) if contiguous else where
+        self.i_meas = _log(N, bs, self.nv)  # row 0: zeros (no period has ended)
+        self.v_period = np.zeros((*bs, self.nv))  # mean applied voltage of the period [V]
+        self.current_hook = getattr(controller, "measured_current", None)
 
     def _current(self, x: np.ndarray) -> np.ndarray | None:
         return x[..., self.nq + self.nv : self.nq + 2 * self.nv] if self.electrical else None
@@ -542,6 +594,14 @@ class _Chain:
 
     def control(self, k, t, q, v, x, step, out) -> np.ndarray:
         """Measure, call the controller, delay, drive: the applied voltage [V] into ``out``."""
+        if self.current_sensor is not None:
+            i_meas, angle = self.i_meas[k], x[..., self.emf_angle]
+            if k == 0:
+                self.current_sensor.start(angle, self._current(x))
+            else:
+                self.current_sensor.measure(k, angle, self._current(x), self.v_period, i_meas)
+            if self.current_hook is not None:
+                self.current_hook(i_meas.copy())
         if self.q_meas is not None:
             qm = self.q_meas[k]
             if self.encoder is not None:
@@ -564,6 +624,8 @@ class _Chain:
             out[...] = self.command
         else:
             out[...] = self.drive.apply(self.command, self._speed(x), self._current(x))
+        if self.current_sensor is not None:
+            self.v_period[...] = out  # held over the period (without a current limit)
         if self.hook is not None:
             if self.hook_takes_command:  # and the (delayed) command the drive acted on
                 self.hook(out.copy(), self.command.copy())
@@ -578,10 +640,15 @@ class _Chain:
         V_in[...] = first
         stepper.advance(t, 1)
         a0 = stepper.start_acceleration.copy()
+        total = None if self.current_sensor is None else np.array(first, dtype=float)
         for s in range(1, m):
             V_in[...] = self.drive.apply(self.command, self._speed(x), self._current(x))
+            if total is not None:
+                total += V_in
             stepper.advance(t + s * h, 1)
         stepper.start_acceleration[...] = a0
+        if total is not None:  # the period's mean of the sub-steps' voltages [V]
+            np.divide(total, m, out=self.v_period)
 
 
 def _emf_speed_index(plant) -> slice | np.ndarray:

@@ -34,6 +34,7 @@ SIGNAL_UNITS = {
     "q": "rad, joint angle of the true arm",
     "q_meas": "rad, joint angle as measured by the controller (encoder grid, then noise)",
     "dq_est": "rad/s, joint velocity estimate the controller gets (filtered difference of q_meas)",
+    "i_meas": "A, mean motor current of the period just ended, as the current sensor measured it",
     "dq_des": "rad/s, desired joint velocity",
     "dq": "rad/s, joint velocity",
     "thm_des": "rad, desired motor position (motor side, n q_des)",

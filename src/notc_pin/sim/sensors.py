@@ -1,9 +1,10 @@
 """The measurement chain between the plant and the controller: an incremental encoder, a velocity
-estimate and a computation delay (docs/drive-and-sensing.md).
+estimate, a computation delay and a motor-current sensor (docs/drive-and-sensing.md).
 
 Order at each control instant t_k: true joint angle -> encoder quantisation -> + seeded Gaussian
 noise (:class:`~notc_pin.sim.MeasurementNoise`) = q_meas; velocity estimate from q_meas; the
-controller's command computed at t_k is applied from t_{k+d}.
+controller's command computed at t_k is applied from t_{k+d}. The current sensor gives the mean
+motor current of the period [t_{k-1}, t_k] (+ seeded noise, then quantisation) = i_meas.
 """
 
 from __future__ import annotations
@@ -24,6 +25,18 @@ def _check_int(name: str, value, low: int) -> int:
     return int(value)
 
 
+def _check_real(name: str, value, rule: str) -> float:
+    """``value`` as a float if it is a finite number obeying ``rule`` (">= 0" or "> 0")."""
+    ok = not isinstance(value, bool | str | bytes)
+    try:
+        x = float(value) if ok else math.nan
+    except (TypeError, ValueError):
+        x = math.nan
+    if not math.isfinite(x) or x < 0.0 or (rule == "> 0" and x == 0.0):
+        raise ConfigError(f"{name} must be a finite number {rule}, got {value!r}")
+    return x
+
+
 @dataclass(frozen=True)
 class SensorSpec:
     """The controller's sensors; every part is off (ideal) when None / 0.
@@ -42,6 +55,14 @@ class SensorSpec:
             :class:`TrackingObserver`.
         delay_periods: computation delay d >= 0 [control periods]: the command computed from the
             measurement at t_k is applied from t_{k+d}; before t_d the initial command.
+        current_sensor: measure the motor currents (off by default): at t_k (k >= 1) the mean
+            current [A] of the period [t_{k-1}, t_k] (:func:`period_mean_current`), given to a
+            controller's ``measured_current`` before its ``step`` and logged as ``i_meas``;
+            zeros at t_0 (no period has ended).
+        current_noise_std: standard deviation [A] >= 0 of the Gaussian noise added to the mean
+            (seeded by the run's ``MeasurementNoise.seed``, a stream apart from the angles').
+        current_resolution: quantisation step [A] > 0 applied after the noise,
+            i_meas = round(i / step) step (nearest multiple, ties to even), or None (none).
     """
 
     counts_per_rev: int | None = None
@@ -49,6 +70,9 @@ class SensorSpec:
     velocity_cutoff_hz: float | None = None
     velocity_observer_bandwidth: float | None = None
     delay_periods: int = 0
+    current_sensor: bool = False
+    current_noise_std: float = 0.0
+    current_resolution: float | None = None
 
     def __post_init__(self) -> None:
         if self.counts_per_rev is not None:
@@ -78,15 +102,38 @@ class SensorSpec:
                     f"other, got {self.velocity_observer_bandwidth!r} and {self.velocity_cutoff_hz!r}"
                 )
         _check_int("SensorSpec.delay_periods", self.delay_periods, 0)
+        self._check_current()
+
+    def _check_current(self) -> None:
+        if not isinstance(self.current_sensor, bool):
+            raise ConfigError(
+                f"SensorSpec.current_sensor must be true or false, got {self.current_sensor!r}"
+            )
+        std = _check_real("SensorSpec.current_noise_std [A]", self.current_noise_std, ">= 0")
+        object.__setattr__(self, "current_noise_std", std)
+        if self.current_resolution is not None:
+            step = _check_real("SensorSpec.current_resolution [A]", self.current_resolution, "> 0")
+            object.__setattr__(self, "current_resolution", step)
+        if not self.current_sensor and (std > 0.0 or self.current_resolution is not None):
+            raise ConfigError(
+                "SensorSpec.current_noise_std and current_resolution need current_sensor = true "
+                "([sensors] current_sensor = true, --set sensors.current_sensor=true)"
+            )
 
     def describe(self) -> dict:
-        return {
+        """The spec as a record (the current sensor's keys only when it is on)."""
+        out = {
             "counts_per_rev": self.counts_per_rev,
             "encoder_side": self.encoder_side,
             "velocity_cutoff_hz": self.velocity_cutoff_hz,
             "velocity_observer_bandwidth_rad_s": self.velocity_observer_bandwidth,
             "delay_periods": self.delay_periods,
         }
+        if self.current_sensor:
+            out["current_sensor"] = True
+            out["current_noise_std_A"] = self.current_noise_std
+            out["current_resolution_A"] = self.current_resolution
+        return out
 
     def joint_quantum(self, gear_ratios: np.ndarray) -> np.ndarray | None:
         """Grid step of q_meas [rad, joint side] per joint: 2 pi / (N n) or 2 pi / N."""
@@ -244,4 +291,66 @@ class CommandDelay:
         out = self.buf[j].copy()
         self.buf[j] = command
         self.k += 1
+        return out
+
+
+CURRENT_NOISE_STREAM = 1
+"""The current noise of a run with seed s comes from ``np.random.default_rng((s, 1))``, a stream
+apart from its angle noise (``default_rng(s)``)."""
+
+
+def period_mean_current(
+    v_mean, d_angle, d_current, Ts: float, R, L, kbn, out: np.ndarray
+) -> np.ndarray:
+    """Mean motor current [A] over a control period of Ts [s], into ``out``, from the motor's
+    electrical equation L i' = V - R i - K_b n w integrated over the period:
+
+        i_mean = (V_mean - K_b n (Delta theta / Ts) - L (Delta i / Ts)) / R,
+
+    with V_mean [V] the mean applied voltage, Delta theta [rad, joint side] the change of the angle
+    whose speed w the back-EMF follows (the rotor's, theta_m / n) and Delta i [A] that of the
+    current (None: reduced model, L -> 0). On the plant's RK4 sub-steps this is the RK4-weighted
+    mean of the stage currents (the exact period mean up to RK4's error); ``kbn`` = K_b n [V s/rad]."""
+    np.divide(d_angle, Ts, out=out)
+    out *= kbn
+    np.subtract(v_mean, out, out=out)
+    if d_current is not None:
+        out -= L * (d_current / Ts)
+    out /= R
+    return out
+
+
+class CurrentSensor:
+    """The current sensor of :class:`SensorSpec`: per control period the mean motor current
+    (:func:`period_mean_current` from the plant's state at the period's two ends, with the true
+    motor constants R [ohm], L [H], kbn = K_b n [V s/rad]), + the pre-drawn noise ``noise``
+    [A] (rows k, or None), then quantised to ``resolution`` [A] (or None). Arrays (*bs, nv)."""
+
+    def __init__(self, R, L, kbn, Ts: float, noise=None, resolution=None) -> None:
+        self.R, self.L, self.kbn = (np.asarray(a, dtype=float) for a in (R, L, kbn))
+        self.Ts = check_positive("Ts [s]", Ts)
+        self.noise = noise
+        self.resolution = resolution
+        self.angle: np.ndarray | None = None  # at the period's start [rad]
+        self.current: np.ndarray | None = None  # at the period's start [A] (full model)
+
+    def start(self, angle: np.ndarray, current: np.ndarray | None) -> None:
+        """The state at t_0: the first period starts here."""
+        self.angle = np.array(angle, dtype=float)
+        self.current = None if current is None else np.array(current, dtype=float)
+
+    def measure(self, k: int, angle, current, v_mean, out: np.ndarray) -> np.ndarray:
+        """i_meas [A] of the period [t_{k-1}, t_k] ending at ``angle`` [rad] and ``current`` [A]
+        (None: reduced model), with the mean applied voltage ``v_mean`` [V], into ``out``."""
+        di = None if current is None else current - self.current
+        period_mean_current(v_mean, angle - self.angle, di, self.Ts, self.R, self.L, self.kbn, out)
+        self.angle[...] = angle
+        if current is not None:
+            self.current[...] = current
+        if self.noise is not None:
+            out += self.noise[k]
+        if self.resolution is not None:
+            np.divide(out, self.resolution, out=out)
+            np.round(out, out=out)
+            out *= self.resolution
         return out
