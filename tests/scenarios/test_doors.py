@@ -20,7 +20,7 @@ CORPUS = [
     # robot, scenario, controller, drive, duration [s], overrides
     ("paper", "paper", "ct", None, 6.0, {}),
     ("paper", "paper", "notc", None, 6.0, {}),
-    ("paper", "paper", "notc", "realistic", 6.0, {}),
+    ("paper", "paper", "notc", "realistic", 3.0, {"disturbance.time": 1.5}),
     ("paper", "structured", "pid", None, 2.0, {}),
     ("paper", "paper", "ct", None, 3.0, {"disturbance.time": 1.5}),
     (

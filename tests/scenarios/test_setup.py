@@ -327,26 +327,32 @@ def test_stability_check_verdicts_by_hand():
 
 
 def test_checked_derates_on_pd_failures_and_halves_notc_learning_rate(monkeypatch):
-    """Scripted checks: NOTC alone failing halves its learning rate; a PD-law failure derates
-    every bandwidth by 0.8; passing returns the set-up with the notes; else ConfigError."""
+    """Scripted checks: a PD-law failure derates every bandwidth by 0.8; NOTC alone failing
+    halves its learning rate, and only NOTC is checked again (the other loops did not change);
+    passing returns the set-up with the notes; else ConfigError."""
     base = setup_mod.paper_setup(check=False)
     fail_notc = _check([0.9, 1.2, 0.9, 0.9, 0.9], [0.9] * 5)
     fail_ct = _check([1.3, 0.9, 0.9, 0.9, 0.9], [1.3, 0.9, 0.9, 0.9, 0.9])
     good = _check([0.9] * 5, [0.9] * 5)
-    script = [fail_notc, fail_ct, good]
+    script = [fail_ct, fail_notc, good]
     seen, derates = [], []
-    monkeypatch.setattr(
-        check_mod, "stability_check", lambda s, d: (seen.append((s, d)), script.pop(0))[1]
-    )
+
+    def scripted(s, d, controllers=None):
+        seen.append((s, d, controllers))
+        return script.pop(0)
+
+    monkeypatch.setattr(check_mod, "stability_check", scripted)
     monkeypatch.setattr(
         check_mod, "_derated", lambda s, f: (derates.append(f), replace(s, name="derated"))[1]
     )
     out = setup_mod._checked(replace(base, duration=7.0))
-    assert [d for _, d in seen] == [7.0, 7.0, 7.0]
-    assert seen[1][0].notc.learning_rate == pytest.approx(0.045 / 2)
-    assert derates == [0.8] and seen[2][0].name == "derated"
-    assert out.check.notes == "NOTC learning rate -> 0.0225; bandwidth x 0.8 (ct unstable)"
-    assert out.check.radius == good.radius and out.name == "derated"
+    assert [d for _, d, _ in seen] == [7.0, 7.0, 7.0]
+    assert [c for _, _, c in seen] == [None, None, ["notc"]]
+    assert derates == [0.8] and seen[1][0].name == "derated"
+    assert seen[2][0].notc.learning_rate == pytest.approx(0.045 / 2)
+    assert out.check.notes == "bandwidth x 0.8 (ct unstable); NOTC learning rate -> 0.0225"
+    assert out.check.radius == good.radius and out.check.nominal == good.nominal
+    assert out.name == "derated"
     two = _check([1.3, 0.9, 1.1, 0.9, 0.9], [1.3, 0.9, 1.1, 0.9, 0.9])  # ct and pid
     script[:] = [two] * 3
     note = r"bandwidth x 0.5 \(ct, pid unstable\)"

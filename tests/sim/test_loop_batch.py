@@ -184,17 +184,23 @@ def test_what_a_batch_cannot_do_is_refused_in_one_line():
         simulate_batch([], ref, settings)
 
 
-@pytest.mark.slow  # the UR5 set-ups (~1 min)
-def test_ur5_runs_under_the_drive_preset_equal_the_runs_alone():
+@pytest.mark.slow  # the UR5's set-up (shared with the other UR5 tests of the process)
+def test_ur5_runs_under_a_drive_and_sensing_chain_equal_the_runs_alone():
+    """A 6-joint arm with a payload, a supply with PWM quantisation and a current limit, an
+    encoder, a velocity filter and a delay (the parts of the drive preset, set one by one on the
+    UR5's own set-up)."""
     from notc_pin.scenarios.resolve import scenario
 
+    chain = {
+        "drive.supply_voltage": 48.0,
+        "drive.current_limit": 6.0,
+        "drive.bits": 12,
+        "sensors.counts_per_rev": 4096,
+        "sensors.velocity_cutoff_hz": 200.0,
+        "sensors.delay_periods": 1,
+    }
     base = scenario(
-        "ndof",
-        robot="ur5",
-        controller="notc",
-        drive="realistic",
-        duration=0.3,
-        **{"payload.time": 0.15, "drive.current_limit": 6.0},
+        "ndof", robot="ur5", controller="notc", duration=0.3, **{"payload.time": 0.15, **chain}
     )
     scenarios = [
         replace(base, notc=replace(base.notc, seed=k, learning_rate=base.notc.learning_rate * f))
@@ -203,6 +209,7 @@ def test_ur5_runs_under_the_drive_preset_equal_the_runs_alone():
     alone, batch = _alone_and_batched(scenarios)
     _assert_same(alone, batch)
     assert "v_cmd" in batch[0].signals and "dq_est" in batch[0].signals
+    assert [r.status for r in batch] == ["ok", "ok"]
 
 
 def test_a_mixed_batch_runs_in_blocks_and_gives_each_run_its_own_result_in_order():

@@ -44,8 +44,14 @@ def _checked(
     halvings: dict[str, int] = {}
     given_up: list[str] = []
     rounds = 0
+    halved: list[str] = []  # re-checked alone: the others' loops did not change
+    chk: StabilityCheck | None = None
     while rounds < max_rounds:
-        chk = stability_check(setup, setup.duration)
+        if halved:
+            chk = _merged(chk, stability_check(setup, setup.duration, controllers=halved))
+        else:
+            chk = stability_check(setup, setup.duration)
+        halved = []
         if first is None:
             first = (setup, chk)
         bad = [c for c in chk.failing() if c not in given_up]
@@ -59,6 +65,7 @@ def _checked(
                     continue
                 halvings[c] = halvings.get(c, 0) + 1
                 setup = _halved(setup, c)
+                halved.append(c)
                 if c == "notc":
                     notes.append(f"NOTC learning rate -> {setup.notc.learning_rate:g}")
                 else:
@@ -80,6 +87,16 @@ def _checked(
     raise ConfigError(
         f"robot {setup.name!r}: no stable set-up after {max_rounds} derating rounds "
         f"({'; '.join(notes)}); radius {dict(chk.radius)}"
+    )
+
+
+def _merged(chk: StabilityCheck, part: StabilityCheck) -> StabilityCheck:
+    """``chk`` with the controllers ``part`` checked again replaced by their new radii."""
+    new_worst, new_nominal = dict(part.radius), dict(part.nominal)
+    return replace(
+        chk,
+        radius=tuple((k, new_worst.get(k, r)) for k, r in chk.radius),
+        nominal=tuple((k, new_nominal.get(k, r)) for k, r in chk.nominal),
     )
 
 
