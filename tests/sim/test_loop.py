@@ -436,6 +436,24 @@ def test_the_hook_gets_copies_of_the_applied_voltage_and_the_delayed_command(wit
         assert all(g[1] is None for g in ctl.got)
 
 
+@pytest.mark.parametrize("asks", [False, True])
+def test_without_a_drive_the_hook_hears_the_command_if_the_controller_asks(asks):
+    """No drive, no delay: a controller that sets ``applied_under_ideal_drive`` gets a copy of
+    each row's voltage (the command) right after its step, every row; one that does not is
+    never called; the run is the same either way."""
+    ctl = Hooked(False)
+    ctl.applied_under_ideal_drive = asks
+    res = simulate(_plant(), ctl, _reference(), _settings(0.03), q0=np.array([0.1]))
+    plain = simulate(_plant(), Law(), _reference(), _settings(0.03), q0=np.array([0.1]))
+    np.testing.assert_array_equal(res["voltage"], plain["voltage"])
+    if not asks:
+        assert ctl.got == []
+        return
+    got = np.array([g[0] for g in ctl.got])
+    assert len(ctl.got) == len(res.time)
+    np.testing.assert_array_equal(got[:, 0], res["voltage"][:, 0])
+
+
 def test_an_encoder_needs_revolute_joints():
     model = pin.Model()
     j = model.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")

@@ -24,6 +24,10 @@ class Controller(ABC):
         scalar_signal_names: names of scalar signals in ``signals`` (each shape (1,)).
         compensation_signals: voltages [V] that compensate the load torque (summed, times the
             true K_m/R, they give the compensating motor torque of the paper's Figs. 7-8).
+        applied_under_ideal_drive: the loop calls ``applied(voltage)`` after every ``step``
+            also without a drive or a delay (the voltage is then the command): for controllers
+            that learn from the applied voltage. With a drive or a delay every ``applied`` is
+            called (:func:`notc_pin.sim.simulate`).
     """
 
     nv: int
@@ -32,6 +36,7 @@ class Controller(ABC):
     signal_names: tuple[str, ...] = ()
     scalar_signal_names: tuple[str, ...] = ()
     compensation_signals: tuple[str, ...] = ()
+    applied_under_ideal_drive: bool = False
 
     def __init__(self, nv: int | None = None) -> None:
         """With ``nv`` (joints), set ``self.nv`` and allocate ``self.signals``: one zero array of

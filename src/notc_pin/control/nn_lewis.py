@@ -84,6 +84,7 @@ class NNLewis(Controller):
     signal_names = ("v_nn", "v_fb", "v_emf", "em", "dem", "r", "tau_nn", "tau_motor_est")
     signal_names += ("id_error",)
     scalar_signal_names = ("nn_weight_norm", "nn_output_weight_norm")
+    applied_under_ideal_drive = True  # its id_error uses the applied voltage
     compensation_signals = ("v_nn",)
 
     def __init__(

@@ -148,6 +148,7 @@ class NOTCID(Controller):
     """
 
     scalar_signal_names = ("nn_weight_norm",)
+    applied_under_ideal_drive = True  # it learns from the applied voltage
 
     def __init__(
         self,

@@ -122,7 +122,9 @@ class ArmCore:
         self.limits_current = self.drive is not None and self.drive.i_max is not None
         self.chain = self.drive is not None or self.sensors is not None
         hook = None if self.controller is None else getattr(self.controller, "applied", None)
-        self.hook = hook if self.chain else None
+        # as the loop: with a drive or sensors, or for a controller that asks without them
+        asks = getattr(self.controller, "applied_under_ideal_drive", False)
+        self.hook = hook if self.chain or asks else None
         self.hook_takes_command = hook is not None and (
             "command" in inspect.signature(hook).parameters
         )

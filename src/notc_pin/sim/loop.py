@@ -140,7 +140,8 @@ def simulate(
             gets q_meas and dq_est, never the true v).
 
     A controller with a method ``applied(voltage)`` gets, when a drive or a delay is
-    configured, the voltage [V] applied to the motors at each control instant, right after
+    configured (without them: if it sets ``applied_under_ideal_drive``, the command), the
+    voltage [V] applied to the motors at each control instant, right after
     ``step`` (for anti-windup or freezing an adaptation under saturation); if the method has a
     parameter ``command``, also the command [V] the drive acted on (the controller's own, d
     periods old with a delay).
@@ -297,6 +298,10 @@ def _simulate(
     step, advance, a_start = controller.step, stepper.advance, stepper.start_acceleration
     Q, W = states[..., :nq], states[..., nq : nq + nv]  # (the rows' q and v as views)
     ideal = chain is None and q_noise is None
+    # without a chain: the applied voltage is the command; given to the controllers that ask
+    told = None
+    if chain is None and getattr(controller, "applied_under_ideal_drive", False):
+        told = getattr(controller, "applied", None)
     limits = chain is not None and chain.limits_current
     k = 0  # after the loop: the last row the controller was called at
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is caught below
@@ -312,6 +317,8 @@ def _simulate(
                 np.add(Q[k], q_noise[k], out=q_meas[k])
                 V = step(t, q_meas[k], W[k])
                 voltages[k] = V
+            if told is not None:
+                told(voltages[k].copy())
             for dst, src in copies:
                 dst[k] = src
             if k == N or k - checked >= check_every:
