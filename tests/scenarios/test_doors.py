@@ -34,7 +34,7 @@ CORPUS = [
     ("paper", "fast", "slotine-li", None, 2.0, {"controller.gamma": 20.0}),
     ("ur5", "paper", "ct", None, 2.0, {"disturbance.time": 1.0}),
     ("ur5", "ndof", "notc", None, 2.0, {"payload.time": 1.0, "notc.learning_rate": 0.002}),
-    ("ur5", "fast", "pid", "realistic", 1.5, {}),
+    ("ur5", "fast", "pid", None, 1.5, {}),  # (a URDF arm under the preset: @arm below)
     ("double_pendulum", "structured", "ct", None, 1.5, {"friction": False}),
     (ARM_ROBOT, "paper", "ct", None, 2.0, {"disturbance.time": 1.0}),
     (ARM_ROBOT, "paper", "notc", "realistic", 2.0, {"disturbance.time": 1.0}),
