@@ -210,3 +210,20 @@ def test_pool_workers_load_the_sweeps_plugins(tmp_path):
     assert main([*argv, "--workers", "2", "--no-progress"]) == 0
     rows = (tmp_path / "o" / "results.csv").read_text().splitlines()
     assert len(rows) == 3 and all(",ok," in r for r in rows[1:])
+
+
+def test_a_controller_that_needs_nq_nv_is_refused_before_any_set_up_design(monkeypatch):
+    """On an arm with continuous joints, ctc is refused from the robot's model alone: no set-up
+    is designed first (run and compare alike)."""
+    import notc_pin.scenarios.resolve as resolve_mod
+    from notc_pin.apps.compare import compare
+
+    def no_design(*args, **kwargs):
+        raise AssertionError("a set-up was designed before the refusal")
+
+    monkeypatch.setattr(resolve_mod, "_setup_cached", no_design)
+    with pytest.raises(ConfigError, match=r"'ctc' needs nq == nv") as info:
+        resolve(ExperimentSpec(robot="kinova", scenario="paper", controller="ctc"))
+    assert "nq 9, nv 6" in str(info.value)
+    with pytest.raises(ConfigError, match=r"controller 'slotine-li': .* needs nq == nv"):
+        compare("kinova", ["paper"], ["ct", "slotine-li"], out="unused", plots=False)

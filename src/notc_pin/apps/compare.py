@@ -60,7 +60,7 @@ from notc_pin.control import Controller, controller_names, get_entry
 from notc_pin.errors import ConfigError
 from notc_pin.scenarios.catalogue import NOISE_STD, SCENARIO_NAMES  # noqa: F401 (re-exported)
 from notc_pin.scenarios.plugins import load_plugins
-from notc_pin.scenarios.resolve import resolve, resolve_setup
+from notc_pin.scenarios.resolve import check_joints, resolve, resolve_setup
 from notc_pin.scenarios.scenario import Scenario, build
 from notc_pin.scenarios.setups import RobotSetup
 from notc_pin.scenarios.spec import ExperimentSpec
@@ -496,6 +496,13 @@ def compare(
         controller_params=controller_params,
         overrides=overrides,
     )
+    for spec in specs:  # what the robot's joints refuse, before its set-up is designed
+        try:
+            check_joints(spec)
+        except ConfigError as exc:
+            raise ConfigError(
+                f"scenario {spec.scenario!r}, controller {spec.controller!r}: {exc}"
+            ) from None
     robot_setup, notes = resolve_setup(specs[0])
     asked = [n.strip() for item in (scenarios or ["all"]) for n in str(item).split(",")]
     if "all" in asked:  # 'all': the catalogue scenarios this arm runs (named ones are kept)

@@ -99,6 +99,41 @@ def resolve_setup(spec: ExperimentSpec) -> tuple[RobotSetup, list[str]]:
     return setup, notes
 
 
+def _continuous(controller: str, robot: str, nq: int, nv: int) -> ConfigError:
+    return ConfigError(
+        f"controller {controller!r} does not run on robot {robot!r}: it has continuous joints "
+        f"(nq {nq}, nv {nv}) and {controller!r} needs nq == nv"
+    )
+
+
+def check_joints(spec: ExperimentSpec) -> None:
+    """Refuse a controller that needs nq == nv on a robot with continuous joints before any
+    set-up is designed (the URDF set-up's robot, loaded without visuals; other set-ups, and
+    robots that do not load, are checked after their design)."""
+    from notc_pin.control.registry import controllers_without_continuous_joints
+
+    controller = spec.controller or "ct"
+    if spec.setup not in (None, "urdf") or spec.robot == "paper":
+        return
+    if not controllers_without_continuous_joints([controller]):
+        return
+    shape = _robot_shape(spec.robot)
+    if shape is not None and shape[0] != shape[1]:
+        raise _continuous(controller, spec.robot, *shape)
+
+
+@functools.lru_cache(maxsize=32)
+def _robot_shape(robot: str) -> tuple[int, int] | None:
+    """(nq, nv) of a robot as the URDF set-up loads it, or None if it does not load."""
+    from notc_pin.models import load_robot
+
+    try:
+        model = load_robot(robot, with_visuals=False).model
+    except Exception:  # the set-up reports it, in its own words
+        return None
+    return model.nq, model.nv
+
+
 def _check_size(spec: ExperimentSpec) -> None:
     """Refuse a run whose logs would not fit in memory before any work: a lower bound (one
     joint; the spec's Ts, else 1 ms) against :func:`notc_pin.sim.budget.check_log_memory`; the
@@ -119,6 +154,7 @@ def resolve(spec: ExperimentSpec, log: Callable[[str], None] | None = None) -> S
     if not isinstance(spec, ExperimentSpec):
         raise ConfigError(f"resolve needs an ExperimentSpec, got {type(spec).__name__}")
     _check_size(spec)  # before the set-up is designed over the run's duration
+    check_joints(spec)
     setup, notes = resolve_setup(spec)
     scen = spec.scenario or setup.default_scenario
     if spec.scenario is None:
@@ -136,13 +172,8 @@ def resolve(spec: ExperimentSpec, log: Callable[[str], None] | None = None) -> S
     from notc_pin.control.registry import controllers_without_continuous_joints
 
     if setup.joints and len(setup.q0) != len(setup.joints):  # continuous joints: nq != nv
-        bad = controllers_without_continuous_joints([controller])
-        if bad:
-            raise ConfigError(
-                f"controller {controller!r} does not run on robot {spec.robot!r}: it has "
-                f"continuous joints (nq {len(setup.q0)}, nv {len(setup.joints)}) and "
-                f"{controller!r} needs nq == nv"
-            )
+        if controllers_without_continuous_joints([controller]):
+            raise _continuous(controller, spec.robot, len(setup.q0), len(setup.joints))
     if resolve_controller(controller)[1] is None:
         first["notc"] = False
         notc_keys = sorted(k for k in overrides if k.startswith("notc."))
